@@ -1,0 +1,288 @@
+//! The abstract syntax tree of a `.shhs` file. Every node carries its [`Span`].
+//!
+//! The AST is what the author wrote, nothing resolved: names are strings, numbers are in
+//! the unit written. `resolve` turns it into a flat [`crate::graph::BondGraph`].
+
+use crate::source::Span;
+
+#[derive(Clone, Debug)]
+pub struct Ident {
+    pub name: String,
+    pub span: Span,
+}
+
+/// `a.b.c`
+#[derive(Clone, Debug)]
+pub struct Path {
+    pub parts: Vec<Ident>,
+    pub span: Span,
+}
+
+impl Path {
+    pub fn text(&self) -> String {
+        self.parts.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(".")
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct File {
+    pub uses: Vec<Use>,
+    pub components: Vec<Component>,
+}
+
+/// `use "lib/hydraulics.shhs"`
+#[derive(Clone, Debug)]
+pub struct Use {
+    pub path: String,
+    pub span: Span,
+}
+
+/// A `component` (with ports and parameters) or the `model` (the root, no ports).
+#[derive(Clone, Debug)]
+pub struct Component {
+    pub name: Ident,
+    pub is_model: bool,
+    /// Parameters from the `(…)` list, then `param` statements of the body, in order.
+    pub params: Vec<ParamDecl>,
+    pub body: Vec<Stmt>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct ParamDecl {
+    pub name: Ident,
+    pub unit: Option<UnitExpr>,
+    pub default: Option<Expr>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub enum Stmt {
+    Port(PortDecl),
+    Junction(JunctionDecl),
+    Element(ElementDecl),
+    Bond(BondDecl),
+    Input(InputDecl),
+    Controller(ControllerDecl),
+    Initial(InitialDecl),
+    Output(OutputDecl),
+    Energy(EnergyDecl),
+    Instance(InstanceDecl),
+}
+
+#[derive(Clone, Debug)]
+pub struct PortDecl {
+    pub name: Ident,
+    pub domain: Ident,
+    pub span: Span,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JunctionKind {
+    Zero,
+    One,
+}
+
+#[derive(Clone, Debug)]
+pub struct JunctionDecl {
+    pub name: Ident,
+    pub kind: JunctionKind,
+    pub span: Span,
+}
+
+/// `element name: Kind(flags…, arg = value…) { law = value … }`
+#[derive(Clone, Debug)]
+pub struct ElementDecl {
+    pub name: Ident,
+    pub kind: Ident,
+    /// Bare words among the arguments: domains, `through`.
+    pub flags: Vec<Ident>,
+    /// Named arguments and laws, from the parentheses and the braces alike.
+    pub args: Vec<NamedArg>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct NamedArg {
+    pub name: Ident,
+    pub value: Expr,
+    pub span: Span,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Arrow {
+    /// `a -> b`: positive power flows from a to b.
+    Right,
+    /// `a <- b`: positive power flows from b to a.
+    Left,
+}
+
+/// `bond a -> j -> b`: a chain of `ends.len() - 1` bonds.
+#[derive(Clone, Debug)]
+pub struct BondDecl {
+    pub ends: Vec<Path>,
+    pub arrows: Vec<Arrow>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct InputDecl {
+    pub name: Ident,
+    pub source: InputSource,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub enum InputSource {
+    Table(TableDecl),
+    Expr(Expr),
+}
+
+/// `table("cycles/udds.csv", time = cycSecs [s], speed = cycMps [m/s])`
+#[derive(Clone, Debug)]
+pub struct TableDecl {
+    pub path: String,
+    pub path_span: Span,
+    pub columns: Vec<ColumnMap>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct ColumnMap {
+    pub name: Ident,
+    pub column: Ident,
+    pub unit: Option<UnitExpr>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct ControllerDecl {
+    pub name: Ident,
+    pub stmts: Vec<CtrlStmt>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub enum CtrlStmt {
+    State { name: Ident, initial: Expr, span: Span },
+    Der { state: Ident, value: Expr, span: Span },
+    Signal { name: Ident, value: Expr, span: Span },
+    Param(ParamDecl),
+}
+
+#[derive(Clone, Debug)]
+pub struct InitialDecl {
+    pub target: Path,
+    pub value: Expr,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct OutputDecl {
+    pub name: Ident,
+    pub value: Expr,
+    pub span: Span,
+}
+
+/// `energy E = integral(P)`: a quadrature state.
+#[derive(Clone, Debug)]
+pub struct EnergyDecl {
+    pub name: Ident,
+    pub integrand: Expr,
+    pub span: Span,
+}
+
+/// `mp = Pump(D = 11 cc/rev, …)`
+#[derive(Clone, Debug)]
+pub struct InstanceDecl {
+    pub name: Ident,
+    pub component: Ident,
+    pub args: Vec<NamedArg>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct Expr {
+    pub kind: ExprKind,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub enum ExprKind {
+    /// A literal in the unit written (converted to SI by `resolve`).
+    Number { value: f64, unit: Option<UnitExpr> },
+    Path(Path),
+    Unary(UnOp, Box<Expr>),
+    Binary(BinOp, Box<Expr>, Box<Expr>),
+    Call(Ident, Vec<Expr>),
+    If(Box<Expr>, Box<Expr>, Box<Expr>),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum UnOp {
+    Neg,
+    Not,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum BinOp {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Pow,
+    Lt,
+    Le,
+    Gt,
+    Ge,
+    Eq,
+    Ne,
+    And,
+    Or,
+}
+
+impl BinOp {
+    pub fn symbol(self) -> &'static str {
+        use BinOp::*;
+        match self {
+            Add => "+",
+            Sub => "-",
+            Mul => "*",
+            Div => "/",
+            Pow => "^",
+            Lt => "<",
+            Le => "<=",
+            Gt => ">",
+            Ge => ">=",
+            Eq => "==",
+            Ne => "!=",
+            And => "and",
+            Or => "or",
+        }
+    }
+    pub fn is_comparison(self) -> bool {
+        matches!(self, BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge | BinOp::Eq | BinOp::Ne)
+    }
+    pub fn is_logical(self) -> bool {
+        matches!(self, BinOp::And | BinOp::Or)
+    }
+}
+
+/// A unit as written: `N*m*s`, `cc/rev`, `m/s^2`.
+#[derive(Clone, Debug)]
+pub enum UnitExpr {
+    Name(Ident),
+    Pow(Box<UnitExpr>, i32, Span),
+    Mul(Box<UnitExpr>, Box<UnitExpr>),
+    Div(Box<UnitExpr>, Box<UnitExpr>),
+}
+
+impl UnitExpr {
+    pub fn span(&self) -> Span {
+        match self {
+            UnitExpr::Name(i) => i.span,
+            UnitExpr::Pow(_, _, s) => *s,
+            UnitExpr::Mul(a, b) | UnitExpr::Div(a, b) => a.span().to(b.span()),
+        }
+    }
+}

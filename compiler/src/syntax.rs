@@ -1,0 +1,412 @@
+//! From text to [`ast::File`]: runs the pest parser and lowers its parse tree.
+//!
+//! A syntax error ends the file's parse (pest does not recover); it is reported with
+//! the rules it expected named in words (`Rule::describe`).
+
+use crate::ast::*;
+use crate::diagnostic::{Code, Diagnostic};
+use crate::source::{FileId, Span};
+use pest::iterators::Pair;
+use shhs_grammar::{Parser, Rule, ShhsParser};
+
+pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
+    let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|e| syntax_error(e, file, text))?;
+    let root = pairs.next().expect("the file rule always yields one pair");
+    let l = Lower { file };
+    let mut out = File { uses: Vec::new(), components: Vec::new() };
+    for item in root.into_inner() {
+        match item.as_rule() {
+            Rule::use_decl => {
+                let span = l.span(&item);
+                let s = item.into_inner().nth(1).expect("use has a string");
+                out.uses.push(Use { path: string_text(s), span });
+            }
+            Rule::component => out.components.push(l.component(item, false)?),
+            Rule::model => out.components.push(l.component(item, true)?),
+            Rule::EOI => {}
+            r => unreachable!("unexpected item {r:?}"),
+        }
+    }
+    Ok(out)
+}
+
+fn syntax_error(e: pest::error::Error<Rule>, file: FileId, text: &str) -> Diagnostic {
+    use pest::error::{ErrorVariant, InputLocation};
+    let (start, end) = match e.location {
+        InputLocation::Pos(p) => (p, next_char_end(text, p)),
+        InputLocation::Span((a, b)) => (a, b.max(next_char_end(text, a))),
+    };
+    let found = text[start..].chars().next().map_or("the end of the file".to_string(), |c| {
+        let word: String = text[start..].chars().take_while(|c| !c.is_whitespace()).take(20).collect();
+        if c.is_alphanumeric() || c == '_' {
+            format!("`{word}`")
+        } else {
+            format!("`{c}`")
+        }
+    });
+    let message = match &e.variant {
+        ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
+            let mut words: Vec<&str> = positives.iter().map(|r| r.describe()).collect();
+            words.sort();
+            words.dedup();
+            let list = match words.len() {
+                1 => words[0].to_string(),
+                n => format!("{} or {}", words[..n - 1].join(", "), words[n - 1]),
+            };
+            format!("expected {list}, found {found}")
+        }
+        ErrorVariant::ParsingError { .. } => format!("unexpected {found}"),
+        ErrorVariant::CustomError { message } => message.clone(),
+    };
+    let mut d = Diagnostic::new(Code::Syntax, format!("syntax error: {message}"))
+        .label(Span::new(file, start, end), "here");
+    if found.starts_with("`0") || text[start..].starts_with(|c: char| c.is_ascii_digit()) {
+        d = d.help("a unit goes right after its number on the same line, with no spaces inside it: `0.165 N*m*s`");
+    }
+    d
+}
+
+fn next_char_end(text: &str, p: usize) -> usize {
+    text[p..].chars().next().map_or(p, |c| p + c.len_utf8())
+}
+
+fn string_text(pair: Pair<Rule>) -> String {
+    pair.into_inner().next().map_or(String::new(), |p| p.as_str().to_string())
+}
+
+struct Lower {
+    file: FileId,
+}
+
+impl Lower {
+    fn span(&self, p: &Pair<Rule>) -> Span {
+        let s = p.as_span();
+        Span::new(self.file, s.start(), s.end())
+    }
+
+    fn ident(&self, p: Pair<Rule>) -> Ident {
+        debug_assert_eq!(p.as_rule(), Rule::ident);
+        Ident { name: p.as_str().to_string(), span: self.span(&p) }
+    }
+
+    fn path(&self, p: Pair<Rule>) -> Path {
+        let span = self.span(&p);
+        Path { parts: p.into_inner().map(|i| self.ident(i)).collect(), span }
+    }
+
+    /// Skip keyword pairs at the front of a statement's children.
+    fn children<'i>(&self, p: Pair<'i, Rule>) -> impl Iterator<Item = Pair<'i, Rule>> {
+        p.into_inner().filter(|c| !format!("{:?}", c.as_rule()).starts_with("kw_"))
+    }
+
+    fn component(&self, p: Pair<Rule>, is_model: bool) -> Result<Component, Diagnostic> {
+        let span = self.span(&p);
+        let mut it = self.children(p);
+        let name = self.ident(it.next().unwrap());
+        let mut params = Vec::new();
+        let mut body = Vec::new();
+        for c in it {
+            match c.as_rule() {
+                Rule::param_list => {
+                    for spec in c.into_inner() {
+                        params.push(self.param(spec)?);
+                    }
+                }
+                Rule::block => {
+                    for s in c.into_inner() {
+                        if s.as_rule() == Rule::param_decl {
+                            params.push(self.param(s)?);
+                        } else {
+                            body.push(self.stmt(s)?);
+                        }
+                    }
+                }
+                r => unreachable!("component child {r:?}"),
+            }
+        }
+        Ok(Component { name, is_model, params, body, span })
+    }
+
+    fn param(&self, p: Pair<Rule>) -> Result<ParamDecl, Diagnostic> {
+        let span = self.span(&p);
+        let mut it = self.children(p);
+        let name = self.ident(it.next().unwrap());
+        let mut unit = None;
+        let mut default = None;
+        for c in it {
+            match c.as_rule() {
+                Rule::unit => unit = Some(self.unit(c)),
+                Rule::expr => default = Some(self.expr(c)?),
+                r => unreachable!("param child {r:?}"),
+            }
+        }
+        Ok(ParamDecl { name, unit, default, span })
+    }
+
+    fn stmt(&self, p: Pair<Rule>) -> Result<Stmt, Diagnostic> {
+        let span = self.span(&p);
+        let rule = p.as_rule();
+        let mut it = self.children(p);
+        Ok(match rule {
+            Rule::port_decl => {
+                let name = self.ident(it.next().unwrap());
+                let domain = self.ident(it.next().unwrap());
+                Stmt::Port(PortDecl { name, domain, span })
+            }
+            Rule::junction_decl => {
+                let name = self.ident(it.next().unwrap());
+                let kind = match it.next().unwrap().as_str() {
+                    "0" => JunctionKind::Zero,
+                    _ => JunctionKind::One,
+                };
+                Stmt::Junction(JunctionDecl { name, kind, span })
+            }
+            Rule::element_decl => {
+                let name = self.ident(it.next().unwrap());
+                let kind = self.ident(it.next().unwrap());
+                let mut flags = Vec::new();
+                let mut args = Vec::new();
+                for group in it {
+                    for a in group.into_inner() {
+                        match a.as_rule() {
+                            Rule::flag => flags.push(self.ident(a.into_inner().next().unwrap())),
+                            Rule::named_arg => args.push(self.named_arg(a)?),
+                            r => unreachable!("element arg {r:?}"),
+                        }
+                    }
+                }
+                Stmt::Element(ElementDecl { name, kind, flags, args, span })
+            }
+            Rule::bond_decl => {
+                let mut ends = Vec::new();
+                let mut arrows = Vec::new();
+                for c in it {
+                    match c.as_rule() {
+                        Rule::endpoint => ends.push(self.path(c.into_inner().next().unwrap())),
+                        Rule::arrow => arrows.push(if c.as_str() == "->" { Arrow::Right } else { Arrow::Left }),
+                        r => unreachable!("bond child {r:?}"),
+                    }
+                }
+                Stmt::Bond(BondDecl { ends, arrows, span })
+            }
+            Rule::input_decl => {
+                let name = self.ident(it.next().unwrap());
+                let src = it.next().unwrap();
+                let source = match src.as_rule() {
+                    Rule::table_call => InputSource::Table(self.table(src)),
+                    _ => InputSource::Expr(self.expr(src)?),
+                };
+                Stmt::Input(InputDecl { name, source, span })
+            }
+            Rule::controller => {
+                let name = self.ident(it.next().unwrap());
+                let mut stmts = Vec::new();
+                for s in it {
+                    let sspan = self.span(&s);
+                    let srule = s.as_rule();
+                    if srule == Rule::param_decl {
+                        stmts.push(CtrlStmt::Param(self.param(s)?));
+                        continue;
+                    }
+                    let mut si = self.children(s);
+                    let n = self.ident(si.next().unwrap());
+                    let v = self.expr(si.next().unwrap())?;
+                    stmts.push(match srule {
+                        Rule::state_decl => CtrlStmt::State { name: n, initial: v, span: sspan },
+                        Rule::der_decl => CtrlStmt::Der { state: n, value: v, span: sspan },
+                        Rule::signal_decl => CtrlStmt::Signal { name: n, value: v, span: sspan },
+                        r => unreachable!("controller statement {r:?}"),
+                    });
+                }
+                Stmt::Controller(ControllerDecl { name, stmts, span })
+            }
+            Rule::initial_decl => {
+                let target = self.path(it.next().unwrap());
+                let value = self.expr(it.next().unwrap())?;
+                Stmt::Initial(InitialDecl { target, value, span })
+            }
+            Rule::output_decl => {
+                let name = self.ident(it.next().unwrap());
+                let value = self.expr(it.next().unwrap())?;
+                Stmt::Output(OutputDecl { name, value, span })
+            }
+            Rule::energy_decl => {
+                let name = self.ident(it.next().unwrap());
+                let integrand = self.expr(it.next().unwrap())?;
+                Stmt::Energy(EnergyDecl { name, integrand, span })
+            }
+            Rule::instance_decl => {
+                let name = self.ident(it.next().unwrap());
+                let component = self.ident(it.next().unwrap());
+                let args = it.map(|a| self.named_arg(a)).collect::<Result<_, _>>()?;
+                Stmt::Instance(InstanceDecl { name, component, args, span })
+            }
+            r => unreachable!("statement {r:?}"),
+        })
+    }
+
+    fn named_arg(&self, p: Pair<Rule>) -> Result<NamedArg, Diagnostic> {
+        let span = self.span(&p);
+        let mut it = p.into_inner();
+        let name = self.ident(it.next().unwrap());
+        let value = self.expr(it.next().unwrap())?;
+        Ok(NamedArg { name, value, span })
+    }
+
+    fn table(&self, p: Pair<Rule>) -> TableDecl {
+        let span = self.span(&p);
+        let mut it = self.children(p);
+        let s = it.next().unwrap();
+        let path_span = self.span(&s);
+        let path = string_text(s);
+        let columns = it
+            .map(|c| {
+                let cspan = self.span(&c);
+                let mut ci = c.into_inner();
+                let name = self.ident(ci.next().unwrap());
+                let column = self.ident(ci.next().unwrap());
+                let unit = ci.next().map(|u| self.unit(u));
+                ColumnMap { name, column, unit, span: cspan }
+            })
+            .collect();
+        TableDecl { path, path_span, columns, span }
+    }
+
+    fn unit(&self, p: Pair<Rule>) -> UnitExpr {
+        debug_assert_eq!(p.as_rule(), Rule::unit);
+        let mut it = p.into_inner();
+        let mut acc = self.unit_factor(it.next().unwrap());
+        while let Some(op) = it.next() {
+            let rhs = self.unit_factor(it.next().unwrap());
+            acc = if op.as_str() == "*" {
+                UnitExpr::Mul(Box::new(acc), Box::new(rhs))
+            } else {
+                UnitExpr::Div(Box::new(acc), Box::new(rhs))
+            };
+        }
+        acc
+    }
+
+    fn unit_factor(&self, p: Pair<Rule>) -> UnitExpr {
+        let span = self.span(&p);
+        let mut it = p.into_inner();
+        let base = it.next().unwrap();
+        let base = match base.as_rule() {
+            Rule::unit_name => UnitExpr::Name(Ident { name: base.as_str().to_string(), span: self.span(&base) }),
+            Rule::unit => self.unit(base),
+            r => unreachable!("unit factor {r:?}"),
+        };
+        match it.next() {
+            // The grammar admits only digits here; a power too large for i32 saturates and
+            // is caught as an absurd unit downstream.
+            Some(pow) => UnitExpr::Pow(Box::new(base), pow.as_str().parse().unwrap_or(i32::MAX), span),
+            None => base,
+        }
+    }
+
+    fn expr(&self, p: Pair<Rule>) -> Result<Expr, Diagnostic> {
+        let span = self.span(&p);
+        let rule = p.as_rule();
+        if rule == Rule::path {
+            return Ok(Expr { kind: ExprKind::Path(self.path(p)), span });
+        }
+        let mut it = p.into_inner().filter(|c| {
+            !matches!(c.as_rule(), Rule::kw_if | Rule::kw_then | Rule::kw_else)
+        });
+        let mk = |kind| Expr { kind, span };
+        match rule {
+            Rule::expr => self.expr(it.next().unwrap()),
+            Rule::if_expr => {
+                let c = self.expr(it.next().unwrap())?;
+                let a = self.expr(it.next().unwrap())?;
+                let b = self.expr(it.next().unwrap())?;
+                Ok(mk(ExprKind::If(Box::new(c), Box::new(a), Box::new(b))))
+            }
+            Rule::or_expr | Rule::and_expr => {
+                let op = if rule == Rule::or_expr { BinOp::Or } else { BinOp::And };
+                let mut acc = self.expr(it.next().unwrap())?;
+                for c in it {
+                    if matches!(c.as_rule(), Rule::kw_or | Rule::kw_and) {
+                        continue;
+                    }
+                    let rhs = self.expr(c)?;
+                    let s = acc.span.to(rhs.span);
+                    acc = Expr { kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)), span: s };
+                }
+                Ok(acc)
+            }
+            Rule::not_expr => {
+                let first = it.next().unwrap();
+                if first.as_rule() == Rule::not_op {
+                    let inner = self.expr(it.next().unwrap())?;
+                    Ok(mk(ExprKind::Unary(UnOp::Not, Box::new(inner))))
+                } else {
+                    self.expr(first)
+                }
+            }
+            Rule::cmp_expr | Rule::add_expr | Rule::mul_expr => {
+                let mut acc = self.expr(it.next().unwrap())?;
+                while let Some(op) = it.next() {
+                    let op = match op.as_str() {
+                        "+" => BinOp::Add,
+                        "-" => BinOp::Sub,
+                        "*" => BinOp::Mul,
+                        "/" => BinOp::Div,
+                        "<" => BinOp::Lt,
+                        "<=" => BinOp::Le,
+                        ">" => BinOp::Gt,
+                        ">=" => BinOp::Ge,
+                        "==" => BinOp::Eq,
+                        _ => BinOp::Ne,
+                    };
+                    let rhs = self.expr(it.next().unwrap())?;
+                    let s = acc.span.to(rhs.span);
+                    acc = Expr { kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)), span: s };
+                }
+                Ok(acc)
+            }
+            Rule::unary => {
+                let first = it.next().unwrap();
+                if first.as_rule() == Rule::neg {
+                    let inner = self.expr(it.next().unwrap())?;
+                    Ok(mk(ExprKind::Unary(UnOp::Neg, Box::new(inner))))
+                } else {
+                    self.expr(first)
+                }
+            }
+            Rule::pow_expr => {
+                let base = self.expr(it.next().unwrap())?;
+                match it.next() {
+                    Some(e) => {
+                        let e = self.expr(e)?;
+                        Ok(mk(ExprKind::Binary(BinOp::Pow, Box::new(base), Box::new(e))))
+                    }
+                    None => Ok(base),
+                }
+            }
+            Rule::quantity => {
+                let num = it.next().unwrap();
+                let value: f64 = num.as_str().parse().map_err(|_| {
+                    Diagnostic::new(Code::InvalidNumber, format!("`{}` is not a number", num.as_str()))
+                        .label(self.span(&num), "here")
+                })?;
+                if !value.is_finite() {
+                    return Err(Diagnostic::new(
+                        Code::InvalidNumber,
+                        format!("`{}` is too large to be a finite number", num.as_str()),
+                    )
+                    .label(self.span(&num), "overflows a 64-bit float")
+                    .help("numbers must lie within ±1.8e308; use a unit prefix or a smaller value"));
+                }
+                let unit = it.next().map(|u| self.unit(u));
+                Ok(mk(ExprKind::Number { value, unit }))
+            }
+            Rule::call => {
+                let name = self.ident(it.next().unwrap());
+                let args = it.map(|a| self.expr(a)).collect::<Result<_, _>>()?;
+                Ok(mk(ExprKind::Call(name, args)))
+            }
+            r => unreachable!("expression rule {r:?}"),
+        }
+    }
+}
