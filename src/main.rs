@@ -1,1 +1,7 @@
-fn main() {}
+//! The `shhs` command-line program: the only place that reads files and prints.
+
+mod cli;
+
+fn main() {
+    std::process::exit(cli::run());
+}

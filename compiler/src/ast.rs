@@ -20,7 +20,11 @@ pub struct Path {
 
 impl Path {
     pub fn text(&self) -> String {
-        self.parts.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(".")
+        self.parts
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>()
+            .join(".")
     }
 }
 
@@ -164,9 +168,21 @@ pub struct ControllerDecl {
 
 #[derive(Clone, Debug)]
 pub enum CtrlStmt {
-    State { name: Ident, initial: Expr, span: Span },
-    Der { state: Ident, value: Expr, span: Span },
-    Signal { name: Ident, value: Expr, span: Span },
+    State {
+        name: Ident,
+        initial: Expr,
+        span: Span,
+    },
+    Der {
+        state: Ident,
+        value: Expr,
+        span: Span,
+    },
+    Signal {
+        name: Ident,
+        value: Expr,
+        span: Span,
+    },
     Param(ParamDecl),
 }
 
@@ -210,7 +226,10 @@ pub struct Expr {
 #[derive(Clone, Debug)]
 pub enum ExprKind {
     /// A literal in the unit written (converted to SI by `resolve`).
-    Number { value: f64, unit: Option<UnitExpr> },
+    Number {
+        value: f64,
+        unit: Option<UnitExpr>,
+    },
     Path(Path),
     Unary(UnOp, Box<Expr>),
     Binary(BinOp, Box<Expr>, Box<Expr>),
@@ -261,7 +280,10 @@ impl BinOp {
         }
     }
     pub fn is_comparison(self) -> bool {
-        matches!(self, BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge | BinOp::Eq | BinOp::Ne)
+        matches!(
+            self,
+            BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge | BinOp::Eq | BinOp::Ne
+        )
     }
     pub fn is_logical(self) -> bool {
         matches!(self, BinOp::And | BinOp::Or)

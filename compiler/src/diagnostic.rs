@@ -92,10 +92,18 @@ pub struct Diagnostic {
 
 impl Diagnostic {
     pub fn new(code: Code, message: impl Into<String>) -> Self {
-        Diagnostic { code, message: message.into(), labels: Vec::new(), help: None }
+        Diagnostic {
+            code,
+            message: message.into(),
+            labels: Vec::new(),
+            help: None,
+        }
     }
     pub fn label(mut self, span: Span, text: impl Into<String>) -> Self {
-        self.labels.push(Label { span, text: text.into() });
+        self.labels.push(Label {
+            span,
+            text: text.into(),
+        });
         self
     }
     pub fn help(mut self, text: impl Into<String>) -> Self {
@@ -124,7 +132,13 @@ impl fmt::Debug for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for d in &self.diagnostics {
             match d.span() {
-                Some(s) => writeln!(f, "{}: {} [{}]", self.sources.locate(s), d.message, d.code.as_str())?,
+                Some(s) => writeln!(
+                    f,
+                    "{}: {} [{}]",
+                    self.sources.locate(s),
+                    d.message,
+                    d.code.as_str()
+                )?,
                 None => writeln!(f, "{} [{}]", d.message, d.code.as_str())?,
             }
         }
@@ -133,7 +147,12 @@ impl fmt::Debug for Failure {
 }
 
 /// Render diagnostics as miette reports. `color` picks the theme; `width` wraps text.
-pub fn render(sources: &SourceMap, diagnostics: &[Diagnostic], color: bool, width: usize) -> String {
+pub fn render(
+    sources: &SourceMap,
+    diagnostics: &[Diagnostic],
+    color: bool,
+    width: usize,
+) -> String {
     let theme = if color {
         miette::GraphicalTheme::unicode()
     } else {
@@ -193,7 +212,10 @@ impl MietteView {
                     code: None,
                     message: format!("see {}", file.path),
                     help: None,
-                    source: Some(miette::NamedSource::new(file.path.clone(), file.text.clone())),
+                    source: Some(miette::NamedSource::new(
+                        file.path.clone(),
+                        file.text.clone(),
+                    )),
                     labels: vec![ls],
                     related: Vec::new(),
                 });
@@ -220,7 +242,9 @@ impl miette::Diagnostic for MietteView {
         self.code.map(|c| Box::new(c) as Box<dyn fmt::Display>)
     }
     fn help<'a>(&'a self) -> Option<Box<dyn fmt::Display + 'a>> {
-        self.help.as_ref().map(|h| Box::new(h) as Box<dyn fmt::Display>)
+        self.help
+            .as_ref()
+            .map(|h| Box::new(h) as Box<dyn fmt::Display>)
     }
     fn source_code(&self) -> Option<&dyn miette::SourceCode> {
         self.source.as_ref().map(|s| s as &dyn miette::SourceCode)
@@ -236,13 +260,18 @@ impl miette::Diagnostic for MietteView {
         if self.related.is_empty() {
             None
         } else {
-            Some(Box::new(self.related.iter().map(|r| r as &dyn miette::Diagnostic)))
+            Some(Box::new(
+                self.related.iter().map(|r| r as &dyn miette::Diagnostic),
+            ))
         }
     }
 }
 
 /// "Did you mean …?" — the closest candidate by edit distance, if it is close enough.
-pub fn did_you_mean<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+pub fn did_you_mean<'a>(
+    name: &str,
+    candidates: impl IntoIterator<Item = &'a str>,
+) -> Option<&'a str> {
     let mut best: Option<(usize, &str)> = None;
     for c in candidates {
         let d = edit_distance(&name.to_lowercase(), &c.to_lowercase());
@@ -275,6 +304,9 @@ mod tests {
     fn suggestions_are_close_names() {
         assert_eq!(did_you_mean("capp", ["cap", "res", "j"]), Some("cap"));
         assert_eq!(did_you_mean("xyz", ["cap", "res"]), None);
-        assert_eq!(did_you_mean("hydrolic", ["hydraulic", "rotational"]), Some("hydraulic"));
+        assert_eq!(
+            did_you_mean("hydrolic", ["hydraulic", "rotational"]),
+            Some("hydraulic")
+        );
     }
 }

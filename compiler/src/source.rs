@@ -20,7 +20,11 @@ pub struct Span {
 
 impl Span {
     pub fn new(file: FileId, start: usize, end: usize) -> Span {
-        Span { file, start: start as u32, end: end as u32 }
+        Span {
+            file,
+            start: start as u32,
+            end: end as u32,
+        }
     }
     pub fn len(&self) -> usize {
         (self.end - self.start) as usize
@@ -29,7 +33,11 @@ impl Span {
         self.end == self.start
     }
     pub fn to(self, other: Span) -> Span {
-        Span { file: self.file, start: self.start.min(other.start), end: self.end.max(other.end) }
+        Span {
+            file: self.file,
+            start: self.start.min(other.start),
+            end: self.end.max(other.end),
+        }
     }
 }
 
@@ -49,14 +57,20 @@ pub struct SourceMap {
 
 impl SourceMap {
     pub fn add(&mut self, path: String, text: impl Into<Arc<str>>) -> FileId {
-        self.files.push(SourceFile { path, text: text.into() });
+        self.files.push(SourceFile {
+            path,
+            text: text.into(),
+        });
         FileId(self.files.len() as u32 - 1)
     }
     pub fn get(&self, id: FileId) -> &SourceFile {
         &self.files[id.0 as usize]
     }
     pub fn find(&self, path: &str) -> Option<FileId> {
-        self.files.iter().position(|f| f.path == path).map(|i| FileId(i as u32))
+        self.files
+            .iter()
+            .position(|f| f.path == path)
+            .map(|i| FileId(i as u32))
     }
     /// 1-based line and column of a byte offset.
     pub fn line_col(&self, file: FileId, offset: u32) -> (usize, usize) {
@@ -70,7 +84,11 @@ impl SourceMap {
     /// `path:line:col` of a span's start.
     pub fn locate(&self, span: Span) -> Location<'_> {
         let (line, col) = self.line_col(span.file, span.start);
-        Location { path: &self.get(span.file).path, line, col }
+        Location {
+            path: &self.get(span.file).path,
+            line,
+            col,
+        }
     }
 }
 
@@ -101,7 +119,9 @@ pub fn join_relative(importer: &str, written: &str) -> String {
     if p.is_absolute() {
         return written.to_string();
     }
-    let base = std::path::Path::new(importer).parent().unwrap_or(std::path::Path::new(""));
+    let base = std::path::Path::new(importer)
+        .parent()
+        .unwrap_or(std::path::Path::new(""));
     normalize(&base.join(p))
 }
 
@@ -148,11 +168,18 @@ impl MemoryLoader {
 
 impl Loader for MemoryLoader {
     fn load(&self, path: &str) -> Result<String, String> {
-        self.files.get(path).cloned().ok_or_else(|| "no such file".to_string())
+        self.files
+            .get(path)
+            .cloned()
+            .ok_or_else(|| "no such file".to_string())
     }
     fn table_columns(&self, path: &str) -> Result<Vec<String>, String> {
         let text = self.load(path)?;
-        let header = text.trim_start_matches('\u{feff}').lines().next().unwrap_or("");
+        let header = text
+            .trim_start_matches('\u{feff}')
+            .lines()
+            .next()
+            .unwrap_or("");
         Ok(header.split(',').map(|s| s.trim().to_string()).collect())
     }
 }
@@ -163,8 +190,14 @@ mod tests {
 
     #[test]
     fn relative_paths_join_the_importers_folder() {
-        assert_eq!(join_relative("models/shhs.shhs", "lib/h.shhs"), "models/lib/h.shhs");
-        assert_eq!(join_relative("models/ex/a.shhs", "../lib/h.shhs"), "models/lib/h.shhs");
+        assert_eq!(
+            join_relative("models/shhs.shhs", "lib/h.shhs"),
+            "models/lib/h.shhs"
+        );
+        assert_eq!(
+            join_relative("models/ex/a.shhs", "../lib/h.shhs"),
+            "models/lib/h.shhs"
+        );
         assert_eq!(join_relative("a.shhs", "./b.shhs"), "b.shhs");
         assert_eq!(join_relative("/x/a.shhs", "b.shhs"), "/x/b.shhs");
     }

@@ -13,13 +13,19 @@ pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
     let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|e| syntax_error(e, file, text))?;
     let root = pairs.next().expect("the file rule always yields one pair");
     let l = Lower { file };
-    let mut out = File { uses: Vec::new(), components: Vec::new() };
+    let mut out = File {
+        uses: Vec::new(),
+        components: Vec::new(),
+    };
     for item in root.into_inner() {
         match item.as_rule() {
             Rule::use_decl => {
                 let span = l.span(&item);
                 let s = item.into_inner().nth(1).expect("use has a string");
-                out.uses.push(Use { path: string_text(s), span });
+                out.uses.push(Use {
+                    path: string_text(s),
+                    span,
+                });
             }
             Rule::component => out.components.push(l.component(item, false)?),
             Rule::model => out.components.push(l.component(item, true)?),
@@ -36,14 +42,21 @@ fn syntax_error(e: pest::error::Error<Rule>, file: FileId, text: &str) -> Diagno
         InputLocation::Pos(p) => (p, next_char_end(text, p)),
         InputLocation::Span((a, b)) => (a, b.max(next_char_end(text, a))),
     };
-    let found = text[start..].chars().next().map_or("the end of the file".to_string(), |c| {
-        let word: String = text[start..].chars().take_while(|c| !c.is_whitespace()).take(20).collect();
-        if c.is_alphanumeric() || c == '_' {
-            format!("`{word}`")
-        } else {
-            format!("`{c}`")
-        }
-    });
+    let found = text[start..]
+        .chars()
+        .next()
+        .map_or("the end of the file".to_string(), |c| {
+            let word: String = text[start..]
+                .chars()
+                .take_while(|c| !c.is_whitespace())
+                .take(20)
+                .collect();
+            if c.is_alphanumeric() || c == '_' {
+                format!("`{word}`")
+            } else {
+                format!("`{c}`")
+            }
+        });
     let message = match &e.variant {
         ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
             let mut words: Vec<&str> = positives.iter().map(|r| r.describe()).collect();
@@ -71,7 +84,9 @@ fn next_char_end(text: &str, p: usize) -> usize {
 }
 
 fn string_text(pair: Pair<Rule>) -> String {
-    pair.into_inner().next().map_or(String::new(), |p| p.as_str().to_string())
+    pair.into_inner()
+        .next()
+        .map_or(String::new(), |p| p.as_str().to_string())
 }
 
 struct Lower {
@@ -86,17 +101,24 @@ impl Lower {
 
     fn ident(&self, p: Pair<Rule>) -> Ident {
         debug_assert_eq!(p.as_rule(), Rule::ident);
-        Ident { name: p.as_str().to_string(), span: self.span(&p) }
+        Ident {
+            name: p.as_str().to_string(),
+            span: self.span(&p),
+        }
     }
 
     fn path(&self, p: Pair<Rule>) -> Path {
         let span = self.span(&p);
-        Path { parts: p.into_inner().map(|i| self.ident(i)).collect(), span }
+        Path {
+            parts: p.into_inner().map(|i| self.ident(i)).collect(),
+            span,
+        }
     }
 
     /// Skip keyword pairs at the front of a statement's children.
     fn children<'i>(&self, p: Pair<'i, Rule>) -> impl Iterator<Item = Pair<'i, Rule>> {
-        p.into_inner().filter(|c| !format!("{:?}", c.as_rule()).starts_with("kw_"))
+        p.into_inner()
+            .filter(|c| !format!("{:?}", c.as_rule()).starts_with("kw_"))
     }
 
     fn component(&self, p: Pair<Rule>, is_model: bool) -> Result<Component, Diagnostic> {
@@ -124,7 +146,13 @@ impl Lower {
                 r => unreachable!("component child {r:?}"),
             }
         }
-        Ok(Component { name, is_model, params, body, span })
+        Ok(Component {
+            name,
+            is_model,
+            params,
+            body,
+            span,
+        })
     }
 
     fn param(&self, p: Pair<Rule>) -> Result<ParamDecl, Diagnostic> {
@@ -140,7 +168,12 @@ impl Lower {
                 r => unreachable!("param child {r:?}"),
             }
         }
-        Ok(ParamDecl { name, unit, default, span })
+        Ok(ParamDecl {
+            name,
+            unit,
+            default,
+            span,
+        })
     }
 
     fn stmt(&self, p: Pair<Rule>) -> Result<Stmt, Diagnostic> {
@@ -175,7 +208,13 @@ impl Lower {
                         }
                     }
                 }
-                Stmt::Element(ElementDecl { name, kind, flags, args, span })
+                Stmt::Element(ElementDecl {
+                    name,
+                    kind,
+                    flags,
+                    args,
+                    span,
+                })
             }
             Rule::bond_decl => {
                 let mut ends = Vec::new();
@@ -183,7 +222,11 @@ impl Lower {
                 for c in it {
                     match c.as_rule() {
                         Rule::endpoint => ends.push(self.path(c.into_inner().next().unwrap())),
-                        Rule::arrow => arrows.push(if c.as_str() == "->" { Arrow::Right } else { Arrow::Left }),
+                        Rule::arrow => arrows.push(if c.as_str() == "->" {
+                            Arrow::Right
+                        } else {
+                            Arrow::Left
+                        }),
                         r => unreachable!("bond child {r:?}"),
                     }
                 }
@@ -212,9 +255,21 @@ impl Lower {
                     let n = self.ident(si.next().unwrap());
                     let v = self.expr(si.next().unwrap())?;
                     stmts.push(match srule {
-                        Rule::state_decl => CtrlStmt::State { name: n, initial: v, span: sspan },
-                        Rule::der_decl => CtrlStmt::Der { state: n, value: v, span: sspan },
-                        Rule::signal_decl => CtrlStmt::Signal { name: n, value: v, span: sspan },
+                        Rule::state_decl => CtrlStmt::State {
+                            name: n,
+                            initial: v,
+                            span: sspan,
+                        },
+                        Rule::der_decl => CtrlStmt::Der {
+                            state: n,
+                            value: v,
+                            span: sspan,
+                        },
+                        Rule::signal_decl => CtrlStmt::Signal {
+                            name: n,
+                            value: v,
+                            span: sspan,
+                        },
                         r => unreachable!("controller statement {r:?}"),
                     });
                 }
@@ -223,7 +278,11 @@ impl Lower {
             Rule::initial_decl => {
                 let target = self.path(it.next().unwrap());
                 let value = self.expr(it.next().unwrap())?;
-                Stmt::Initial(InitialDecl { target, value, span })
+                Stmt::Initial(InitialDecl {
+                    target,
+                    value,
+                    span,
+                })
             }
             Rule::output_decl => {
                 let name = self.ident(it.next().unwrap());
@@ -233,13 +292,22 @@ impl Lower {
             Rule::energy_decl => {
                 let name = self.ident(it.next().unwrap());
                 let integrand = self.expr(it.next().unwrap())?;
-                Stmt::Energy(EnergyDecl { name, integrand, span })
+                Stmt::Energy(EnergyDecl {
+                    name,
+                    integrand,
+                    span,
+                })
             }
             Rule::instance_decl => {
                 let name = self.ident(it.next().unwrap());
                 let component = self.ident(it.next().unwrap());
                 let args = it.map(|a| self.named_arg(a)).collect::<Result<_, _>>()?;
-                Stmt::Instance(InstanceDecl { name, component, args, span })
+                Stmt::Instance(InstanceDecl {
+                    name,
+                    component,
+                    args,
+                    span,
+                })
             }
             r => unreachable!("statement {r:?}"),
         })
@@ -266,10 +334,20 @@ impl Lower {
                 let name = self.ident(ci.next().unwrap());
                 let column = self.ident(ci.next().unwrap());
                 let unit = ci.next().map(|u| self.unit(u));
-                ColumnMap { name, column, unit, span: cspan }
+                ColumnMap {
+                    name,
+                    column,
+                    unit,
+                    span: cspan,
+                }
             })
             .collect();
-        TableDecl { path, path_span, columns, span }
+        TableDecl {
+            path,
+            path_span,
+            columns,
+            span,
+        }
     }
 
     fn unit(&self, p: Pair<Rule>) -> UnitExpr {
@@ -292,14 +370,21 @@ impl Lower {
         let mut it = p.into_inner();
         let base = it.next().unwrap();
         let base = match base.as_rule() {
-            Rule::unit_name => UnitExpr::Name(Ident { name: base.as_str().to_string(), span: self.span(&base) }),
+            Rule::unit_name => UnitExpr::Name(Ident {
+                name: base.as_str().to_string(),
+                span: self.span(&base),
+            }),
             Rule::unit => self.unit(base),
             r => unreachable!("unit factor {r:?}"),
         };
         match it.next() {
             // The grammar admits only digits here; a power too large for i32 saturates and
             // is caught as an absurd unit downstream.
-            Some(pow) => UnitExpr::Pow(Box::new(base), pow.as_str().parse().unwrap_or(i32::MAX), span),
+            Some(pow) => UnitExpr::Pow(
+                Box::new(base),
+                pow.as_str().parse().unwrap_or(i32::MAX),
+                span,
+            ),
             None => base,
         }
     }
@@ -308,11 +393,14 @@ impl Lower {
         let span = self.span(&p);
         let rule = p.as_rule();
         if rule == Rule::path {
-            return Ok(Expr { kind: ExprKind::Path(self.path(p)), span });
+            return Ok(Expr {
+                kind: ExprKind::Path(self.path(p)),
+                span,
+            });
         }
-        let mut it = p.into_inner().filter(|c| {
-            !matches!(c.as_rule(), Rule::kw_if | Rule::kw_then | Rule::kw_else)
-        });
+        let mut it = p
+            .into_inner()
+            .filter(|c| !matches!(c.as_rule(), Rule::kw_if | Rule::kw_then | Rule::kw_else));
         let mk = |kind| Expr { kind, span };
         match rule {
             Rule::expr => self.expr(it.next().unwrap()),
@@ -323,7 +411,11 @@ impl Lower {
                 Ok(mk(ExprKind::If(Box::new(c), Box::new(a), Box::new(b))))
             }
             Rule::or_expr | Rule::and_expr => {
-                let op = if rule == Rule::or_expr { BinOp::Or } else { BinOp::And };
+                let op = if rule == Rule::or_expr {
+                    BinOp::Or
+                } else {
+                    BinOp::And
+                };
                 let mut acc = self.expr(it.next().unwrap())?;
                 for c in it {
                     if matches!(c.as_rule(), Rule::kw_or | Rule::kw_and) {
@@ -331,7 +423,10 @@ impl Lower {
                     }
                     let rhs = self.expr(c)?;
                     let s = acc.span.to(rhs.span);
-                    acc = Expr { kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)), span: s };
+                    acc = Expr {
+                        kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
+                        span: s,
+                    };
                 }
                 Ok(acc)
             }
@@ -361,7 +456,10 @@ impl Lower {
                     };
                     let rhs = self.expr(it.next().unwrap())?;
                     let s = acc.span.to(rhs.span);
-                    acc = Expr { kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)), span: s };
+                    acc = Expr {
+                        kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
+                        span: s,
+                    };
                 }
                 Ok(acc)
             }
@@ -379,7 +477,11 @@ impl Lower {
                 match it.next() {
                     Some(e) => {
                         let e = self.expr(e)?;
-                        Ok(mk(ExprKind::Binary(BinOp::Pow, Box::new(base), Box::new(e))))
+                        Ok(mk(ExprKind::Binary(
+                            BinOp::Pow,
+                            Box::new(base),
+                            Box::new(e),
+                        )))
                     }
                     None => Ok(base),
                 }
@@ -387,8 +489,11 @@ impl Lower {
             Rule::quantity => {
                 let num = it.next().unwrap();
                 let value: f64 = num.as_str().parse().map_err(|_| {
-                    Diagnostic::new(Code::InvalidNumber, format!("`{}` is not a number", num.as_str()))
-                        .label(self.span(&num), "here")
+                    Diagnostic::new(
+                        Code::InvalidNumber,
+                        format!("`{}` is not a number", num.as_str()),
+                    )
+                    .label(self.span(&num), "here")
                 })?;
                 if !value.is_finite() {
                     return Err(Diagnostic::new(
@@ -396,7 +501,9 @@ impl Lower {
                         format!("`{}` is too large to be a finite number", num.as_str()),
                     )
                     .label(self.span(&num), "overflows a 64-bit float")
-                    .help("numbers must lie within ±1.8e308; use a unit prefix or a smaller value"));
+                    .help(
+                        "numbers must lie within ±1.8e308; use a unit prefix or a smaller value",
+                    ));
                 }
                 let unit = it.next().map(|u| self.unit(u));
                 Ok(mk(ExprKind::Number { value, unit }))
@@ -409,4 +516,17 @@ impl Lower {
             r => unreachable!("expression rule {r:?}"),
         }
     }
+}
+
+/// Parse a unit on its own (`cc/rev`, `N*m*s`), as the command line's `--set` gives it.
+pub fn parse_unit(text: &str, file: FileId) -> Result<UnitExpr, Diagnostic> {
+    let mut pairs = ShhsParser::parse(Rule::unit, text).map_err(|e| syntax_error(e, file, text))?;
+    let p = pairs.next().expect("the unit rule yields one pair");
+    if p.as_str().len() != text.len() {
+        return Err(
+            Diagnostic::new(Code::UnknownUnit, format!("`{text}` is not a unit"))
+                .label(Span::new(file, p.as_str().len(), text.len()), "unexpected"),
+        );
+    }
+    Ok(Lower { file }.unit(p))
 }

@@ -70,7 +70,10 @@ impl Dim {
     }
     /// A name a person would use, if it has one (`pressure`), for messages.
     pub fn quantity(self) -> Option<&'static str> {
-        NAMED.iter().find(|(d, _, _)| d.same(self)).map(|(_, q, _)| *q)
+        NAMED
+            .iter()
+            .find(|(d, _, _)| d.same(self))
+            .map(|(_, q, _)| *q)
     }
 }
 
@@ -113,6 +116,13 @@ impl fmt::Display for Dim {
     /// The SI form: a named unit where one fits (`Pa`), else base units (`kg*m^2/s`).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let angle = self.angle();
+        // Torque × angle is energy, torque × angular speed is power: SI names them so.
+        if angle == 1 && self.same(Dim::new(2, 1, -2, 0)) {
+            return write!(f, "J");
+        }
+        if angle == 1 && self.same(Dim::new(2, 1, -3, 0)) {
+            return write!(f, "W");
+        }
         let named = NAMED
             .iter()
             .find(|(d, _, _)| d.same(*self))
@@ -122,7 +132,11 @@ impl fmt::Display for Dim {
         let mut den: Vec<String> = Vec::new();
         fn push(num: &mut Vec<String>, den: &mut Vec<String>, sym: &str, e: i8) {
             let (list, e) = if e > 0 { (num, e) } else { (den, -e) };
-            list.push(if e == 1 { sym.to_string() } else { format!("{sym}^{e}") });
+            list.push(if e == 1 {
+                sym.to_string()
+            } else {
+                format!("{sym}^{e}")
+            });
         }
         match named {
             Some("1") => {}
@@ -138,7 +152,11 @@ impl fmt::Display for Dim {
         if angle != 0 {
             push(&mut num, &mut den, "rad", angle);
         }
-        let num_s = if num.is_empty() { "1".to_string() } else { num.join("*") };
+        let num_s = if num.is_empty() {
+            "1".to_string()
+        } else {
+            num.join("*")
+        };
         match den.len() {
             0 => write!(f, "{num_s}"),
             1 => write!(f, "{num_s}/{}", den[0]),
@@ -199,7 +217,12 @@ const UNITS: &[(&str, f64, Dim, bool)] = &[
     ("atm", 101325.0, PA, false),
     ("rev", 2.0 * PI, RAD, false),
     ("deg", PI / 180.0, RAD, false),
-    ("rpm", 2.0 * PI / 60.0, Dim::new(0, 0, -1, 0).with_angle(1), false),
+    (
+        "rpm",
+        2.0 * PI / 60.0,
+        Dim::new(0, 0, -1, 0).with_angle(1),
+        false,
+    ),
     ("min", 60.0, Dim::new(0, 0, 1, 0), false),
     ("h", 3600.0, Dim::new(0, 0, 1, 0), false),
     ("mph", 0.44704, Dim::new(1, 0, -1, 0), false),
@@ -284,7 +307,8 @@ mod tests {
 
     fn unit(text: &str) -> Unit {
         let src = format!("1 {text}");
-        let f = crate::syntax::parse_file(&format!("model M {{ param x = {src} }}"), FileId(0)).unwrap();
+        let f = crate::syntax::parse_file(&format!("model M {{ param x = {src} }}"), FileId(0))
+            .unwrap();
         let e = f.components[0].params[0].default.clone().unwrap();
         match e.kind {
             crate::ast::ExprKind::Number { unit: Some(u), .. } => eval(&u).unwrap(),
@@ -332,4 +356,13 @@ mod tests {
         assert_eq!(Dim::new(5, 1, 0, 0).to_string(), "m^5*kg");
         assert_eq!(Dim::NONE.to_string(), "1");
     }
+}
+
+/// A unit written as text (`cc/rev`), for the command line.
+pub fn parse_unit_text(text: &str) -> Result<Unit, String> {
+    let u = crate::syntax::parse_unit(text, crate::source::FileId(0)).map_err(|d| d.message)?;
+    eval(&u).map_err(|d| match d.help {
+        Some(h) => format!("{}; {h}", d.message),
+        None => d.message,
+    })
 }

@@ -83,7 +83,9 @@ mod tests {
     use super::*;
 
     fn parses(rule: Rule, text: &str) -> bool {
-        ShhsParser::parse(rule, text).map(|p| p.as_str() == text).unwrap_or(false)
+        ShhsParser::parse(rule, text)
+            .map(|p| p.as_str() == text)
+            .unwrap_or(false)
     }
 
     #[test]

@@ -1,0 +1,38 @@
+//! The flat bond graph as Graphviz DOT: element kinds and names, half-arrows for power.
+
+use crate::graph::BondGraph;
+use std::fmt::Write;
+
+pub fn to_dot(g: &BondGraph) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "digraph \"{}\" {{", escape(&g.name));
+    let _ = writeln!(s, "  rankdir=LR;");
+    let _ = writeln!(s, "  node [shape=plaintext, fontname=\"Helvetica\"];");
+    let _ = writeln!(
+        s,
+        "  edge [arrowhead=lhalf, fontname=\"Helvetica\", fontsize=9];"
+    );
+    for (i, e) in g.elements.iter().enumerate() {
+        let label = if e.kind.is_junction() {
+            format!("{}\\n{}", e.kind.name(), escape(&e.name))
+        } else {
+            format!("{}: {}", e.kind.name(), escape(&e.name))
+        };
+        let _ = writeln!(s, "  e{i} [label=\"{label}\"];");
+    }
+    for (i, b) in g.bonds.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  e{} -> e{} [label=\"b{i} {}\"];",
+            b.from,
+            b.to,
+            b.domain.name()
+        );
+    }
+    s.push_str("}\n");
+    s
+}
+
+fn escape(s: &str) -> String {
+    s.replace('\\', "\\\\").replace('"', "\\\"")
+}

@@ -1,0 +1,542 @@
+//! The flat bond graph: what `resolve` produces and `causality` consumes.
+//!
+//! Components are expanded (hierarchical names such as `mp.leak`), ports are joined into
+//! plain bonds, every number is SI, every bond has a domain, every expression is typed.
+
+use crate::ast::BinOp;
+use crate::expr::{Expr, Func, Ref, Var};
+use crate::source::Span;
+use crate::units::Dim;
+use std::fmt;
+
+/// Energy domains: what effort and flow mean on a bond.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Domain {
+    Hydraulic,
+    Rotational,
+    Translational,
+    Electrical,
+}
+
+impl Domain {
+    pub const ALL: [Domain; 4] = [
+        Domain::Hydraulic,
+        Domain::Rotational,
+        Domain::Translational,
+        Domain::Electrical,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Domain::Hydraulic => "hydraulic",
+            Domain::Rotational => "rotational",
+            Domain::Translational => "translational",
+            Domain::Electrical => "electrical",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<Domain> {
+        Domain::ALL.into_iter().find(|d| d.name() == s)
+    }
+    /// SI dimension of each power variable in this domain.
+    pub fn dim(self, v: Var) -> Dim {
+        let (e, f) = match self {
+            Domain::Hydraulic => (Dim::new(-1, 1, -2, 0), Dim::new(3, 0, -1, 0)),
+            Domain::Rotational => (Dim::new(2, 1, -2, 0), Dim::new(0, 0, -1, 0).with_angle(1)),
+            Domain::Translational => (Dim::new(1, 1, -2, 0), Dim::new(1, 0, -1, 0)),
+            Domain::Electrical => (Dim::new(2, 1, -3, -1), Dim::new(0, 0, 0, 1)),
+        };
+        let s = Dim::new(0, 0, 1, 0);
+        match v {
+            Var::Effort => e,
+            Var::Flow => f,
+            Var::Displacement => f.mul(s),
+            Var::Momentum => e.mul(s),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Kind {
+    Se,
+    Sf,
+    MSe,
+    MSf,
+    R,
+    MR,
+    C,
+    I,
+    TF,
+    MTF,
+    GY,
+    MGY,
+    Zero,
+    One,
+}
+
+impl Kind {
+    pub const ELEMENTS: [Kind; 12] = [
+        Kind::Se,
+        Kind::Sf,
+        Kind::MSe,
+        Kind::MSf,
+        Kind::R,
+        Kind::MR,
+        Kind::C,
+        Kind::I,
+        Kind::TF,
+        Kind::MTF,
+        Kind::GY,
+        Kind::MGY,
+    ];
+    pub fn name(self) -> &'static str {
+        use Kind::*;
+        match self {
+            Se => "Se",
+            Sf => "Sf",
+            MSe => "MSe",
+            MSf => "MSf",
+            R => "R",
+            MR => "MR",
+            C => "C",
+            I => "I",
+            TF => "TF",
+            MTF => "MTF",
+            GY => "GY",
+            MGY => "MGY",
+            Zero => "0",
+            One => "1",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<Kind> {
+        Kind::ELEMENTS.into_iter().find(|k| k.name() == s)
+    }
+    pub fn is_junction(self) -> bool {
+        matches!(self, Kind::Zero | Kind::One)
+    }
+    pub fn is_two_port(self) -> bool {
+        matches!(self, Kind::TF | Kind::MTF | Kind::GY | Kind::MGY)
+    }
+    pub fn is_storage(self) -> bool {
+        matches!(self, Kind::C | Kind::I)
+    }
+    pub fn is_source(self) -> bool {
+        matches!(self, Kind::Se | Kind::Sf | Kind::MSe | Kind::MSf)
+    }
+    pub fn is_resistor(self) -> bool {
+        matches!(self, Kind::R | Kind::MR)
+    }
+    pub fn is_gyrator(self) -> bool {
+        matches!(self, Kind::GY | Kind::MGY)
+    }
+}
+
+/// A constitutive law. Linear laws keep their coefficient so later stages can invert them.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Law {
+    /// Junctions have none.
+    None,
+    /// R: e = k·f; C: e = q/k; I: f = p/k.
+    Linear(Expr),
+    /// Se/MSe: e = φ(…); R: e = φ(f); C: e = φ(q).
+    Effort(Expr),
+    /// Sf/MSf: f = φ(…); R: f = φ(e); I: f = φ(p).
+    Flow(Expr),
+    /// TF/MTF: f₂ = k·f₁, e₁ = k·e₂. GY/MGY: e₁ = k·f₂, e₂ = k·f₁.
+    Ratio(Expr),
+}
+
+#[derive(Clone, Debug)]
+pub struct Element {
+    /// Hierarchical name, `mp.leak`.
+    pub name: String,
+    pub kind: Kind,
+    pub law: Law,
+    /// Bonds in the order they were written; for two-ports `[input, output]`.
+    pub bonds: Vec<u32>,
+    /// The common domain of a 1-port or junction; two-ports take theirs from the bonds.
+    pub domain: Option<Domain>,
+    /// Initial value of the state of a C (q) or I (p), SI.
+    pub initial: Option<Expr>,
+    /// Where it was declared, or the instance it came from.
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct Bond {
+    /// Positive power flows from `from` to `to` (the half-arrow).
+    pub from: u32,
+    pub to: u32,
+    pub domain: Domain,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct Param {
+    pub name: String,
+    /// SI; a constant expression of literals and other parameters.
+    pub value: Expr,
+    pub dim: Dim,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct Column {
+    /// The name the model uses, `cycle.speed`.
+    pub name: String,
+    /// The column's header in the file.
+    pub column: String,
+    /// Multiplies the file's numbers into SI.
+    pub factor: f64,
+    pub dim: Dim,
+}
+
+#[derive(Clone, Debug)]
+pub enum InputSource {
+    /// A CSV table, interpolated linearly in its first (time) column.
+    Table {
+        path: String,
+        time: Column,
+        columns: Vec<Column>,
+    },
+    /// A function of time and parameters.
+    Expr(Expr, Dim),
+}
+
+#[derive(Clone, Debug)]
+pub struct Input {
+    pub name: String,
+    pub source: InputSource,
+    pub span: Span,
+}
+
+/// A named expression of a controller.
+#[derive(Clone, Debug)]
+pub struct Signal {
+    pub name: String,
+    pub value: Expr,
+    pub dim: Dim,
+    pub span: Span,
+}
+
+/// A controller's own state: `state x = x0`, `der(x) = …`.
+#[derive(Clone, Debug)]
+pub struct State {
+    pub name: String,
+    pub initial: Expr,
+    pub derivative: Expr,
+    pub dim: Dim,
+    pub span: Span,
+}
+
+/// An output (recorded) or an energy (∫ of its integrand, an extra state).
+#[derive(Clone, Debug)]
+pub struct Output {
+    pub name: String,
+    pub value: Expr,
+    pub dim: Dim,
+    pub span: Span,
+}
+
+/// The checked, flattened model.
+#[derive(Clone, Debug, Default)]
+pub struct BondGraph {
+    pub name: String,
+    pub params: Vec<Param>,
+    pub inputs: Vec<Input>,
+    pub elements: Vec<Element>,
+    pub bonds: Vec<Bond>,
+    pub signals: Vec<Signal>,
+    pub states: Vec<State>,
+    pub outputs: Vec<Output>,
+    /// `dim` is that of the integral.
+    pub energies: Vec<Output>,
+}
+
+impl BondGraph {
+    pub fn junction_count(&self) -> usize {
+        self.elements
+            .iter()
+            .filter(|e| e.kind.is_junction())
+            .count()
+    }
+    /// States before causality: every C and I, controller states, energies.
+    pub fn storage_count(&self) -> usize {
+        self.elements.iter().filter(|e| e.kind.is_storage()).count()
+            + self.states.len()
+            + self.energies.len()
+    }
+    pub fn param_index(&self, name: &str) -> Option<usize> {
+        self.params.iter().position(|p| p.name == name)
+    }
+    /// A printable view of an expression with names.
+    pub fn show<'a>(&'a self, e: &'a Expr) -> Show<'a> {
+        Show { g: self, e }
+    }
+    pub fn ref_name(&self, r: Ref) -> String {
+        match r {
+            Ref::Time => "t".into(),
+            Ref::Param(i) => self.params[i as usize].name.clone(),
+            Ref::Var(i, v) => format!("{}.{}", self.elements[i as usize].name, v.letter()),
+            Ref::Bond(i, v) => format!("b{i}.{}", v.letter()),
+            Ref::Input(i, c) => match &self.inputs[i as usize].source {
+                InputSource::Table { columns, .. } => columns[c as usize].name.clone(),
+                InputSource::Expr(..) => self.inputs[i as usize].name.clone(),
+            },
+            Ref::Signal(i) => self.signals[i as usize].name.clone(),
+            Ref::State(i) => self.states[i as usize].name.clone(),
+            Ref::Output(i) => self.outputs[i as usize].name.clone(),
+            Ref::Energy(i) => self.energies[i as usize].name.clone(),
+        }
+    }
+}
+
+/// `Display` of an expression inside its graph.
+pub struct Show<'a> {
+    g: &'a BondGraph,
+    e: &'a Expr,
+}
+
+fn prec(e: &Expr) -> u8 {
+    match e {
+        Expr::If(..) => 0,
+        Expr::Bin(BinOp::Or, ..) => 1,
+        Expr::Bin(BinOp::And, ..) => 2,
+        Expr::Not(_) => 3,
+        Expr::Bin(op, ..) if op.is_comparison() => 4,
+        Expr::Bin(BinOp::Add | BinOp::Sub, ..) => 5,
+        Expr::Bin(BinOp::Mul | BinOp::Div, ..) => 6,
+        Expr::Neg(_) => 7,
+        Expr::Bin(BinOp::Pow, ..) => 8,
+        Expr::Num(v, _) if *v < 0.0 => 7,
+        _ => 9,
+    }
+}
+
+/// Shortest text that reads back as the same f64.
+pub fn fmt_num(v: f64) -> String {
+    let s = format!("{v}");
+    let e = format!("{v:e}");
+    if s.len() <= e.len() {
+        s
+    } else {
+        e
+    }
+}
+
+impl fmt::Display for Show<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let sub = |e: &'_ Expr, min: u8, f: &mut fmt::Formatter<'_>| -> fmt::Result {
+            let s = Show { g: self.g, e };
+            if prec(e) < min {
+                write!(f, "({s})")
+            } else {
+                write!(f, "{s}")
+            }
+        };
+        match self.e {
+            Expr::Num(v, _) => write!(f, "{}", fmt_num(*v)),
+            Expr::Ref(r) => write!(f, "{}", self.g.ref_name(*r)),
+            Expr::Neg(a) => {
+                write!(f, "-")?;
+                sub(a, 8, f)
+            }
+            Expr::Not(a) => {
+                write!(f, "not ")?;
+                sub(a, 4, f)
+            }
+            Expr::Bin(op, a, b) => {
+                let p = prec(self.e);
+                // Left-associative except `^`.
+                let (lmin, rmin) = if *op == BinOp::Pow {
+                    (p + 1, p)
+                } else {
+                    (p, p + 1)
+                };
+                sub(a, lmin, f)?;
+                write!(f, " {} ", op.symbol())?;
+                sub(b, rmin, f)
+            }
+            Expr::Call(func, args) => {
+                write!(f, "{}(", func.name())?;
+                for (i, a) in args.iter().enumerate() {
+                    if i > 0 {
+                        write!(f, ", ")?;
+                    }
+                    sub(a, 0, f)?;
+                }
+                write!(f, ")")
+            }
+            Expr::If(c, a, b) => {
+                write!(f, "if ")?;
+                sub(c, 1, f)?;
+                write!(f, " then ")?;
+                sub(a, 1, f)?;
+                write!(f, " else ")?;
+                sub(b, 0, f)
+            }
+        }
+    }
+}
+
+impl fmt::Display for BondGraph {
+    /// The stable listing that `shhs check --emit graph` prints and the snapshots hold.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "model {}", self.name)?;
+        if !self.params.is_empty() {
+            writeln!(f, "params")?;
+            for p in &self.params {
+                match p.value.constant() {
+                    Some(v) if matches!(p.value, Expr::Num(..)) => {
+                        writeln!(f, "  {} = {} [{}]", p.name, fmt_num(v), p.dim)?
+                    }
+                    Some(v) => writeln!(
+                        f,
+                        "  {} = {} = {} [{}]",
+                        p.name,
+                        self.show(&p.value),
+                        fmt_num(v),
+                        p.dim
+                    )?,
+                    None => writeln!(f, "  {} = {} [{}]", p.name, self.show(&p.value), p.dim)?,
+                }
+            }
+        }
+        if !self.inputs.is_empty() {
+            writeln!(f, "inputs")?;
+            for i in &self.inputs {
+                match &i.source {
+                    InputSource::Table {
+                        path,
+                        time,
+                        columns,
+                    } => {
+                        write!(
+                            f,
+                            "  {} = table(\"{}\", t = {} [×{}]",
+                            i.name,
+                            path,
+                            time.column,
+                            fmt_num(time.factor)
+                        )?;
+                        for c in columns {
+                            write!(
+                                f,
+                                ", {} = {} [×{} → {}]",
+                                c.name,
+                                c.column,
+                                fmt_num(c.factor),
+                                c.dim
+                            )?;
+                        }
+                        writeln!(f, ")")?;
+                    }
+                    InputSource::Expr(e, d) => {
+                        writeln!(f, "  {} = {} [{}]", i.name, self.show(e), d)?
+                    }
+                }
+            }
+        }
+        writeln!(f, "elements")?;
+        for (i, e) in self.elements.iter().enumerate() {
+            let dom = e.domain.map_or_else(
+                || {
+                    let ds: Vec<&str> = e
+                        .bonds
+                        .iter()
+                        .map(|b| self.bonds[*b as usize].domain.name())
+                        .collect();
+                    ds.join(" → ")
+                },
+                |d| d.name().to_string(),
+            );
+            write!(f, "  e{i} {} {} ({dom})", e.kind.name(), e.name)?;
+            match &e.law {
+                Law::None => {}
+                Law::Linear(k) => {
+                    let what = match e.kind {
+                        Kind::C => "c",
+                        Kind::I => "i",
+                        _ => "r",
+                    };
+                    write!(f, " {what} = {}", self.show(k))?
+                }
+                Law::Effort(x) => write!(f, " e = {}", self.show(x))?,
+                Law::Flow(x) => write!(f, " f = {}", self.show(x))?,
+                Law::Ratio(x) => write!(f, " ratio = {}", self.show(x))?,
+            }
+            if let Some(x) = &e.initial {
+                write!(
+                    f,
+                    "; initial {} = {}",
+                    if e.kind == Kind::C { "q" } else { "p" },
+                    self.show(x)
+                )?;
+            }
+            let bonds: Vec<String> = e.bonds.iter().map(|b| format!("b{b}")).collect();
+            writeln!(f, "  [{}]", bonds.join(" "))?;
+        }
+        writeln!(f, "bonds")?;
+        for (i, b) in self.bonds.iter().enumerate() {
+            writeln!(
+                f,
+                "  b{i} {} -> {} ({})",
+                self.elements[b.from as usize].name,
+                self.elements[b.to as usize].name,
+                b.domain.name()
+            )?;
+        }
+        if !self.states.is_empty() || !self.signals.is_empty() {
+            writeln!(f, "controllers")?;
+            for s in &self.states {
+                writeln!(
+                    f,
+                    "  state {} = {} [{}]; der = {}",
+                    s.name,
+                    self.show(&s.initial),
+                    s.dim,
+                    self.show(&s.derivative)
+                )?;
+            }
+            for s in &self.signals {
+                writeln!(
+                    f,
+                    "  signal {} = {} [{}]",
+                    s.name,
+                    self.show(&s.value),
+                    s.dim
+                )?;
+            }
+        }
+        for (title, list) in [("outputs", &self.outputs), ("energies", &self.energies)] {
+            if !list.is_empty() {
+                writeln!(f, "{title}")?;
+                for o in list {
+                    let unit = if title == "energies" && o.dim.same(Dim::new(2, 1, -2, 0)) {
+                        "J".to_string()
+                    } else {
+                        o.dim.to_string()
+                    };
+                    let integral = if title == "energies" {
+                        "integral of "
+                    } else {
+                        ""
+                    };
+                    writeln!(
+                        f,
+                        "  {} = {integral}{} [{unit}]",
+                        o.name,
+                        self.show(&o.value)
+                    )?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `Func` and `Ref` are shown by name; this keeps `Display` impls next to their types.
+impl fmt::Display for Func {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}

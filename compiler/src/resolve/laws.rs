@@ -1,0 +1,440 @@
+//! Element laws, initial values and controller derivatives, then the assembly of the
+//! finished [`BondGraph`].
+
+use super::exprs::{describe, Allow, Ctx};
+use super::*;
+use crate::expr::{Ref, Var};
+use crate::graph::{self, Law};
+
+/// The arguments each kind takes, and for each the variables its law may name.
+fn law_forms(kind: Kind) -> &'static [(&'static str, &'static [Var])] {
+    use Kind::*;
+    match kind {
+        Se | MSe => &[("effort", &[])],
+        Sf | MSf => &[("flow", &[])],
+        R | MR => &[
+            ("r", &[]),
+            ("effort", &[Var::Flow]),
+            ("flow", &[Var::Effort]),
+        ],
+        C => &[("c", &[]), ("effort", &[Var::Displacement])],
+        I => &[("i", &[]), ("flow", &[Var::Momentum])],
+        TF | MTF | GY | MGY => &[("ratio", &[])],
+        Zero | One => &[],
+    }
+}
+
+fn law_help(kind: Kind) -> &'static str {
+    use Kind::*;
+    match kind {
+        Se | MSe => "a source of effort: `effort = …`",
+        Sf | MSf => "a source of flow: `flow = …`",
+        R | MR => "linear `r = …` (e = r·f), or `effort = φ(f)`, or `flow = φ(e)`",
+        C => "linear `c = …` (e = q/c), or `effort = φ(q)`",
+        I => "linear `i = …` (f = p/i), or `flow = φ(p)`",
+        TF | MTF => "`ratio = k`: f₂ = k·f₁ and e₁ = k·e₂ (bond 1 in, bond 2 out)",
+        GY | MGY => "`ratio = k`: e₁ = k·f₂ and e₂ = k·f₁ (bond 1 in, bond 2 out)",
+        Zero | One => "",
+    }
+}
+
+impl<'a> Resolver<'a> {
+    pub(super) fn resolve_all(&mut self) {
+        for i in 0..self.params.len() {
+            self.param_ty(i as u32);
+        }
+        for i in 0..self.signals.len() {
+            self.signal_ty(i as u32);
+        }
+        for i in 0..self.outputs.len() {
+            self.output_ty(i as u32);
+        }
+        for i in 0..self.energies.len() {
+            self.energy_ty(i as u32);
+        }
+        for i in 0..self.states.len() {
+            self.state_derivative(i);
+        }
+        for e in 0..self.elements.len() {
+            self.element_law(e);
+        }
+        for k in 0..self.initials.len() {
+            self.initial(k);
+        }
+        // Inputs nobody reads are still checked.
+        for i in 0..self.inputs.len() {
+            self.input_tys(i as u32);
+        }
+    }
+
+    fn state_derivative(&mut self, i: usize) {
+        let ty = self.state_ty(i as u32);
+        let (Some(src), scope, name) = (
+            self.states[i].der,
+            self.states[i].scope,
+            self.states[i].name.clone(),
+        ) else {
+            return;
+        };
+        let (x, t) = self.expr(src, Ctx::new(scope, Allow::Any, "a derivative"));
+        if let Ty::Dim(d) = ty {
+            let want = d.div(Dim::new(0, 0, 1, 0));
+            let ok = match t {
+                Ty::Dim(g) => g.same(want),
+                _ => true,
+            };
+            if !ok {
+                self.error(
+                    Diagnostic::new(
+                        Code::DimensionMismatch,
+                        format!(
+                            "`der({name})` is {} but `{name}` is {}",
+                            describe(t),
+                            describe(ty)
+                        ),
+                    )
+                    .label(src.span, format!("should be {}", describe(Ty::Dim(want))))
+                    .help(format!(
+                        "a state's unit comes from its initial value: `state {} = 0 <unit>`",
+                        name.rsplit('.').next().unwrap_or(&name)
+                    )),
+                );
+            }
+        }
+        self.states[i].der_value = Some(x);
+    }
+
+    fn element_law(&mut self, e: usize) {
+        let Some(decl) = self.elements[e].decl else {
+            return;
+        };
+        let kind = self.elements[e].kind;
+        let forms = law_forms(kind);
+        let name = self.elements[e].name.clone();
+        let mut chosen: Option<(&'a ast::NamedArg, &'static str, &'static [Var])> = None;
+        for a in &decl.args {
+            match forms.iter().find(|(n, _)| *n == a.name.name) {
+                Some(&(n, vars)) => {
+                    if let Some((first, _, _)) = chosen {
+                        self.error(
+                            Diagnostic::new(
+                                Code::BadArgument,
+                                format!("`{name}` is given two laws"),
+                            )
+                            .label(a.span, "a second law")
+                            .label(first.span, "the first")
+                            .help(law_help(kind)),
+                        );
+                    } else {
+                        chosen = Some((a, n, vars));
+                    }
+                }
+                None => {
+                    let names = forms.iter().map(|(n, _)| *n);
+                    let mut d = Diagnostic::new(
+                        Code::BadArgument,
+                        format!(
+                            "{} `{name}` takes no argument `{}`",
+                            kind.name(),
+                            a.name.name
+                        ),
+                    )
+                    .label(a.name.span, "not an argument of this kind");
+                    d = match crate::diagnostic::did_you_mean(&a.name.name, names) {
+                        Some(s) => d.help(format!("did you mean `{s}`? {}", law_help(kind))),
+                        None => d.help(law_help(kind)),
+                    };
+                    self.error(d);
+                }
+            }
+        }
+        for f in &decl.flags {
+            if kind.is_two_port() && Domain::from_name(&f.name).is_none() {
+                self.domain(f);
+            }
+        }
+        let Some((arg, form, vars)) = chosen else {
+            self.error(
+                Diagnostic::new(
+                    Code::MissingParameter,
+                    format!("{} `{name}` has no law", kind.name()),
+                )
+                .label(decl.span, "give it one")
+                .help(law_help(kind)),
+            );
+            return;
+        };
+        let scope = self.elements[e].scope;
+        let ctx = Ctx {
+            scope,
+            local: Some((e as u32, vars)),
+            allow: Allow::Any,
+            what: "a law",
+        };
+        let (x, ty) = self.expr(&arg.value, ctx);
+        let span = arg.value.span;
+        let dom = self.elements[e].domain;
+        let sides: Option<(Domain, Domain)> = if kind.is_two_port() {
+            let b = &self.elements[e].bonds;
+            (b.len() == 2 && self.bond_known[b[0] as usize] && self.bond_known[b[1] as usize]).then(
+                || {
+                    (
+                        self.bonds[b[0] as usize].domain,
+                        self.bonds[b[1] as usize].domain,
+                    )
+                },
+            )
+        } else {
+            None
+        };
+        let law = match form {
+            "effort" => {
+                if let Some(d) = dom {
+                    self.expect(
+                        ty,
+                        d.dim(Var::Effort),
+                        span,
+                        &format!("the effort of `{name}`"),
+                    );
+                }
+                Law::Effort(x)
+            }
+            "flow" => {
+                if let Some(d) = dom {
+                    self.expect(ty, d.dim(Var::Flow), span, &format!("the flow of `{name}`"));
+                }
+                Law::Flow(x)
+            }
+            "r" | "c" | "i" => {
+                if let Some(d) = dom {
+                    let want = match form {
+                        "r" => d.dim(Var::Effort).div(d.dim(Var::Flow)),
+                        "c" => d.dim(Var::Displacement).div(d.dim(Var::Effort)),
+                        _ => d.dim(Var::Momentum).div(d.dim(Var::Flow)),
+                    };
+                    self.expect(
+                        ty,
+                        want,
+                        span,
+                        &format!("`{form}` of {} `{name}`", kind.name()),
+                    );
+                }
+                Law::Linear(x)
+            }
+            _ => {
+                if let Some((a, b)) = sides {
+                    let want = if kind.is_gyrator() {
+                        b.dim(Var::Effort).div(a.dim(Var::Flow))
+                    } else {
+                        b.dim(Var::Flow).div(a.dim(Var::Flow))
+                    };
+                    self.expect(
+                        ty,
+                        want,
+                        span,
+                        &format!(
+                            "the ratio of {} `{name}` ({} → {})",
+                            kind.name(),
+                            a.name(),
+                            b.name()
+                        ),
+                    );
+                    self.check_displacement_angle(kind, (a, b), ty, span, &name);
+                }
+                Law::Ratio(x)
+            }
+        };
+        self.elements[e].law = law;
+    }
+
+    /// A displacement between a shaft and a fluid is per angle: `11 cc` instead of
+    /// `11 cc/rev` would be wrong by 2π without any dimension noticing.
+    fn check_displacement_angle(
+        &mut self,
+        kind: Kind,
+        (a, b): (Domain, Domain),
+        ty: Ty,
+        span: Span,
+        name: &str,
+    ) {
+        if kind.is_gyrator() {
+            return;
+        }
+        let want = match (a, b) {
+            (Domain::Rotational, Domain::Hydraulic) => -1,
+            (Domain::Hydraulic, Domain::Rotational) => 1,
+            _ => return,
+        };
+        if let Ty::Dim(d) = ty {
+            if d.angle() != want {
+                let unit = if want < 0 { "cc/rev" } else { "rev/cc" };
+                self.error(
+                    Diagnostic::new(
+                        Code::DimensionMismatch,
+                        format!("the displacement of `{name}` must be given per angle"),
+                    )
+                    .label(span, format!("this is {} with no angle", describe(ty)))
+                    .help(format!(
+                        "write the unit with the angle, e.g. `11 {unit}` or `m^3/rad`; without it the flow would be off by 2π"
+                    )),
+                );
+            }
+        }
+    }
+
+    fn initial(&mut self, k: usize) {
+        let (decl, scope) = self.initials[k];
+        let ctx = Ctx::new(scope, Allow::Any, "an initial value");
+        let Some((r, target_ty)) = self.path(&decl.target, ctx) else {
+            return;
+        };
+        let (el, var) = match r {
+            Ref::Var(el, v) => (el, v),
+            _ => {
+                self.bad_initial(decl);
+                return;
+            }
+        };
+        let kind = self.elements[el as usize].kind;
+        let ok = matches!(
+            (kind, var),
+            (Kind::C, Var::Displacement) | (Kind::I, Var::Momentum)
+        );
+        if !ok {
+            self.bad_initial(decl);
+            return;
+        }
+        let (x, t) = self.expr(
+            &decl.value,
+            Ctx::new(scope, Allow::Constant, "an initial value"),
+        );
+        self.expect(
+            t,
+            match target_ty {
+                Ty::Dim(d) => d,
+                _ => return,
+            },
+            decl.value.span,
+            &format!("the initial value of `{}`", decl.target.text()),
+        );
+        if let Some((_, first)) = &self.elements[el as usize].initial {
+            let first = *first;
+            self.error(
+                Diagnostic::new(
+                    Code::DuplicateName,
+                    format!("`{}` is given two initial values", decl.target.text()),
+                )
+                .label(decl.span, "again here")
+                .label(first, "first here"),
+            );
+            return;
+        }
+        self.elements[el as usize].initial = Some((x, decl.span));
+    }
+
+    fn bad_initial(&mut self, decl: &ast::InitialDecl) {
+        self.error(
+            Diagnostic::new(Code::BadInitial, format!("`{}` is not a state", decl.target.text()))
+                .label(decl.target.span, "initial values are given to states")
+                .help("a C's state is its displacement `q` (`initial cap.q = 1 C`), an I's its momentum `p` (`initial mass.p = 0 N*s`)"),
+        );
+    }
+
+    /// Assemble the graph. Slots left unresolved by errors become NaN placeholders; a
+    /// graph is only handed out when there were no errors.
+    pub(super) fn finish(&mut self) -> BondGraph {
+        let done = |v: &Lazy<(Expr, Ty)>| match v {
+            Lazy::Done((x, t)) => (x.clone(), if let Ty::Dim(d) = t { *d } else { Dim::NONE }),
+            _ => (Expr::Num(f64::NAN, None), Dim::NONE),
+        };
+        let params = self
+            .params
+            .iter()
+            .map(|p| {
+                let (value, dim) = done(&p.value);
+                graph::Param {
+                    name: p.name.clone(),
+                    value,
+                    dim,
+                    span: p.span,
+                }
+            })
+            .collect();
+        let inputs = self
+            .inputs
+            .iter()
+            .filter_map(|i| match &i.value {
+                Lazy::Done((src, _)) => Some(graph::Input {
+                    name: i.name.clone(),
+                    source: src.clone(),
+                    span: i.span,
+                }),
+                _ => None,
+            })
+            .collect();
+        let elements = self
+            .elements
+            .iter()
+            .map(|e| graph::Element {
+                name: e.name.clone(),
+                kind: e.kind,
+                law: e.law.clone(),
+                bonds: e.bonds.clone(),
+                domain: e.domain,
+                initial: e.initial.as_ref().map(|(x, _)| x.clone()),
+                span: e.span,
+            })
+            .collect();
+        let named = |list: &Vec<ExprSlot<'a>>| -> Vec<graph::Output> {
+            list.iter()
+                .map(|s| {
+                    let (value, dim) = done(&s.value);
+                    graph::Output {
+                        name: s.name.clone(),
+                        value,
+                        dim,
+                        span: s.span,
+                    }
+                })
+                .collect()
+        };
+        let signals = named(&self.signals)
+            .into_iter()
+            .map(|o| graph::Signal {
+                name: o.name,
+                value: o.value,
+                dim: o.dim,
+                span: o.span,
+            })
+            .collect();
+        let states = self
+            .states
+            .iter()
+            .map(|s| {
+                let (initial, dim) = done(&s.value);
+                graph::State {
+                    name: s.name.clone(),
+                    initial,
+                    derivative: s.der_value.clone().unwrap_or(Expr::Num(f64::NAN, None)),
+                    dim,
+                    span: s.span,
+                }
+            })
+            .collect();
+        let mut energies = named(&self.energies);
+        for e in &mut energies {
+            e.dim = e.dim.mul(Dim::new(0, 0, 1, 0));
+        }
+        BondGraph {
+            name: self.model_name.clone(),
+            params,
+            inputs,
+            elements,
+            bonds: self.bonds.clone(),
+            signals,
+            states,
+            outputs: named(&self.outputs),
+            energies,
+        }
+    }
+}

@@ -1,0 +1,329 @@
+//! Resolution: from parsed files to a checked, flat [`BondGraph`].
+//!
+//! First every file is loaded (`load`), then the model is instantiated into scopes
+//! (`declare`), bonds are joined through ports and domains inferred (`connect`), and
+//! finally every expression is resolved to SI and dimension-checked (`exprs`, `laws`).
+//! Each step collects all the diagnostics it finds; later steps run on what is sound.
+
+mod connect;
+mod declare;
+mod exprs;
+mod laws;
+mod load;
+
+use crate::ast;
+use crate::diagnostic::{Code, Diagnostic, Failure};
+use crate::expr::Expr;
+use crate::graph::{BondGraph, Domain, Kind};
+use crate::source::{Loader, SourceMap, Span};
+use crate::units::Dim;
+use std::collections::BTreeMap;
+
+/// Values given from outside the model (the command line, an optimiser), by flat name.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    /// SI value and, where a unit was given, its dimension.
+    pub values: BTreeMap<String, (f64, Option<Dim>)>,
+}
+
+/// A checked model and the sources its spans point into.
+pub struct Resolved {
+    pub graph: BondGraph,
+    pub sources: SourceMap,
+}
+
+/// Load `root` and everything it imports, and resolve its model.
+pub fn resolve(
+    root: &str,
+    loader: &dyn Loader,
+    overrides: &Overrides,
+) -> Result<Resolved, Failure> {
+    let mut diags = Vec::new();
+    let program = load::load(root, loader, &mut diags);
+    let Some(model) = program.model else {
+        return Err(Failure {
+            sources: program.sources,
+            diagnostics: diags,
+        });
+    };
+    let mut r = Resolver::new(&program, loader, overrides);
+    r.diags = diags;
+    r.instantiate_model(model);
+    r.connect();
+    r.resolve_all();
+    let mut diags = std::mem::take(&mut r.diags);
+    let graph = r.finish();
+    let Program { sources, .. } = program;
+    if diags.is_empty() {
+        Ok(Resolved { graph, sources })
+    } else {
+        // Stable order: by file, then position.
+        diags.sort_by_key(|d| d.span().map(|s| (s.file, s.start)));
+        Err(Failure {
+            sources,
+            diagnostics: diags,
+        })
+    }
+}
+
+use load::Program;
+
+pub(crate) type ScopeId = usize;
+
+/// What a name in a scope stands for.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Entity {
+    Param(u32),
+    Element(u32),
+    Port(u32),
+    Instance(ScopeId),
+    Input(u32),
+    Controller(ScopeId),
+    Signal(u32),
+    State(u32),
+    Output(u32),
+    Energy(u32),
+}
+
+impl Entity {
+    fn what(self) -> &'static str {
+        match self {
+            Entity::Param(_) => "a parameter",
+            Entity::Element(_) => "an element",
+            Entity::Port(_) => "a port",
+            Entity::Instance(_) => "a component instance",
+            Entity::Input(_) => "an input",
+            Entity::Controller(_) => "a controller",
+            Entity::Signal(_) => "a signal",
+            Entity::State(_) => "a controller state",
+            Entity::Output(_) => "an output",
+            Entity::Energy(_) => "an energy",
+        }
+    }
+}
+
+/// The names declared in one component instance or controller.
+pub(crate) struct Scope {
+    /// `""` for the model, `mp` for an instance, `mp.ctl` for a controller inside it.
+    pub prefix: String,
+    pub names: BTreeMap<String, (Entity, Span)>,
+    /// Controllers see their component's names; instances see only their own.
+    pub parent: Option<ScopeId>,
+    /// The component this scope instantiates (name), for messages.
+    pub component: String,
+    /// The instance statement (`None` for the model).
+    pub instance_span: Option<Span>,
+}
+
+impl Scope {
+    fn flat(&self, name: &str) -> String {
+        if self.prefix.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{}", self.prefix, name)
+        }
+    }
+}
+
+/// The type of an expression while it is checked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Ty {
+    Dim(Dim),
+    /// A bare `0`: fits any dimension.
+    Zero,
+    Bool,
+    /// Already reported; suppresses follow-on errors.
+    Unknown,
+}
+
+/// A value computed on first use, so that definitions may come in any order and cycles
+/// are found.
+pub(crate) enum Lazy<T> {
+    Todo,
+    Busy,
+    Done(T),
+}
+
+pub(crate) struct ParamSlot<'a> {
+    pub name: String,
+    pub span: Span,
+    /// The expression and the scope it is read in (the caller's, for an instance argument).
+    pub source: Option<(&'a ast::Expr, ScopeId)>,
+    pub unit: Option<&'a ast::UnitExpr>,
+    pub overridden: Option<(f64, Option<Dim>)>,
+    pub value: Lazy<(Expr, Ty)>,
+}
+
+pub(crate) struct ElementSlot<'a> {
+    pub name: String,
+    pub kind: Kind,
+    pub decl: Option<&'a ast::ElementDecl>,
+    pub scope: ScopeId,
+    pub span: Span,
+    pub bonds: Vec<u32>,
+    pub domain: Option<Domain>,
+    pub through: bool,
+    pub initial: Option<(Expr, Span)>,
+    pub law: crate::graph::Law,
+}
+
+pub(crate) struct ExprSlot<'a> {
+    pub name: String,
+    pub span: Span,
+    pub source: &'a ast::Expr,
+    pub scope: ScopeId,
+    pub value: Lazy<(Expr, Ty)>,
+}
+
+pub(crate) struct StateSlot<'a> {
+    pub name: String,
+    pub span: Span,
+    pub initial: &'a ast::Expr,
+    pub der: Option<&'a ast::Expr>,
+    pub der_value: Option<Expr>,
+    pub scope: ScopeId,
+    pub value: Lazy<(Expr, Ty)>,
+}
+
+pub(crate) struct InputSlot<'a> {
+    pub name: String,
+    pub span: Span,
+    pub decl: &'a ast::InputDecl,
+    pub scope: ScopeId,
+    pub value: Lazy<(crate::graph::InputSource, Vec<Ty>)>,
+}
+
+/// A port: a named place where a bond inside a component meets one outside it.
+pub(crate) struct PortSlot {
+    pub name: String,
+    pub domain: Option<Domain>,
+    pub span: Span,
+    pub owner: ScopeId,
+    /// Raw bonds that touch it from inside its component, and from outside.
+    pub inside: Vec<u32>,
+    pub outside: Vec<u32>,
+    /// The final bond it became part of.
+    pub bond: Option<u32>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum End {
+    Node(u32),
+    Port(u32),
+}
+
+pub(crate) struct RawBond {
+    pub from: End,
+    pub to: End,
+    pub span: Span,
+    /// Nesting depth of the scope that wrote it; the shallowest names a joined bond.
+    pub depth: usize,
+}
+
+pub(crate) struct Resolver<'a> {
+    pub prog: &'a Program,
+    pub loader: &'a dyn Loader,
+    pub overrides: &'a Overrides,
+    pub diags: Vec<Diagnostic>,
+    pub scopes: Vec<Scope>,
+    pub params: Vec<ParamSlot<'a>>,
+    pub elements: Vec<ElementSlot<'a>>,
+    pub ports: Vec<PortSlot>,
+    pub raw_bonds: Vec<RawBond>,
+    pub bonds: Vec<crate::graph::Bond>,
+    /// Per final bond: whether its domain is known (not in conflict or undetermined).
+    pub bond_known: Vec<bool>,
+    pub inputs: Vec<InputSlot<'a>>,
+    pub signals: Vec<ExprSlot<'a>>,
+    pub states: Vec<StateSlot<'a>>,
+    pub outputs: Vec<ExprSlot<'a>>,
+    pub energies: Vec<ExprSlot<'a>>,
+    pub initials: Vec<(&'a ast::InitialDecl, ScopeId)>,
+    pub model_name: String,
+}
+
+impl<'a> Resolver<'a> {
+    fn new(prog: &'a Program, loader: &'a dyn Loader, overrides: &'a Overrides) -> Self {
+        Resolver {
+            prog,
+            loader,
+            overrides,
+            diags: Vec::new(),
+            scopes: Vec::new(),
+            params: Vec::new(),
+            elements: Vec::new(),
+            ports: Vec::new(),
+            raw_bonds: Vec::new(),
+            bonds: Vec::new(),
+            bond_known: Vec::new(),
+            inputs: Vec::new(),
+            signals: Vec::new(),
+            states: Vec::new(),
+            outputs: Vec::new(),
+            energies: Vec::new(),
+            initials: Vec::new(),
+            model_name: String::new(),
+        }
+    }
+
+    pub fn error(&mut self, d: Diagnostic) {
+        self.diags.push(d);
+    }
+
+    /// Look a name up in a scope and, for controllers, the scopes around it.
+    pub fn lookup(&self, scope: ScopeId, name: &str) -> Option<(Entity, Span)> {
+        let mut s = Some(scope);
+        while let Some(id) = s {
+            if let Some(e) = self.scopes[id].names.get(name) {
+                return Some(*e);
+            }
+            s = self.scopes[id].parent;
+        }
+        None
+    }
+
+    /// Names visible from a scope, for "did you mean".
+    pub fn visible(&self, scope: ScopeId) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut s = Some(scope);
+        while let Some(id) = s {
+            out.extend(self.scopes[id].names.keys().cloned());
+            s = self.scopes[id].parent;
+        }
+        out
+    }
+
+    pub fn unknown_name(
+        &self,
+        name: &ast::Ident,
+        scope: ScopeId,
+        extra: &[&str],
+        hint: &str,
+    ) -> Diagnostic {
+        let cands = self.visible(scope);
+        let all = cands
+            .iter()
+            .map(String::as_str)
+            .chain(extra.iter().copied());
+        let mut d = Diagnostic::new(Code::UnknownName, format!("unknown name `{}`", name.name))
+            .label(
+                name.span,
+                format!("not declared in {}", self.scope_title(scope)),
+            );
+        d = match crate::diagnostic::did_you_mean(&name.name, all) {
+            Some(s) => d.help(format!("did you mean `{s}`?")),
+            None if !hint.is_empty() => d.help(hint.to_string()),
+            None => d,
+        };
+        d
+    }
+
+    pub fn scope_title(&self, scope: ScopeId) -> String {
+        let s = &self.scopes[scope];
+        if s.prefix.is_empty() {
+            format!("model `{}`", s.component)
+        } else {
+            format!("`{}` ({})", s.prefix, s.component)
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! Commands, their options and exit codes: 0 success, 1 the model has errors, 2 usage.
+
+use clap::{Parser, Subcommand};
+use shhs_compiler::{diagnostic, units, Loader, Overrides};
+use std::io::IsTerminal;
+
+pub const EXIT_MODEL: i32 = 1;
+pub const EXIT_USAGE: i32 = 2;
+
+#[derive(Parser)]
+#[command(
+    name = "shhs",
+    version,
+    about = "Compile and simulate power bond graph models of hydraulic powertrains"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a model: parse, resolve, flatten, check units and domains.
+    Check {
+        file: String,
+        /// Print an intermediate form: `graph` (the flattened bond graph).
+        #[arg(long, value_name = "FORM")]
+        emit: Option<Emit>,
+        #[command(flatten)]
+        set: SetArgs,
+    },
+    /// Print the flattened bond graph as Graphviz DOT.
+    Graph {
+        file: String,
+        #[command(flatten)]
+        set: SetArgs,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Emit {
+    Graph,
+}
+
+#[derive(clap::Args)]
+struct SetArgs {
+    /// Override a parameter: `--set D_mp=14cc/rev` (units accepted; SI if none).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    set: Vec<String>,
+}
+
+/// Reads models and tables from disk.
+struct FsLoader;
+
+impl Loader for FsLoader {
+    fn load(&self, path: &str) -> Result<String, String> {
+        std::fs::read_to_string(path).map_err(|e| io_reason(&e))
+    }
+    fn table_columns(&self, path: &str) -> Result<Vec<String>, String> {
+        let text = self.load(path)?;
+        shhs_runtime::table::header(&text).map_err(|e| e.to_string())
+    }
+}
+
+fn io_reason(e: &std::io::Error) -> String {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => "no such file".into(),
+        std::io::ErrorKind::PermissionDenied => "permission denied".into(),
+        std::io::ErrorKind::InvalidData => "it is not UTF-8 text".into(),
+        _ => e.to_string(),
+    }
+}
+
+pub fn run() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { EXIT_USAGE } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    match cli.command {
+        Command::Check { file, emit, set } => with_model(&file, &set, |r| {
+            let g = &r.graph;
+            match emit {
+                Some(Emit::Graph) => print!("{g}"),
+                None => println!(
+                    "ok: {file} — model {}: {}, {}, {}, {}",
+                    g.name,
+                    count(g.elements.len() - g.junction_count(), "element"),
+                    count(g.bonds.len(), "bond"),
+                    count(g.junction_count(), "junction"),
+                    count(g.storage_count(), "state") + " to be"
+                ),
+            }
+            0
+        }),
+        Command::Graph { file, set } => with_model(&file, &set, |r| {
+            print!("{}", shhs_compiler::dot::to_dot(&r.graph));
+            0
+        }),
+    }
+}
+
+/// Check the model, render its diagnostics or hand the result on.
+fn with_model(
+    file: &str,
+    set: &SetArgs,
+    then: impl FnOnce(&shhs_compiler::Resolved) -> i32,
+) -> i32 {
+    if let Err(e) = std::fs::metadata(file) {
+        eprintln!("error: cannot read `{file}`: {}", io_reason(&e));
+        return EXIT_USAGE;
+    }
+    let overrides = match parse_overrides(&set.set) {
+        Ok(o) => o,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            return EXIT_USAGE;
+        }
+    };
+    match shhs_compiler::check(file, &FsLoader, &overrides) {
+        Ok(r) => then(&r),
+        Err(f) => {
+            let color = std::io::stderr().is_terminal();
+            eprint!(
+                "{}",
+                diagnostic::render(&f.sources, &f.diagnostics, color, 100)
+            );
+            let n = f.diagnostics.len();
+            eprintln!("{n} error{} in {file}", if n == 1 { "" } else { "s" });
+            EXIT_MODEL
+        }
+    }
+}
+
+/// `NAME=VALUE[unit]`, e.g. `V_a=10L`, `mp.D=11cc/rev`, `P0=9e6`.
+fn parse_overrides(items: &[String]) -> Result<Overrides, String> {
+    let mut o = Overrides::default();
+    for item in items {
+        let Some((name, value)) = item.split_once('=') else {
+            return Err(format!(
+                "`--set {item}`: write NAME=VALUE, e.g. `--set V_a=10L`"
+            ));
+        };
+        let (name, value) = (name.trim(), value.trim());
+        let split = value
+            .char_indices()
+            .find(|&(i, c)| {
+                c.is_alphabetic()
+                    && !((c == 'e' || c == 'E')
+                        && value[i + 1..]
+                            .starts_with(|d: char| d.is_ascii_digit() || d == '-' || d == '+'))
+            })
+            .map_or(value.len(), |(i, _)| i);
+        let (num, unit) = value.split_at(split);
+        let v: f64 = num
+            .trim()
+            .parse()
+            .map_err(|_| format!("`--set {item}`: `{}` is not a number", num.trim()))?;
+        let (factor, dim) = if unit.trim().is_empty() {
+            (1.0, None)
+        } else {
+            let u =
+                units::parse_unit_text(unit.trim()).map_err(|e| format!("`--set {item}`: {e}"))?;
+            (u.factor, Some(u.dim))
+        };
+        let si = v * factor;
+        if !si.is_finite() {
+            return Err(format!("`--set {item}`: the value is not finite"));
+        }
+        if o.values.insert(name.to_string(), (si, dim)).is_some() {
+            return Err(format!("`--set {name}` is given twice"));
+        }
+    }
+    Ok(o)
+}
+
+fn count(n: usize, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
+}
