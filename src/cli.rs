@@ -50,7 +50,7 @@ struct SetArgs {
 }
 
 /// Reads models and tables from disk.
-struct FsLoader;
+pub struct FsLoader;
 
 impl Loader for FsLoader {
     fn load(&self, path: &str) -> Result<String, String> {

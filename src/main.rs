@@ -1,7 +1,5 @@
-//! The `shhs` command-line program: the only place that reads files and prints.
-
-mod cli;
+//! The `shhs` command-line program.
 
 fn main() {
-    std::process::exit(cli::run());
+    std::process::exit(shhs::cli::run());
 }

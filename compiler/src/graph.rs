@@ -157,8 +157,11 @@ pub struct Element {
     pub domain: Option<Domain>,
     /// Initial value of the state of a C (q) or I (p), SI.
     pub initial: Option<Expr>,
-    /// Where it was declared, or the instance it came from.
+    /// Where it was declared (inside its component, for an instance's element).
     pub span: Span,
+    /// The statement in the model that brought it in (`mp = Pump(…)`); `None` for
+    /// elements declared in the model itself.
+    pub instance: Option<Span>,
 }
 
 #[derive(Clone, Debug)]

@@ -10,6 +10,9 @@ use pest::iterators::Pair;
 use shhs_grammar::{Parser, Rule, ShhsParser};
 
 pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
+    static DETAIL: std::sync::Once = std::sync::Once::new();
+    // Ask pest to record the literal tokens it expected, not only the rules.
+    DETAIL.call_once(|| pest::set_error_detail(true));
     let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|e| syntax_error(e, file, text))?;
     let root = pairs.next().expect("the file rule always yields one pair");
     let l = Lower { file };
@@ -38,45 +41,90 @@ pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
 
 fn syntax_error(e: pest::error::Error<Rule>, file: FileId, text: &str) -> Diagnostic {
     use pest::error::{ErrorVariant, InputLocation};
-    let (start, end) = match e.location {
+    let (mut start, mut end) = match e.location {
         InputLocation::Pos(p) => (p, next_char_end(text, p)),
         InputLocation::Span((a, b)) => (a, b.max(next_char_end(text, a))),
     };
+    let mut words: Vec<String> = match &e.variant {
+        ErrorVariant::ParsingError { positives, .. } => {
+            positives.iter().map(|&r| describe(r)).collect()
+        }
+        ErrorVariant::CustomError { .. } => Vec::new(),
+    };
+    let keyword_here = ShhsParser::parse(Rule::keyword, &text[start..])
+        .ok()
+        .map(|p| p.as_str().to_string());
+    // The detailed attempts reach further than the rule positives when a bracket, `=` or
+    // `,` was what was missing; only those literal tokens are worth naming.
+    if let Some(att) = e.parse_attempts() {
+        let punct: Vec<String> = att
+            .expected_tokens()
+            .iter()
+            .map(|t| t.to_string()) // `ParsingToken` is not exported; its `Display` is the token.
+            .filter(|t| ["}", ")", "]", "=", ",", ":", "(", "{"].contains(&t.as_str()))
+            .collect();
+        if att.max_position > start && keyword_here.is_none() && !punct.is_empty() {
+            words.clear();
+            start = att.max_position;
+            end = next_char_end(text, start);
+        }
+        if att.max_position == start {
+            words.extend(punct.into_iter().map(|t| format!("`{t}`")));
+        }
+    }
+    if let Some(k) = &keyword_here {
+        if words.iter().any(|w| w == "a name") {
+            return Diagnostic::new(
+                Code::Syntax,
+                format!("syntax error: `{k}` is a keyword and cannot be used as a name"),
+            )
+            .label(Span::new(file, start, start + k.len()), "a keyword")
+            .help("choose another name, e.g. `{k}_1`".replace("{k}", k));
+        }
+    }
     let found = text[start..]
         .chars()
         .next()
         .map_or("the end of the file".to_string(), |c| {
             let word: String = text[start..]
                 .chars()
-                .take_while(|c| !c.is_whitespace())
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
                 .take(20)
                 .collect();
-            if c.is_alphanumeric() || c == '_' {
+            if !word.is_empty() {
                 format!("`{word}`")
+            } else if c.is_whitespace() {
+                "a space".to_string()
             } else {
                 format!("`{c}`")
             }
         });
-    let message = match &e.variant {
-        ErrorVariant::ParsingError { positives, .. } if !positives.is_empty() => {
-            let mut words: Vec<&str> = positives.iter().map(|r| r.describe()).collect();
-            words.sort();
-            words.dedup();
-            let list = match words.len() {
-                1 => words[0].to_string(),
-                n => format!("{} or {}", words[..n - 1].join(", "), words[n - 1]),
-            };
-            format!("expected {list}, found {found}")
-        }
-        ErrorVariant::ParsingError { .. } => format!("unexpected {found}"),
-        ErrorVariant::CustomError { message } => message.clone(),
+    words.sort();
+    words.dedup();
+    let message = match (&e.variant, words.len()) {
+        (ErrorVariant::CustomError { message }, _) => message.clone(),
+        (_, 0) => format!("unexpected {found}"),
+        (_, 1) => format!("expected {}, found {found}", words[0]),
+        (_, n) => format!(
+            "expected {} or {}, found {found}",
+            words[..n - 1].join(", "),
+            words[n - 1]
+        ),
     };
-    let mut d = Diagnostic::new(Code::Syntax, format!("syntax error: {message}"))
-        .label(Span::new(file, start, end), "here");
-    if found.starts_with("`0") || text[start..].starts_with(|c: char| c.is_ascii_digit()) {
-        d = d.help("a unit goes right after its number on the same line, with no spaces inside it: `0.165 N*m*s`");
+    Diagnostic::new(Code::Syntax, format!("syntax error: {message}"))
+        .label(Span::new(file, start, end), "here")
+}
+
+/// Rules that begin a statement are all "a statement" in a message.
+fn describe(r: Rule) -> String {
+    use Rule::*;
+    match r {
+        param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
+        | controller | initial_decl | output_decl | energy_decl | instance_decl | kw_param
+        | kw_port | kw_junction | kw_element | kw_bond | kw_input | kw_controller | kw_initial
+        | kw_output | kw_energy => "a statement".into(),
+        _ => r.describe().into(),
     }
-    d
 }
 
 fn next_char_end(text: &str, p: usize) -> usize {
@@ -94,9 +142,16 @@ struct Lower {
 }
 
 impl Lower {
+    /// A node's span, ending at its last child: pest counts the white space it skipped
+    /// looking for an optional part that was not there.
     fn span(&self, p: &Pair<Rule>) -> Span {
         let s = p.as_span();
-        Span::new(self.file, s.start(), s.end())
+        let end = p
+            .clone()
+            .into_inner()
+            .last()
+            .map_or(s.end(), |c| self.span(&c).end as usize);
+        Span::new(self.file, s.start(), end.max(s.start()))
     }
 
     fn ident(&self, p: Pair<Rule>) -> Ident {

@@ -6,6 +6,9 @@ use crate::graph::Bond;
 
 impl<'a> Resolver<'a> {
     pub(super) fn connect(&mut self) {
+        for end in std::mem::take(&mut self.broken_ends) {
+            self.taint(end);
+        }
         let through_ports = self.join_ports();
         self.expand_through();
         self.check_arity();
@@ -89,6 +92,7 @@ impl<'a> Resolver<'a> {
                 }
             }
             if !ok {
+                self.taint(End::Port(p as u32));
                 continue;
             }
             let (bi, bo) = (inside[0], outside[0]);
@@ -115,6 +119,7 @@ impl<'a> Resolver<'a> {
                         .label(self.raw_bonds[bi as usize].span, "the bond inside")
                         .help("a bond's half-arrow is its sign convention: turn one of the two around (`->` ↔ `<-`)"),
                     );
+                    self.taint(End::Port(p as u32));
                 }
             }
         }
@@ -253,6 +258,9 @@ impl<'a> Resolver<'a> {
                 through: false,
                 initial: None,
                 law: crate::graph::Law::None,
+                name_span: span,
+                instance: self.elements[e].instance,
+                tainted: false,
             });
         }
     }
@@ -267,9 +275,9 @@ impl<'a> Resolver<'a> {
                 .filter(|&&b| self.bonds[b as usize].to == e as u32)
                 .count();
             let kind = el.kind;
-            let (name, span) = (el.name.clone(), el.span);
-            if el.through && n != 1 {
-                continue; // reported by expand_through
+            let (name, span) = (el.name.clone(), el.name_span);
+            if (el.through && n != 1) || el.tainted {
+                continue; // reported already
             }
             let problem = if kind.is_junction() {
                 (n < 2).then(|| {
@@ -304,6 +312,7 @@ impl<'a> Resolver<'a> {
                 None
             };
             if let Some(msg) = problem {
+                self.elements[e].tainted = true;
                 let mut d = Diagnostic::new(Code::Arity, msg).label(span, "declared here");
                 for &b in &self.elements[e].bonds {
                     d = d.label(self.bonds[b as usize].span, "a bond");
@@ -385,6 +394,15 @@ impl<'a> Resolver<'a> {
         }
         let mut class_dom: BTreeMap<usize, (Domain, Span, String)> = BTreeMap::new();
         let mut reported: std::collections::BTreeSet<usize> = Default::default();
+        // Classes touching an element already in error report nothing more.
+        for el in &self.elements {
+            if el.tainted {
+                for &b in &el.bonds {
+                    reported.insert(find(&mut parent, b as usize));
+                }
+            }
+        }
+        let mut conflicted: std::collections::BTreeSet<usize> = Default::default();
         for (b, d, span, what) in fixes {
             let c = find(&mut parent, b);
             match class_dom.get(&c) {
@@ -392,6 +410,7 @@ impl<'a> Resolver<'a> {
                     class_dom.insert(c, (d, span, what));
                 }
                 Some((d0, s0, w0)) if *d0 != d => {
+                    conflicted.insert(c);
                     if reported.insert(c) {
                         let msg = format!(
                             "domain mismatch: {w0} is {} but {what} is {}, and they are bonded together",
@@ -413,6 +432,7 @@ impl<'a> Resolver<'a> {
         for b in 0..n {
             let c = find(&mut parent, b);
             match class_dom.get(&c) {
+                Some(_) if conflicted.contains(&c) => {}
                 Some((d, _, _)) => {
                     self.bonds[b].domain = *d;
                     known[b] = true;

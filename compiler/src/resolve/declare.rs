@@ -33,6 +33,7 @@ impl<'a> Resolver<'a> {
             parent: None,
             component: comp.name.name.clone(),
             instance_span: call.map(|(i, _)| i.span),
+            caller: call.map(|(_, c)| c),
         });
 
         self.declare_params(comp, scope, call);
@@ -229,9 +230,7 @@ impl<'a> Resolver<'a> {
                         )),
                     };
                     self.error(d);
-                    // Declare the name anyway so that bonds to it do not cascade.
-                    self.new_element(scope, &e.name, Kind::R, Some(e), e.span);
-                    self.elements.last_mut().expect("just pushed").decl = None;
+                    self.declare(scope, &e.name, Entity::Poisoned);
                     return;
                 };
                 self.new_element(scope, &e.name, kind, Some(e), e.span);
@@ -290,19 +289,25 @@ impl<'a> Resolver<'a> {
         span: Span,
     ) {
         let id = self.elements.len() as u32;
+        if !self.declare(scope, name, Entity::Element(id)) {
+            return;
+        }
         let mut domain = None;
         let mut through = false;
+        let mut tainted = false;
         if let Some(d) = decl {
             for f in &d.flags {
                 if f.name == "through" {
                     through = true;
                 } else if !kind.is_two_port() {
-                    if let Some(dom) = self.domain(f) {
-                        domain = Some(dom);
+                    match self.domain(f) {
+                        Some(dom) => domain = Some(dom),
+                        None => tainted = true,
                     }
                 }
             }
         }
+        let instance = self.outermost_instance(scope);
         self.elements.push(ElementSlot {
             name: self.scopes[scope].flat(&name.name),
             kind,
@@ -314,8 +319,23 @@ impl<'a> Resolver<'a> {
             through,
             initial: None,
             law: crate::graph::Law::None,
+            name_span: name.span,
+            instance,
+            tainted,
         });
-        self.declare(scope, name, Entity::Element(id));
+    }
+
+    /// The instance statement in the model that (through nesting) brought `scope` in.
+    fn outermost_instance(&self, scope: ScopeId) -> Option<Span> {
+        let mut found = None;
+        let mut s = Some(scope);
+        while let Some(id) = s {
+            if self.scopes[id].instance_span.is_some() {
+                found = self.scopes[id].instance_span;
+            }
+            s = self.scopes[id].parent.or(self.scopes[id].caller);
+        }
+        found
     }
 
     /// A domain name, or a diagnostic.
@@ -355,6 +375,7 @@ impl<'a> Resolver<'a> {
                 None => d.help("define it with `component Name(…) { … }` or import its file with `use \"file.shhs\"`"),
             };
             self.error(d);
+            self.declare(scope, &i.name, Entity::Poisoned);
             return;
         };
         let comp = self.prog.component(at);
@@ -373,6 +394,7 @@ impl<'a> Resolver<'a> {
                 .label(i.span, "this instance closes the loop")
                 .help("a component cannot be built out of itself; the expansion would never end"),
             );
+            self.declare(scope, &i.name, Entity::Poisoned);
             return;
         }
         if stack.len() >= MAX_DEPTH {
@@ -383,6 +405,7 @@ impl<'a> Resolver<'a> {
                 )
                 .label(i.span, "here"),
             );
+            self.declare(scope, &i.name, Entity::Poisoned);
             return;
         }
         let prefix = self.scopes[scope].flat(&i.name.name);
@@ -400,6 +423,7 @@ impl<'a> Resolver<'a> {
             parent: Some(scope),
             component: format!("controller {}", c.name.name),
             instance_span: None,
+            caller: None,
         });
         self.declare(scope, &c.name, Entity::Controller(cs));
         for s in &c.stmts {
@@ -527,6 +551,9 @@ impl<'a> Resolver<'a> {
         let ends: Vec<Option<End>> = b.ends.iter().map(|p| self.bond_end(p, scope)).collect();
         for (k, arrow) in b.arrows.iter().enumerate() {
             let (Some(x), Some(y)) = (ends[k], ends[k + 1]) else {
+                // Its other end is tainted once all bonds are known (in `connect`).
+                self.broken_ends
+                    .extend([ends[k], ends[k + 1]].into_iter().flatten());
                 continue;
             };
             let (from, to) = match arrow {
@@ -565,10 +592,38 @@ impl<'a> Resolver<'a> {
         }
     }
 
+    /// Mark what a bond end touches as already in error.
+    pub(super) fn taint(&mut self, end: End) {
+        match end {
+            End::Node(e) => self.elements[e as usize].tainted = true,
+            End::Port(p) => {
+                let raw: Vec<u32> = self.ports[p as usize]
+                    .inside
+                    .iter()
+                    .chain(&self.ports[p as usize].outside)
+                    .copied()
+                    .collect();
+                for b in raw {
+                    for e in [
+                        self.raw_bonds[b as usize].from,
+                        self.raw_bonds[b as usize].to,
+                    ] {
+                        if let End::Node(n) = e {
+                            self.elements[n as usize].tainted = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// What a bond end names: an element or junction here, a port of this component, or
     /// `instance.port`.
     fn bond_end(&mut self, p: &ast::Path, scope: ScopeId) -> Option<End> {
         let first = &p.parts[0];
+        if let Some((Entity::Poisoned, _)) = self.scopes[scope].names.get(&first.name) {
+            return None;
+        }
         let Some((ent, _)) = self.scopes[scope].names.get(&first.name).copied() else {
             let d = self.unknown_name(
                 first,

@@ -434,6 +434,12 @@ impl<'a> Resolver<'a> {
                 if vars.contains(&v) {
                     return Some((Ref::Var(el, v), self.var_ty(el, v)));
                 }
+            }
+            // A declared name wins over a variable letter this law may not use.
+            if let (Some(_), None) = (
+                Var::from_letter(&first.name),
+                self.lookup(ctx.scope, &first.name),
+            ) {
                 let allowed: Vec<&str> = vars.iter().map(|v| v.letter()).collect();
                 let dep = if allowed.is_empty() {
                     "no variable of its own".into()
@@ -467,7 +473,13 @@ impl<'a> Resolver<'a> {
             if let Some((_, vars)) = ctx.local {
                 extra.extend(vars.iter().map(|v| v.letter()));
             }
-            let d = self.unknown_name(first, ctx.scope, &extra, "");
+            let mut d = self.unknown_name(first, ctx.scope, &extra, "");
+            if crate::units::lookup(&first.name).is_some() && p.parts.len() == 1 {
+                d = d.help(format!(
+                    "`{}` is a unit: write units right after the number with no spaces inside, e.g. `0.165 N*m*s`",
+                    first.name
+                ));
+            }
             self.error(d);
             return None;
         };
@@ -476,6 +488,7 @@ impl<'a> Resolver<'a> {
             let here = &p.parts[i - 1];
             let next = p.parts.get(i);
             match ent {
+                Entity::Poisoned => return None,
                 Entity::Instance(s) | Entity::Controller(s) => {
                     let Some(n) = next else {
                         self.error(
@@ -559,7 +572,9 @@ impl<'a> Resolver<'a> {
                     };
                     Some((Ref::Bond(b, v), ty))
                 }
-                Entity::Instance(_) | Entity::Controller(_) => unreachable!("handled above"),
+                Entity::Instance(_) | Entity::Controller(_) | Entity::Poisoned => {
+                    unreachable!("handled above")
+                }
             };
         }
     }
@@ -832,7 +847,21 @@ impl<'a> Resolver<'a> {
                 let d = if let Ty::Dim(d) = t { d } else { Dim::NONE };
                 (InputSource::Expr(x, d), vec![t])
             }
-            ast::InputSource::Table(tab) => self.table(tab, scope, &self.inputs[i].name.clone())?,
+            ast::InputSource::Table(tab) => {
+                let name = self.inputs[i].name.clone();
+                match self.table(tab, scope, &name) {
+                    Some(t) => t,
+                    None => {
+                        // Reported; later uses stay silent.
+                        let n = tab.columns.len() + 1;
+                        self.inputs[i].value = Lazy::Done((
+                            InputSource::Expr(Expr::Num(f64::NAN, None), Dim::NONE),
+                            vec![Ty::Unknown; n],
+                        ));
+                        return None;
+                    }
+                }
+            }
         };
         self.inputs[i].value = Lazy::Done(done);
         match &self.inputs[i].value {

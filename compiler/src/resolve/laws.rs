@@ -383,6 +383,7 @@ impl<'a> Resolver<'a> {
                 domain: e.domain,
                 initial: e.initial.as_ref().map(|(x, _)| x.clone()),
                 span: e.span,
+                instance: e.instance,
             })
             .collect();
         let named = |list: &Vec<ExprSlot<'a>>| -> Vec<graph::Output> {

@@ -83,6 +83,9 @@ pub(crate) enum Entity {
     State(u32),
     Output(u32),
     Energy(u32),
+    /// Declared but broken (an unknown component or kind, already reported): uses of
+    /// it are dropped silently so one mistake gives one diagnostic.
+    Poisoned,
 }
 
 impl Entity {
@@ -98,6 +101,7 @@ impl Entity {
             Entity::State(_) => "a controller state",
             Entity::Output(_) => "an output",
             Entity::Energy(_) => "an energy",
+            Entity::Poisoned => "something with an error",
         }
     }
 }
@@ -113,6 +117,8 @@ pub(crate) struct Scope {
     pub component: String,
     /// The instance statement (`None` for the model).
     pub instance_span: Option<Span>,
+    /// The scope the instance statement is in.
+    pub caller: Option<ScopeId>,
 }
 
 impl Scope {
@@ -165,6 +171,13 @@ pub(crate) struct ElementSlot<'a> {
     pub through: bool,
     pub initial: Option<(Expr, Span)>,
     pub law: crate::graph::Law,
+    /// The element's name where it was declared, for labels.
+    pub name_span: Span,
+    /// The statement in the model that brought it in (`mp = Pump(…)`), if any.
+    pub instance: Option<Span>,
+    /// Touched by an error already reported (a bond end that did not resolve, a broken
+    /// port, an unknown domain): checks that would only repeat it are skipped.
+    pub tainted: bool,
 }
 
 pub(crate) struct ExprSlot<'a> {
@@ -230,6 +243,8 @@ pub(crate) struct Resolver<'a> {
     pub elements: Vec<ElementSlot<'a>>,
     pub ports: Vec<PortSlot>,
     pub raw_bonds: Vec<RawBond>,
+    /// Bond ends whose other end did not resolve.
+    pub broken_ends: Vec<End>,
     pub bonds: Vec<crate::graph::Bond>,
     /// Per final bond: whether its domain is known (not in conflict or undetermined).
     pub bond_known: Vec<bool>,
@@ -254,6 +269,7 @@ impl<'a> Resolver<'a> {
             elements: Vec::new(),
             ports: Vec::new(),
             raw_bonds: Vec::new(),
+            broken_ends: Vec::new(),
             bonds: Vec::new(),
             bond_known: Vec::new(),
             inputs: Vec::new(),

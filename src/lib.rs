@@ -1,0 +1,6 @@
+//! The `shhs` command-line program as a library: the commands, and the file loader the
+//! compiler reads through. This is the only crate that touches the file system and prints.
+
+pub mod cli;
+
+pub use cli::FsLoader;

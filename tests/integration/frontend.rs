@@ -1,0 +1,159 @@
+//! The front end, data-driven: every model in `models/` checks and its flattened graph
+//! is snapshotted; every model in `tests/errors/` fails with the snapshotted diagnostics.
+
+use crate::{shhs_files, stem};
+use shhs::FsLoader;
+use shhs_compiler::{check, diagnostic, Overrides};
+
+fn graph_of(path: &str) -> shhs_compiler::BondGraph {
+    match check(path, &FsLoader, &Overrides::default()) {
+        Ok(r) => r.graph,
+        Err(f) => panic!("{path} should check:\n{f:?}"),
+    }
+}
+
+#[test]
+fn every_model_checks_and_its_graph_is_stable() {
+    let mut files = shhs_files("models/examples");
+    files.extend(shhs_files("models"));
+    assert!(
+        files.len() >= 8,
+        "expected the example models, found {files:?}"
+    );
+    for path in files {
+        let g = graph_of(&path);
+        insta::with_settings!({ snapshot_path => "snapshots/graphs", prepend_module_to_snapshot => false, omit_expression => true, description => path.clone() }, {
+            insta::assert_snapshot!(stem(&path), g.to_string());
+        });
+    }
+}
+
+#[test]
+fn every_wrong_model_is_diagnosed() {
+    let files = shhs_files("tests/errors");
+    assert!(
+        files.len() >= 25,
+        "the corpus of wrong models is too small: {}",
+        files.len()
+    );
+    for path in files {
+        let input = std::fs::read_to_string(&path).unwrap();
+        let failure = match check(&path, &FsLoader, &Overrides::default()) {
+            Ok(_) => panic!("{path} should not check"),
+            Err(f) => f,
+        };
+        assert!(
+            !failure.diagnostics.is_empty(),
+            "{path}: failed without a diagnostic"
+        );
+        let text = diagnostic::render(&failure.sources, &failure.diagnostics, false, 100);
+        insta::with_settings!({ snapshot_path => "snapshots/errors", prepend_module_to_snapshot => false, omit_expression => true, description => input }, {
+            insta::assert_snapshot!(stem(&path), text);
+        });
+    }
+}
+
+/// Every kind of error the front end promises has a model in the corpus that shows it.
+#[test]
+fn the_corpus_covers_every_error_kind() {
+    use diagnostic::Code::*;
+    let mut seen = std::collections::BTreeSet::new();
+    for path in shhs_files("tests/errors") {
+        if let Err(f) = check(&path, &FsLoader, &Overrides::default()) {
+            seen.extend(f.diagnostics.iter().map(|d| d.code));
+        }
+    }
+    for code in [
+        Syntax,
+        InvalidNumber,
+        UnknownName,
+        DuplicateName,
+        UnknownKind,
+        UnknownDomain,
+        UnknownUnit,
+        UnknownParameter,
+        MissingParameter,
+        BadArgument,
+        UnconnectedPort,
+        PortConnectedTwice,
+        PortDirection,
+        Arity,
+        DomainMismatch,
+        DimensionMismatch,
+        ImportMissing,
+        ImportCycle,
+        RecursiveComponent,
+        NoModel,
+        TwoModels,
+        BadTable,
+        BadInitial,
+        AlgebraicLoop,
+    ] {
+        assert!(
+            seen.contains(&code),
+            "no model in tests/errors shows {}",
+            code.as_str()
+        );
+    }
+}
+
+#[test]
+fn literals_are_converted_to_si() {
+    let g = graph_of("models/examples/hydrostatic.shhs");
+    let value = |name: &str| {
+        g.params[g.param_index(name).unwrap()]
+            .value
+            .constant()
+            .unwrap()
+    };
+    let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-14;
+    assert!(close(value("D_p"), 1.1e-5 / (2.0 * std::f64::consts::PI)));
+    assert!(close(
+        value("w_p"),
+        1500.0 * 2.0 * std::f64::consts::PI / 60.0
+    ));
+    assert!(close(value("beta"), 1.5e9));
+    assert!(close(value("V_line"), 5e-4));
+}
+
+#[test]
+fn components_flatten_with_hierarchical_names() {
+    let g = graph_of("models/examples/hst-components.shhs");
+    let names: Vec<&str> = g.elements.iter().map(|e| e.name.as_str()).collect();
+    for n in [
+        "pump.disp",
+        "line.oil",
+        "line.leak",
+        "motor.friction",
+        "wheel.inertia",
+    ] {
+        assert!(names.contains(&n), "{n} missing from {names:?}");
+    }
+    // Ports are gone: each joined pair of bonds is one bond between elements.
+    let disp = names.iter().position(|n| *n == "pump.disp").unwrap() as u32;
+    let node = names.iter().position(|n| *n == "line.node").unwrap() as u32;
+    assert!(g.bonds.iter().any(|b| b.from == disp && b.to == node));
+    // Elements of an instance remember the statement that brought them in.
+    let oil = &g.elements[names.iter().position(|n| *n == "line.oil").unwrap()];
+    assert!(oil.instance.is_some());
+    let drive = &g.elements[names.iter().position(|n| *n == "drive").unwrap()];
+    assert!(drive.instance.is_none());
+}
+
+#[test]
+fn overrides_replace_parameter_values() {
+    let mut o = Overrides::default();
+    o.values.insert("pump.D".into(), (2e-6, None));
+    let r = check("models/examples/hst-components.shhs", &FsLoader, &o)
+        .unwrap_or_else(|f| panic!("{f:?}"));
+    let g = r.graph;
+    assert_eq!(
+        g.params[g.param_index("pump.D").unwrap()].value.constant(),
+        Some(2e-6)
+    );
+    o.values.insert("pump.Dx".into(), (1.0, None));
+    let f = check("models/examples/hst-components.shhs", &FsLoader, &o)
+        .err()
+        .expect("unknown name rejected");
+    assert!(f.diagnostics.iter().any(|d| d.message.contains("pump.Dx")));
+}
