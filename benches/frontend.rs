@@ -1,1 +1,76 @@
-fn main() {}
+//! Front-end cost against model size: `shhs check` of generated RC ladders of 1,000 and
+//! 10,000 elements. The cost should grow linearly: the printed ratio should be near 10.
+
+use criterion::{criterion_group, BenchmarkId, Criterion};
+use shhs_compiler::{check, MemoryLoader, Overrides};
+
+/// An RC ladder with `n` elements (C and R alternating), each on its own junction.
+pub fn ladder(n: usize) -> String {
+    let mut s = String::from("model Ladder {\n    param R = 1 ohm\n    param C = 1 mF\n");
+    s.push_str(
+        "    element src: Se(electrical, effort = 1 V)\n    junction j0: 1\n    bond src -> j0\n",
+    );
+    for k in 0..n / 2 {
+        let (a, b) = (format!("j{}", 2 * k), format!("j{}", 2 * k + 1));
+        let c = format!("j{}", 2 * k + 2);
+        s.push_str(&format!(
+            "    element r{k}: R(r = R)\n    junction {b}: 0\n    element c{k}: C(c = C)\n    junction {c}: 1\n    bond {a} -> r{k}\n    bond {a} -> {b} -> c{k}\n    bond {b} -> {c}\n"
+        ));
+    }
+    let last = format!("j{}", 2 * (n / 2));
+    s.push_str(&format!(
+        "    element end: R(r = R)\n    bond {last} -> end\n}}\n"
+    ));
+    s
+}
+
+fn frontend(c: &mut Criterion) {
+    let mut g = c.benchmark_group("check_ladder");
+    g.sample_size(20);
+    for n in [1_000usize, 10_000] {
+        let text = ladder(n);
+        let loader = MemoryLoader::default().with("ladder.shhs", &text);
+        check("ladder.shhs", &loader, &Overrides::default()).expect("the ladder checks");
+        g.bench_with_input(BenchmarkId::from_parameter(n), &loader, |b, l| {
+            b.iter(|| {
+                check("ladder.shhs", l, &Overrides::default())
+                    .map(|r| r.graph.elements.len())
+                    .unwrap_or(0)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, frontend);
+
+fn main() {
+    benches();
+    criterion::Criterion::default()
+        .configure_from_args()
+        .final_summary();
+    report_ratio();
+}
+
+/// Read criterion's estimates back and print the 10k/1k ratio.
+fn report_ratio() {
+    let mean = |n: usize| -> Option<f64> {
+        let path = format!("target/criterion/check_ladder/{n}/new/estimates.json");
+        let text = std::fs::read_to_string(path).ok()?;
+        let at = text.find("\"mean\"")?;
+        let rest = &text[at..];
+        let p = rest.find("\"point_estimate\":")? + "\"point_estimate\":".len();
+        rest[p..]
+            .split(|c| c == ',' || c == '}')
+            .next()?
+            .trim()
+            .parse()
+            .ok()
+    };
+    if let (Some(a), Some(b)) = (mean(1_000), mean(10_000)) {
+        println!(
+            "check_ladder: 10,000 / 1,000 elements = {:.2}× the time (linear would be 10×)",
+            b / a
+        );
+    }
+}

@@ -10,12 +10,21 @@ use pest::iterators::Pair;
 use shhs_grammar::{Parser, Rule, ShhsParser};
 
 pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
-    static DETAIL: std::sync::Once = std::sync::Once::new();
-    // Ask pest to record the literal tokens it expected, not only the rules.
-    DETAIL.call_once(|| pest::set_error_detail(true));
-    let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|e| syntax_error(e, file, text))?;
+    let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|_| {
+        // Parse again, asking pest to record the literal tokens it expected (a bracket, a
+        // comma), which costs time, so only once there is an error to explain.
+        pest::set_error_detail(true);
+        let again = ShhsParser::parse(Rule::file, text);
+        pest::set_error_detail(false);
+        match again {
+            Err(e) => syntax_error(e, file, text),
+            Ok(_) => {
+                Diagnostic::new(Code::Syntax, "syntax error").label(Span::new(file, 0, 0), "here")
+            }
+        }
+    })?;
     let root = pairs.next().expect("the file rule always yields one pair");
-    let l = Lower { file };
+    let l = Lower { file, text };
     let mut out = File {
         uses: Vec::new(),
         components: Vec::new(),
@@ -115,6 +124,38 @@ fn syntax_error(e: pest::error::Error<Rule>, file: FileId, text: &str) -> Diagno
         .label(Span::new(file, start, end), "here")
 }
 
+/// The keyword tokens, which carry no information once parsed.
+fn is_keyword(r: Rule) -> bool {
+    use Rule::*;
+    matches!(
+        r,
+        kw_use
+            | kw_component
+            | kw_model
+            | kw_param
+            | kw_port
+            | kw_junction
+            | kw_element
+            | kw_bond
+            | kw_input
+            | kw_table
+            | kw_controller
+            | kw_state
+            | kw_der
+            | kw_signal
+            | kw_initial
+            | kw_output
+            | kw_energy
+            | kw_integral
+            | kw_if
+            | kw_then
+            | kw_else
+            | kw_and
+            | kw_or
+            | kw_not
+    )
+}
+
 /// Rules that begin a statement are all "a statement" in a message.
 fn describe(r: Rule) -> String {
     use Rule::*;
@@ -137,21 +178,40 @@ fn string_text(pair: Pair<Rule>) -> String {
         .map_or(String::new(), |p| p.as_str().to_string())
 }
 
-struct Lower {
+struct Lower<'t> {
     file: FileId,
+    text: &'t str,
 }
 
-impl Lower {
-    /// A node's span, ending at its last child: pest counts the white space it skipped
-    /// looking for an optional part that was not there.
+/// The end of `text[start..end]` with trailing white space and comments removed.
+fn trim_end(text: &str, start: usize, mut end: usize) -> usize {
+    loop {
+        let t = text[start..end].trim_end();
+        end = start + t.len();
+        if t.ends_with("*/") {
+            if let Some(open) = t.rfind("/*") {
+                end = start + open;
+                continue;
+            }
+        }
+        let line_start = t.rfind('\n').map_or(0, |i| i + 1);
+        match t[line_start..].find("//") {
+            Some(c) if !t[line_start..line_start + c].contains('"') => end = start + line_start + c,
+            _ => return end,
+        }
+    }
+}
+
+impl Lower<'_> {
+    /// A node's span without the white space and comments pest skipped while looking
+    /// for an optional part that was not there.
     fn span(&self, p: &Pair<Rule>) -> Span {
         let s = p.as_span();
-        let end = p
-            .clone()
-            .into_inner()
-            .last()
-            .map_or(s.end(), |c| self.span(&c).end as usize);
-        Span::new(self.file, s.start(), end.max(s.start()))
+        Span::new(
+            self.file,
+            s.start(),
+            trim_end(self.text, s.start(), s.end()),
+        )
     }
 
     fn ident(&self, p: Pair<Rule>) -> Ident {
@@ -172,8 +232,7 @@ impl Lower {
 
     /// Skip keyword pairs at the front of a statement's children.
     fn children<'i>(&self, p: Pair<'i, Rule>) -> impl Iterator<Item = Pair<'i, Rule>> {
-        p.into_inner()
-            .filter(|c| !format!("{:?}", c.as_rule()).starts_with("kw_"))
+        p.into_inner().filter(|c| !is_keyword(c.as_rule()))
     }
 
     fn component(&self, p: Pair<Rule>, is_model: bool) -> Result<Component, Diagnostic> {
@@ -583,5 +642,5 @@ pub fn parse_unit(text: &str, file: FileId) -> Result<UnitExpr, Diagnostic> {
                 .label(Span::new(file, p.as_str().len(), text.len()), "unexpected"),
         );
     }
-    Ok(Lower { file }.unit(p))
+    Ok(Lower { file, text }.unit(p))
 }

@@ -29,7 +29,7 @@ impl<'a> Resolver<'a> {
         let scope = self.scopes.len();
         self.scopes.push(Scope {
             prefix,
-            names: BTreeMap::new(),
+            names: HashMap::new(),
             parent: None,
             component: comp.name.name.clone(),
             instance_span: call.map(|(i, _)| i.span),
@@ -419,7 +419,7 @@ impl<'a> Resolver<'a> {
         let cs = self.scopes.len();
         self.scopes.push(Scope {
             prefix: self.scopes[scope].flat(&c.name.name),
-            names: BTreeMap::new(),
+            names: HashMap::new(),
             parent: Some(scope),
             component: format!("controller {}", c.name.name),
             instance_span: None,
@@ -642,12 +642,13 @@ impl<'a> Resolver<'a> {
                 match self.scopes[child].names.get(&port.name).copied() {
                     Some((Entity::Port(q), _)) => Some(End::Port(q)),
                     _ => {
-                        let ports: Vec<String> = self.scopes[child]
+                        let mut ports: Vec<String> = self.scopes[child]
                             .names
                             .iter()
                             .filter(|(_, (e, _))| matches!(e, Entity::Port(_)))
                             .map(|(n, _)| n.clone())
                             .collect();
+                        ports.sort();
                         let mut d = Diagnostic::new(
                             Code::UnknownName,
                             format!("`{}` has no port `{}`", first.name, port.name),

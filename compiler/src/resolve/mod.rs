@@ -17,7 +17,7 @@ use crate::expr::Expr;
 use crate::graph::{BondGraph, Domain, Kind};
 use crate::source::{Loader, SourceMap, Span};
 use crate::units::Dim;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// Values given from outside the model (the command line, an optimiser), by flat name.
 #[derive(Clone, Debug, Default)]
@@ -110,7 +110,7 @@ impl Entity {
 pub(crate) struct Scope {
     /// `""` for the model, `mp` for an instance, `mp.ctl` for a controller inside it.
     pub prefix: String,
-    pub names: BTreeMap<String, (Entity, Span)>,
+    pub names: HashMap<String, (Entity, Span)>,
     /// Controllers see their component's names; instances see only their own.
     pub parent: Option<ScopeId>,
     /// The component this scope instantiates (name), for messages.
