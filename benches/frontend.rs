@@ -2,6 +2,7 @@
 //! 10,000 elements. The cost should grow linearly: the printed ratio should be near 10.
 
 use criterion::{criterion_group, BenchmarkId, Criterion};
+use shhs_compiler::equations::derive;
 use shhs_compiler::{check, MemoryLoader, Overrides};
 
 /// An RC ladder with `n` elements (C and R alternating), each on its own junction.
@@ -42,7 +43,25 @@ fn frontend(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, frontend);
+/// Causality and state equations of the same ladders (front end excluded).
+fn derivation(c: &mut Criterion) {
+    let mut g = c.benchmark_group("derive_ladder");
+    g.sample_size(10);
+    for n in [1_000usize, 10_000] {
+        let text = ladder(n);
+        let loader = MemoryLoader::default().with("ladder.shhs", &text);
+        let graph = check("ladder.shhs", &loader, &Overrides::default())
+            .expect("the ladder checks")
+            .graph;
+        derive(&graph).expect("the ladder derives");
+        g.bench_with_input(BenchmarkId::from_parameter(n), &graph, |b, graph| {
+            b.iter(|| derive(graph).map(|ss| ss.dxdt.len()).unwrap_or(0))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, frontend, derivation);
 
 fn main() {
     benches();
@@ -52,25 +71,23 @@ fn main() {
     report_ratio();
 }
 
-/// Read criterion's estimates back and print the 10k/1k ratio.
+/// Read criterion's estimates back and print the 10k/1k ratios.
 fn report_ratio() {
-    let mean = |n: usize| -> Option<f64> {
-        let path = format!("target/criterion/check_ladder/{n}/new/estimates.json");
-        let text = std::fs::read_to_string(path).ok()?;
-        let at = text.find("\"mean\"")?;
-        let rest = &text[at..];
-        let p = rest.find("\"point_estimate\":")? + "\"point_estimate\":".len();
-        rest[p..]
-            .split(|c| c == ',' || c == '}')
-            .next()?
-            .trim()
-            .parse()
-            .ok()
-    };
-    if let (Some(a), Some(b)) = (mean(1_000), mean(10_000)) {
-        println!(
-            "check_ladder: 10,000 / 1,000 elements = {:.2}× the time (linear would be 10×)",
-            b / a
-        );
+    for group in ["check_ladder", "derive_ladder"] {
+        if let (Some(a), Some(b)) = (mean(group, 1_000), mean(group, 10_000)) {
+            println!(
+                "{group}: 10,000 / 1,000 elements = {:.2}× the time (linear would be 10×)",
+                b / a
+            );
+        }
     }
+}
+
+fn mean(group: &str, n: usize) -> Option<f64> {
+    let path = format!("target/criterion/{group}/{n}/new/estimates.json");
+    let text = std::fs::read_to_string(path).ok()?;
+    let at = text.find("\"mean\"")?;
+    let rest = &text[at..];
+    let p = rest.find("\"point_estimate\":")? + "\"point_estimate\":".len();
+    rest[p..].split([',', '}']).next()?.trim().parse().ok()
 }

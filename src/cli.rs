@@ -29,6 +29,12 @@ enum Command {
         #[command(flatten)]
         set: SetArgs,
     },
+    /// Assign causality and derive the state equations; print them.
+    Equations {
+        file: String,
+        #[command(flatten)]
+        set: SetArgs,
+    },
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
         file: String,
@@ -96,11 +102,42 @@ pub fn run() -> i32 {
             }
             0
         }),
+        Command::Equations { file, set } => with_model(&file, &set, |r| match derive(r) {
+            Ok(ss) => {
+                print!("{ss}");
+                0
+            }
+            Err(code) => code,
+        }),
         Command::Graph { file, set } => with_model(&file, &set, |r| {
-            print!("{}", shhs_compiler::dot::to_dot(&r.graph));
-            0
+            match shhs_compiler::causality::assign(&r.graph) {
+                Ok(c) => {
+                    print!("{}", shhs_compiler::dot::to_dot(&r.graph, Some(&c)));
+                    0
+                }
+                Err(diags) => {
+                    print!("{}", shhs_compiler::dot::to_dot(&r.graph, None));
+                    let color = std::io::stderr().is_terminal();
+                    eprint!("{}", diagnostic::render(&r.sources, &diags, color, 100));
+                    EXIT_MODEL
+                }
+            }
         }),
     }
+}
+
+/// Derive the state equations, rendering any diagnostic; `Err` holds the exit code.
+fn derive(r: &shhs_compiler::Resolved) -> Result<shhs_compiler::equations::StateSpace, i32> {
+    shhs_compiler::equations::derive(&r.graph).map_err(|diags| {
+        let color = std::io::stderr().is_terminal();
+        eprint!("{}", diagnostic::render(&r.sources, &diags, color, 100));
+        eprintln!(
+            "{} error{}",
+            diags.len(),
+            if diags.len() == 1 { "" } else { "s" }
+        );
+        EXIT_MODEL
+    })
 }
 
 /// Check the model, render its diagnostics or hand the result on.

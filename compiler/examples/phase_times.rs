@@ -1,5 +1,5 @@
-// Ad-hoc: time the phases of the front end on a generated ladder.
-use shhs_compiler::{check, MemoryLoader, Overrides};
+// Ad-hoc scaling probe: front end and derivation times for RC ladders of growing size.
+use shhs_compiler::{check, equations::derive, MemoryLoader, Overrides};
 use std::time::Instant;
 fn ladder(n: usize) -> String {
     let mut s = String::from("model Ladder {\n    param R = 1 ohm\n    param C = 1 mF\n");
@@ -18,22 +18,37 @@ fn ladder(n: usize) -> String {
     s
 }
 fn main() {
-    for n in [1000, 10000] {
+    for n in [1000, 10000, 20000, 40000] {
         let text = ladder(n);
-        let t = Instant::now();
-        use shhs_grammar::{Parser, Rule, ShhsParser};
-        let p = ShhsParser::parse(Rule::file, &text).unwrap();
-        let c = p.flatten().count();
-        let t_pest = t.elapsed();
-        let t = Instant::now();
-        let f = shhs_compiler::syntax::parse_file(&text, shhs_compiler::source::FileId(0)).unwrap();
-        let t_ast = t.elapsed();
         let loader = MemoryLoader::default().with("l.shhs", &text);
-        let t = Instant::now();
-        let r = check("l.shhs", &loader, &Overrides::default())
+        let best = |f: &dyn Fn() -> usize| {
+            (0..3)
+                .map(|_| {
+                    let t = Instant::now();
+                    f();
+                    t.elapsed().as_secs_f64()
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let t_check = best(&|| {
+            check("l.shhs", &loader, &Overrides::default())
+                .ok()
+                .unwrap()
+                .graph
+                .elements
+                .len()
+        });
+        let g = check("l.shhs", &loader, &Overrides::default())
             .ok()
-            .unwrap();
-        let t_all = t.elapsed();
-        println!("n={n} pairs={c} pest={t_pest:?} parse+lower={t_ast:?} check={t_all:?} elements={} comps={}", r.graph.elements.len(), f.components.len());
+            .unwrap()
+            .graph;
+        let t_derive = best(&|| derive(&g).ok().unwrap().dxdt.len());
+        println!(
+            "n={n:6} check {:8.2} ms ({:.2} us/el)  derive {:8.2} ms ({:.2} us/el)",
+            t_check * 1e3,
+            t_check * 1e6 / n as f64,
+            t_derive * 1e3,
+            t_derive * 1e6 / n as f64
+        );
     }
 }

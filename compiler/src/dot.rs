@@ -1,9 +1,12 @@
-//! The flat bond graph as Graphviz DOT: element kinds and names, half-arrows for power.
+//! The flat bond graph as Graphviz DOT: element kinds and names, half-arrows for power,
+//! and, once causality is assigned, the causal stroke (a bar) at the end of each bond
+//! where the effort goes in.
 
+use crate::causality::Causality;
 use crate::graph::BondGraph;
 use std::fmt::Write;
 
-pub fn to_dot(g: &BondGraph) -> String {
+pub fn to_dot(g: &BondGraph, causality: Option<&Causality>) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "digraph \"{}\" {{", escape(&g.name));
     let _ = writeln!(s, "  rankdir=LR;");
@@ -21,9 +24,14 @@ pub fn to_dot(g: &BondGraph) -> String {
         let _ = writeln!(s, "  e{i} [label=\"{label}\"];");
     }
     for (i, b) in g.bonds.iter().enumerate() {
+        let stroke = match causality {
+            Some(c) if c.effort_into[i] == b.to => ", arrowhead=teelhalf",
+            Some(_) => ", dir=both, arrowtail=tee",
+            None => "",
+        };
         let _ = writeln!(
             s,
-            "  e{} -> e{} [label=\"b{i} {}\"];",
+            "  e{} -> e{} [label=\"b{i} {}\"{stroke}];",
             b.from,
             b.to,
             b.domain.name()

@@ -5,10 +5,14 @@
 //! problems go out as [`diagnostic::Diagnostic`]s.
 
 pub mod ast;
+pub mod causality;
+pub mod dag;
 pub mod diagnostic;
 pub mod dot;
+pub mod equations;
 pub mod expr;
 pub mod graph;
+pub mod interp;
 pub mod resolve;
 pub mod source;
 pub mod syntax;

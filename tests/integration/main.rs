@@ -1,6 +1,7 @@
 //! The one integration-test binary of `shhs`.
 
 mod cli;
+mod equations;
 mod frontend;
 
 /// Every `.shhs` file directly in `dir`, sorted.

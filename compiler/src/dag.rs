@@ -1,0 +1,721 @@
+//! The expression DAG of the state equations: hash-consed (one node per distinct
+//! expression), constant-folded and simplified as it is built, with an SI dimension per
+//! node, and differentiated symbolically.
+//!
+//! Invariant: a node's children have smaller ids than the node. Walking ids upwards is a
+//! topological order, so evaluation, differentiation and substitution are loops, not
+//! recursions, however deep the model.
+
+use crate::units::Dim;
+use rustc_hash::FxHashMap as HashMap;
+use std::fmt;
+
+pub type Id = u32;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Un {
+    Neg,
+    Not,
+    Sqrt,
+    Abs,
+    Exp,
+    Ln,
+    Log10,
+    Sin,
+    Cos,
+    Tan,
+    Tanh,
+    Atan,
+    Sign,
+    Step,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Bin {
+    Add,
+    Mul,
+    Div,
+    Pow,
+    Min,
+    Max,
+    Lt,
+    Le,
+    Eq,
+    Ne,
+    And,
+    Or,
+}
+
+/// A leaf or an operation. Constants are stored by their bits so nodes can be hashed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Node {
+    Const(u64),
+    Time,
+    /// An independent parameter (`StateSpace::params`).
+    Param(u32),
+    State(u32),
+    /// A table input's current value (`StateSpace::inputs`).
+    Input(u32),
+    /// An algebraic unknown solved at run time (`StateSpace::unknowns`).
+    Unknown(u32),
+    Un(Un, Id),
+    Bin(Bin, Id, Id),
+    /// `if c then a else b`
+    Select(Id, Id, Id),
+}
+
+/// The arena.
+#[derive(Clone, Default)]
+pub struct Dag {
+    nodes: Vec<Node>,
+    dims: Vec<Option<Dim>>,
+    index: HashMap<Node, Id>,
+}
+
+fn canon(v: f64) -> u64 {
+    if v == 0.0 {
+        0 // +0 and -0 are one node
+    } else {
+        v.to_bits()
+    }
+}
+
+impl Dag {
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+    pub fn node(&self, id: Id) -> Node {
+        self.nodes[id as usize]
+    }
+    /// The SI dimension, `None` where any dimension fits (zero).
+    pub fn dim(&self, id: Id) -> Option<Dim> {
+        self.dims[id as usize]
+    }
+    pub fn constant(&self, id: Id) -> Option<f64> {
+        match self.nodes[id as usize] {
+            Node::Const(b) => Some(f64::from_bits(b)),
+            _ => None,
+        }
+    }
+    fn is(&self, id: Id, v: f64) -> bool {
+        self.constant(id) == Some(v)
+    }
+
+    fn intern(&mut self, n: Node, dim: Option<Dim>) -> Id {
+        if let Some(&id) = self.index.get(&n) {
+            return id;
+        }
+        let id = self.nodes.len() as Id;
+        self.nodes.push(n);
+        self.dims.push(dim);
+        self.index.insert(n, id);
+        id
+    }
+
+    pub fn num(&mut self, v: f64) -> Id {
+        let dim = if v == 0.0 { None } else { Some(Dim::NONE) };
+        self.intern(Node::Const(canon(v)), dim)
+    }
+    /// A constant with a unit: kept as its own node only for its dimension.
+    pub fn num_dim(&mut self, v: f64, dim: Dim) -> Id {
+        let id = self.num(v);
+        if v != 0.0 && self.dims[id as usize] != Some(dim) && !dim.is_none() {
+            // Same value, another dimension: the arena keys on value, so widen to "any".
+            self.dims[id as usize] = None;
+        }
+        id
+    }
+    pub fn leaf(&mut self, n: Node, dim: Dim) -> Id {
+        self.intern(n, Some(dim))
+    }
+
+    /// The leaf of run-time unknown `k`, with its dimension set anew (indices are reused
+    /// when unknowns are renumbered).
+    pub fn fresh_unknown(&mut self, k: u32, dim: Option<Dim>) -> Id {
+        let id = self.intern(Node::Unknown(k), dim);
+        self.dims[id as usize] = dim;
+        id
+    }
+
+    pub fn un(&mut self, op: Un, a: Id) -> Id {
+        if let Some(x) = self.constant(a) {
+            return self.num(eval_un(op, x));
+        }
+        match (op, self.node(a)) {
+            (Un::Neg, Node::Un(Un::Neg, x)) => return x,
+            (Un::Not, Node::Un(Un::Not, x)) => return x,
+            (Un::Abs, Node::Un(Un::Abs, _)) => return a,
+            _ => {}
+        }
+        let d = self.dim(a);
+        let dim = match op {
+            Un::Neg | Un::Abs => d,
+            Un::Sqrt => d.and_then(|d| d.sqrt()),
+            _ => Some(Dim::NONE),
+        };
+        self.intern(Node::Un(op, a), dim)
+    }
+
+    pub fn bin(&mut self, op: Bin, a: Id, b: Id) -> Id {
+        if let (Some(x), Some(y)) = (self.constant(a), self.constant(b)) {
+            return self.num(eval_bin(op, x, y));
+        }
+        // Commutative operations keep their operands in id order, so `a+b` and `b+a` meet.
+        let (a, b) = match op {
+            Bin::Add | Bin::Mul | Bin::Min | Bin::Max | Bin::Eq | Bin::Ne | Bin::And | Bin::Or
+                if b < a =>
+            {
+                (b, a)
+            }
+            _ => (a, b),
+        };
+        match op {
+            Bin::Add => {
+                if self.is(a, 0.0) {
+                    return b;
+                }
+                if self.is(b, 0.0) {
+                    return a;
+                }
+                if self.node(b) == Node::Un(Un::Neg, a) || self.node(a) == Node::Un(Un::Neg, b) {
+                    return self.num(0.0);
+                }
+            }
+            Bin::Mul => {
+                if self.is(a, 0.0) || self.is(b, 0.0) {
+                    return self.num(0.0);
+                }
+                if self.is(a, 1.0) {
+                    return b;
+                }
+                if self.is(b, 1.0) {
+                    return a;
+                }
+                if self.is(a, -1.0) {
+                    return self.un(Un::Neg, b);
+                }
+                if self.is(b, -1.0) {
+                    return self.un(Un::Neg, a);
+                }
+                // x · (1/y) = x / y.
+                if let Node::Bin(Bin::Div, one, y) = self.node(b) {
+                    if self.is(one, 1.0) {
+                        return self.div(a, y);
+                    }
+                }
+                if let Node::Bin(Bin::Div, one, y) = self.node(a) {
+                    if self.is(one, 1.0) {
+                        return self.div(b, y);
+                    }
+                }
+                // Pull negations out: (-x)·y = -(x·y).
+                if let Node::Un(Un::Neg, x) = self.node(a) {
+                    let m = self.bin(Bin::Mul, x, b);
+                    return self.un(Un::Neg, m);
+                }
+                if let Node::Un(Un::Neg, y) = self.node(b) {
+                    let m = self.bin(Bin::Mul, a, y);
+                    return self.un(Un::Neg, m);
+                }
+            }
+            Bin::Div => {
+                if self.is(a, 0.0) {
+                    return self.num(0.0);
+                }
+                if self.is(b, 1.0) {
+                    return a;
+                }
+                if a == b {
+                    return self.num(1.0);
+                }
+                // x / (1/y) = x · y.
+                if let Node::Bin(Bin::Div, one, y) = self.node(b) {
+                    if self.is(one, 1.0) {
+                        return self.mul(a, y);
+                    }
+                }
+                if let Node::Un(Un::Neg, x) = self.node(a) {
+                    let m = self.bin(Bin::Div, x, b);
+                    return self.un(Un::Neg, m);
+                }
+            }
+            Bin::Pow => {
+                if self.is(b, 1.0) {
+                    return a;
+                }
+                if self.is(b, 0.0) {
+                    return self.num(1.0);
+                }
+            }
+            Bin::Min | Bin::Max if a == b => return a,
+            _ => {}
+        }
+        let (da, db) = (self.dim(a), self.dim(b));
+        let dim = match op {
+            Bin::Add | Bin::Min | Bin::Max => da.or(db),
+            Bin::Mul => Some(da.unwrap_or(Dim::NONE).mul(db.unwrap_or(Dim::NONE))),
+            Bin::Div => Some(da.unwrap_or(Dim::NONE).div(db.unwrap_or(Dim::NONE))),
+            Bin::Pow => match (da, self.constant(b)) {
+                (Some(d), Some(k)) if k.fract() == 0.0 && k.abs() < 64.0 => Some(d.powi(k as i32)),
+                (Some(d), Some(k)) if (2.0 * k).fract() == 0.0 => {
+                    d.sqrt().map(|r| r.powi((2.0 * k) as i32))
+                }
+                _ => Some(Dim::NONE),
+            },
+            _ => Some(Dim::NONE),
+        };
+        self.intern(Node::Bin(op, a, b), dim)
+    }
+
+    pub fn select(&mut self, c: Id, a: Id, b: Id) -> Id {
+        if let Some(x) = self.constant(c) {
+            return if x != 0.0 { a } else { b };
+        }
+        if a == b {
+            return a;
+        }
+        let dim = self.dim(a).or(self.dim(b));
+        self.intern(Node::Select(c, a, b), dim)
+    }
+
+    pub fn add(&mut self, a: Id, b: Id) -> Id {
+        self.bin(Bin::Add, a, b)
+    }
+    pub fn sub(&mut self, a: Id, b: Id) -> Id {
+        let nb = self.un(Un::Neg, b);
+        self.bin(Bin::Add, a, nb)
+    }
+    pub fn mul(&mut self, a: Id, b: Id) -> Id {
+        self.bin(Bin::Mul, a, b)
+    }
+    pub fn div(&mut self, a: Id, b: Id) -> Id {
+        self.bin(Bin::Div, a, b)
+    }
+    pub fn neg(&mut self, a: Id) -> Id {
+        self.un(Un::Neg, a)
+    }
+    /// `a` times ±1.
+    pub fn signed(&mut self, sign: f64, a: Id) -> Id {
+        if sign < 0.0 {
+            self.neg(a)
+        } else {
+            a
+        }
+    }
+    pub fn sum(&mut self, terms: &[Id]) -> Id {
+        let mut acc = self.num(0.0);
+        for &t in terms {
+            acc = self.add(acc, t);
+        }
+        acc
+    }
+
+    /// Whether `id` depends on any leaf that `pred` accepts.
+    pub fn depends(&self, root: Id, pred: impl Fn(Node) -> bool) -> bool {
+        let mut seen = vec![false; root as usize + 1];
+        let mut stack = vec![root];
+        while let Some(id) = stack.pop() {
+            if seen[id as usize] {
+                continue;
+            }
+            seen[id as usize] = true;
+            let n = self.node(id);
+            if pred(n) {
+                return true;
+            }
+            match n {
+                Node::Un(_, a) => stack.push(a),
+                Node::Bin(_, a, b) => stack.extend([a, b]),
+                Node::Select(c, a, b) => stack.extend([c, a, b]),
+                _ => {}
+            }
+        }
+        false
+    }
+
+    /// Every node reachable from `roots`, in increasing (topological) order.
+    pub fn reachable(&self, roots: &[Id]) -> Vec<Id> {
+        let mut seen = vec![false; self.len()];
+        let mut stack: Vec<Id> = roots.to_vec();
+        while let Some(id) = stack.pop() {
+            if std::mem::replace(&mut seen[id as usize], true) {
+                continue;
+            }
+            match self.node(id) {
+                Node::Un(_, a) => stack.push(a),
+                Node::Bin(_, a, b) => stack.extend([a, b]),
+                Node::Select(c, a, b) => stack.extend([c, a, b]),
+                _ => {}
+            }
+        }
+        (0..self.len() as Id)
+            .filter(|&i| seen[i as usize])
+            .collect()
+    }
+
+    /// ∂root/∂leaf for each root, where `leaf` is a leaf node. One pass over the nodes
+    /// reachable from the roots, in topological order.
+    pub fn derivative(&mut self, roots: &[Id], leaf: Node) -> Vec<Id> {
+        let order = self.reachable(roots);
+        let mut d: HashMap<Id, Id> =
+            HashMap::with_capacity_and_hasher(order.len(), Default::default());
+        for id in order {
+            let dv = self.derive_node(id, leaf, &d);
+            d.insert(id, dv);
+        }
+        roots.iter().map(|r| d[r]).collect()
+    }
+
+    fn derive_node(&mut self, id: Id, leaf: Node, d: &HashMap<Id, Id>) -> Id {
+        let zero = self.num(0.0);
+        let n = self.node(id);
+        if n == leaf {
+            return self.num(1.0);
+        }
+        let dd = |x: Id| d[&x];
+        match n {
+            Node::Const(_)
+            | Node::Time
+            | Node::Param(_)
+            | Node::State(_)
+            | Node::Input(_)
+            | Node::Unknown(_) => zero,
+            Node::Un(op, a) => {
+                let da = dd(a);
+                if da == zero {
+                    return zero;
+                }
+                let f = match op {
+                    Un::Neg => return self.neg(da),
+                    Un::Not | Un::Sign | Un::Step => return zero,
+                    Un::Sqrt => {
+                        let two = self.num(2.0);
+                        let t = self.mul(two, id);
+                        let one = self.num(1.0);
+                        self.div(one, t)
+                    }
+                    Un::Abs => self.un(Un::Sign, a),
+                    Un::Exp => id,
+                    Un::Ln => {
+                        let one = self.num(1.0);
+                        self.div(one, a)
+                    }
+                    Un::Log10 => {
+                        let l = self.num(std::f64::consts::LN_10);
+                        let t = self.mul(a, l);
+                        let one = self.num(1.0);
+                        self.div(one, t)
+                    }
+                    Un::Sin => self.un(Un::Cos, a),
+                    Un::Cos => {
+                        let s = self.un(Un::Sin, a);
+                        self.neg(s)
+                    }
+                    Un::Tan => {
+                        let c = self.un(Un::Cos, a);
+                        let c2 = self.mul(c, c);
+                        let one = self.num(1.0);
+                        self.div(one, c2)
+                    }
+                    Un::Tanh => {
+                        let t2 = self.mul(id, id);
+                        let one = self.num(1.0);
+                        self.sub(one, t2)
+                    }
+                    Un::Atan => {
+                        let a2 = self.mul(a, a);
+                        let one = self.num(1.0);
+                        let den = self.add(one, a2);
+                        self.div(one, den)
+                    }
+                };
+                self.mul(f, da)
+            }
+            Node::Bin(op, a, b) => {
+                let (da, db) = (dd(a), dd(b));
+                if da == zero && db == zero {
+                    return zero;
+                }
+                match op {
+                    Bin::Add => self.add(da, db),
+                    Bin::Mul => {
+                        let x = self.mul(da, b);
+                        let y = self.mul(a, db);
+                        self.add(x, y)
+                    }
+                    Bin::Div => {
+                        // (a/b)' = a'/b - a·b'/b²  = (a' - (a/b)·b') / b
+                        let q = self.mul(id, db);
+                        let num = self.sub(da, q);
+                        self.div(num, b)
+                    }
+                    Bin::Pow => {
+                        if db == zero {
+                            // k·a^(k-1)·a'
+                            let one = self.num(1.0);
+                            let km1 = self.sub(b, one);
+                            let p = self.bin(Bin::Pow, a, km1);
+                            let kp = self.mul(b, p);
+                            self.mul(kp, da)
+                        } else {
+                            // a^b·(b'·ln a + b·a'/a)
+                            let ln = self.un(Un::Ln, a);
+                            let t1 = self.mul(db, ln);
+                            let q = self.div(da, a);
+                            let t2 = self.mul(b, q);
+                            let s = self.add(t1, t2);
+                            self.mul(id, s)
+                        }
+                    }
+                    Bin::Min | Bin::Max => {
+                        // The derivative of the operand that is taken.
+                        let c = if op == Bin::Min {
+                            self.bin(Bin::Le, a, b)
+                        } else {
+                            self.bin(Bin::Le, b, a)
+                        };
+                        self.select(c, da, db)
+                    }
+                    Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne | Bin::And | Bin::Or => zero,
+                }
+            }
+            Node::Select(c, a, b) => {
+                let (da, db) = (dd(a), dd(b));
+                self.select(c, da, db)
+            }
+        }
+    }
+
+    /// Rebuild `roots` with some leaves replaced, simplifying as it goes. Returns the map
+    /// from every old node reachable from `roots` to its new node.
+    pub fn substitute(&mut self, roots: &[Id], replace: &HashMap<Node, Id>) -> HashMap<Id, Id> {
+        let order = self.reachable(roots);
+        let mut m: HashMap<Id, Id> =
+            HashMap::with_capacity_and_hasher(order.len(), Default::default());
+        for id in order {
+            let n = self.node(id);
+            let new = if let Some(&r) = replace.get(&n) {
+                r
+            } else {
+                match n {
+                    Node::Un(op, a) => {
+                        let a = m[&a];
+                        self.un(op, a)
+                    }
+                    Node::Bin(op, a, b) => {
+                        let (a, b) = (m[&a], m[&b]);
+                        self.bin(op, a, b)
+                    }
+                    Node::Select(c, a, b) => {
+                        let (c, a, b) = (m[&c], m[&a], m[&b]);
+                        self.select(c, a, b)
+                    }
+                    _ => id,
+                }
+            };
+            m.insert(id, new);
+        }
+        m
+    }
+
+    /// A printable view of one expression, with leaf names supplied by `names`.
+    pub fn show<'a>(&'a self, id: Id, names: &'a dyn Fn(Node) -> String) -> Show<'a> {
+        Show {
+            dag: self,
+            id,
+            names,
+        }
+    }
+}
+
+pub fn eval_un(op: Un, x: f64) -> f64 {
+    use crate::expr::{eval_func, Func};
+    match op {
+        Un::Neg => -x,
+        Un::Not => f64::from(x == 0.0),
+        Un::Sqrt => x.sqrt(),
+        Un::Abs => x.abs(),
+        Un::Exp => x.exp(),
+        Un::Ln => x.ln(),
+        Un::Log10 => x.log10(),
+        Un::Sin => x.sin(),
+        Un::Cos => x.cos(),
+        Un::Tan => x.tan(),
+        Un::Tanh => x.tanh(),
+        Un::Atan => x.atan(),
+        Un::Sign => eval_func(Func::Sign, &[x]),
+        Un::Step => eval_func(Func::Step, &[x]),
+    }
+}
+
+pub fn eval_bin(op: Bin, a: f64, b: f64) -> f64 {
+    use crate::ast::BinOp;
+    use crate::expr::eval_bin as e;
+    match op {
+        Bin::Add => a + b,
+        Bin::Mul => a * b,
+        Bin::Div => a / b,
+        Bin::Pow => a.powf(b),
+        Bin::Min => a.min(b),
+        Bin::Max => a.max(b),
+        Bin::Lt => e(BinOp::Lt, a, b),
+        Bin::Le => e(BinOp::Le, a, b),
+        Bin::Eq => e(BinOp::Eq, a, b),
+        Bin::Ne => e(BinOp::Ne, a, b),
+        Bin::And => e(BinOp::And, a, b),
+        Bin::Or => e(BinOp::Or, a, b),
+    }
+}
+
+/// `Display` of one expression; shared sub-expressions are printed in full.
+pub struct Show<'a> {
+    dag: &'a Dag,
+    id: Id,
+    names: &'a dyn Fn(Node) -> String,
+}
+
+fn prec(n: Node) -> u8 {
+    match n {
+        Node::Select(..) => 0,
+        Node::Bin(Bin::Or, ..) => 1,
+        Node::Bin(Bin::And, ..) => 2,
+        Node::Un(Un::Not, _) => 3,
+        Node::Bin(Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne, ..) => 4,
+        Node::Bin(Bin::Add, ..) => 5,
+        Node::Bin(Bin::Mul | Bin::Div, ..) => 6,
+        Node::Un(Un::Neg, _) => 7,
+        Node::Const(b) if f64::from_bits(b) < 0.0 => 7,
+        Node::Bin(Bin::Pow, ..) => 8,
+        _ => 9,
+    }
+}
+
+impl Show<'_> {
+    fn sub(&self, id: Id, min: u8, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = Show {
+            dag: self.dag,
+            id,
+            names: self.names,
+        };
+        if prec(self.dag.node(id)) < min {
+            write!(f, "({s})")
+        } else {
+            write!(f, "{s}")
+        }
+    }
+}
+
+impl fmt::Display for Show<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.dag.node(self.id);
+        match n {
+            Node::Const(b) => write!(f, "{}", crate::graph::fmt_num(f64::from_bits(b))),
+            Node::Time => write!(f, "t"),
+            Node::Param(_) | Node::State(_) | Node::Input(_) | Node::Unknown(_) => {
+                write!(f, "{}", (self.names)(n))
+            }
+            Node::Un(Un::Neg, a) => {
+                write!(f, "-")?;
+                self.sub(a, 8, f)
+            }
+            Node::Un(Un::Not, a) => {
+                write!(f, "not ")?;
+                self.sub(a, 4, f)
+            }
+            Node::Un(op, a) => {
+                let name = format!("{op:?}").to_lowercase();
+                write!(f, "{name}(")?;
+                self.sub(a, 0, f)?;
+                write!(f, ")")
+            }
+            Node::Bin(Bin::Add, a, b) => {
+                self.sub(a, 5, f)?;
+                match self.dag.node(b) {
+                    Node::Un(Un::Neg, nb) => {
+                        write!(f, " - ")?;
+                        self.sub(nb, 6, f)
+                    }
+                    _ => {
+                        write!(f, " + ")?;
+                        self.sub(b, 6, f)
+                    }
+                }
+            }
+            Node::Bin(op @ (Bin::Min | Bin::Max), a, b) => {
+                write!(f, "{}(", if op == Bin::Min { "min" } else { "max" })?;
+                self.sub(a, 0, f)?;
+                write!(f, ", ")?;
+                self.sub(b, 0, f)?;
+                write!(f, ")")
+            }
+            Node::Bin(op, a, b) => {
+                let (sym, p) = match op {
+                    Bin::Mul => ("*", 6),
+                    Bin::Div => ("/", 6),
+                    Bin::Pow => ("^", 8),
+                    Bin::Lt => ("<", 4),
+                    Bin::Le => ("<=", 4),
+                    Bin::Eq => ("==", 4),
+                    Bin::Ne => ("!=", 4),
+                    Bin::And => ("and", 2),
+                    Bin::Or => ("or", 1),
+                    Bin::Add | Bin::Min | Bin::Max => unreachable!("printed above"),
+                };
+                let (lmin, rmin) = if op == Bin::Pow {
+                    (p + 1, p)
+                } else {
+                    (p, p + 1)
+                };
+                self.sub(a, lmin, f)?;
+                write!(f, " {sym} ")?;
+                self.sub(b, rmin, f)
+            }
+            Node::Select(c, a, b) => {
+                write!(f, "if ")?;
+                self.sub(c, 1, f)?;
+                write!(f, " then ")?;
+                self.sub(a, 1, f)?;
+                write!(f, " else ")?;
+                self.sub(b, 0, f)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hash_consing_and_folding() {
+        let mut d = Dag::default();
+        let x = d.leaf(Node::State(0), Dim::NONE);
+        let y = d.leaf(Node::State(1), Dim::NONE);
+        assert_eq!(d.add(x, y), d.add(y, x));
+        let two = d.num(2.0);
+        let three = d.num(3.0);
+        assert_eq!(d.constant(d.clone().mul(two, three)), Some(6.0));
+        let zero = d.num(0.0);
+        assert_eq!(d.add(x, zero), x);
+        assert_eq!(d.mul(x, zero), zero);
+        let nx = d.neg(x);
+        assert_eq!(d.neg(nx), x);
+        assert_eq!(d.add(x, nx), zero);
+    }
+
+    #[test]
+    fn derivatives_of_products_and_powers() {
+        let mut d = Dag::default();
+        let x = d.leaf(Node::State(0), Dim::NONE);
+        let three = d.num(3.0);
+        let p = d.bin(Bin::Pow, x, three); // x^3
+        let dp = d.derivative(&[p], Node::State(0))[0];
+        // 3·x^2 at x = 2 is 12.
+        let names = |_: Node| "x".to_string();
+        let text = d.show(dp, &names).to_string();
+        assert_eq!(text, "3 * x ^ 2");
+    }
+}

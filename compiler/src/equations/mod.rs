@@ -1,0 +1,313 @@
+//! State equations: from a bond graph with causality to `dx/dt = f(t, x, p, u)`.
+//!
+//! Every bond's effort and flow is built as an expression by asking the element that sets
+//! it (`build`). A variable asked for while it is being built closes a zero-order causal
+//! loop: it is torn into an algebraic unknown with a residual. A storage in derivative
+//! causality needs the time derivative of its imposed variable: that becomes a linear
+//! expression in unknowns standing for the state derivatives. Unknowns are then grouped
+//! into blocks (strongly connected components); a linear block of up to four unknowns is
+//! solved symbolically, any other block is left to a Newton iteration at run time (`solve`).
+
+mod build;
+mod solve;
+
+pub use build::derive;
+
+use crate::causality::Causality;
+use crate::dag::{Dag, Id, Node};
+use crate::graph::{fmt_num, BondGraph};
+use crate::units::Dim;
+use std::fmt;
+
+/// What a state is.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StateKind {
+    /// q of a C in integral causality.
+    Displacement { element: u32 },
+    /// p of an I in integral causality.
+    Momentum { element: u32 },
+    /// A controller's own state.
+    Controller { index: u32 },
+    /// An energy: the integral of its integrand.
+    Energy { index: u32 },
+}
+
+#[derive(Clone, Debug)]
+pub struct StateInfo {
+    pub name: String,
+    pub kind: StateKind,
+    /// In words: "oil volume stored in line.oil".
+    pub meaning: String,
+    pub dim: Dim,
+    /// An expression of parameters.
+    pub initial: Id,
+}
+
+/// An independent parameter: one whose value in the model is a number. Parameters defined
+/// by expressions of others are inlined, so sensitivities reach through them.
+#[derive(Clone, Debug)]
+pub struct ParamInfo {
+    pub name: String,
+    pub value: f64,
+    pub dim: Dim,
+}
+
+/// One column of a table input.
+#[derive(Clone, Debug)]
+pub struct InputInfo {
+    pub name: String,
+    pub path: String,
+    pub time_column: String,
+    pub time_factor: f64,
+    pub column: String,
+    pub factor: f64,
+    pub dim: Dim,
+}
+
+/// An algebraic unknown left to the run-time Newton iteration.
+#[derive(Clone, Debug)]
+pub struct UnknownInfo {
+    pub name: String,
+    pub dim: Option<Dim>,
+    /// Zero when the unknown has its value.
+    pub residual: Id,
+}
+
+/// Unknowns solved together, in order.
+#[derive(Clone, Debug)]
+pub struct Block {
+    pub unknowns: Vec<u32>,
+    /// Affine in its unknowns: one Newton step solves it.
+    pub linear: bool,
+}
+
+/// How a zero-order causal loop was solved.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LoopSolution {
+    /// Linear, solved symbolically when the equations were derived.
+    Symbolic,
+    /// Solved by a Newton iteration inside the right-hand side.
+    Newton { linear: bool },
+}
+
+/// A zero-order causal loop, for the listing.
+#[derive(Clone, Debug)]
+pub struct LoopInfo {
+    /// The variables torn to open it.
+    pub torn: Vec<String>,
+    /// The elements around it.
+    pub elements: Vec<String>,
+    pub solution: LoopSolution,
+}
+
+/// A storage in derivative causality, eliminated: it has no state of its own.
+#[derive(Clone, Debug)]
+pub struct EliminatedInfo {
+    pub element: u32,
+    /// The integral storages it is coupled to.
+    pub coupled: Vec<String>,
+    pub effort: Id,
+    pub flow: Id,
+}
+
+#[derive(Clone, Debug)]
+pub struct OutputInfo {
+    pub name: String,
+    pub value: Id,
+    pub dim: Dim,
+}
+
+/// The state-space form of a model: what the code generator and the interpreter run.
+#[derive(Clone)]
+pub struct StateSpace {
+    pub name: String,
+    pub graph: BondGraph,
+    pub causality: Causality,
+    pub dag: Dag,
+    pub params: Vec<ParamInfo>,
+    pub inputs: Vec<InputInfo>,
+    pub states: Vec<StateInfo>,
+    /// `dxdt[i]` is the derivative of `states[i]`.
+    pub dxdt: Vec<Id>,
+    pub unknowns: Vec<UnknownInfo>,
+    /// The run-time unknowns in the order they are solved.
+    pub blocks: Vec<Block>,
+    pub outputs: Vec<OutputInfo>,
+    pub loops: Vec<LoopInfo>,
+    pub eliminated: Vec<EliminatedInfo>,
+}
+
+/// Symbolic partial derivatives for the code generator.
+#[derive(Clone, Debug)]
+pub struct Partials {
+    /// `dfdx[i][j]` = ∂(dx_i/dt)/∂x_j, holding the run-time unknowns fixed.
+    pub dfdx: Vec<Vec<Id>>,
+    /// `dfdp[i][k]` = ∂(dx_i/dt)/∂p_k.
+    pub dfdp: Vec<Vec<Id>>,
+    /// `dfdz[i][m]`, `drdx[m][j]`, `drdz[m][n]`, `drdp[m][k]`: the run-time unknowns'
+    /// part, combined by the implicit function theorem: dz/dx = -(∂r/∂z)⁻¹ ∂r/∂x.
+    pub dfdz: Vec<Vec<Id>>,
+    pub drdx: Vec<Vec<Id>>,
+    pub drdz: Vec<Vec<Id>>,
+    pub drdp: Vec<Vec<Id>>,
+}
+
+impl StateSpace {
+    /// The name of a leaf, for listings.
+    pub fn leaf_name(&self, n: Node) -> String {
+        match n {
+            Node::Param(i) => self.params[i as usize].name.clone(),
+            Node::State(i) => self.states[i as usize].name.clone(),
+            Node::Input(i) => self.inputs[i as usize].name.clone(),
+            Node::Unknown(i) => self.unknowns[i as usize].name.clone(),
+            Node::Time => "t".into(),
+            _ => "?".into(),
+        }
+    }
+
+    pub fn show(&self, id: Id) -> String {
+        let names = |n: Node| self.leaf_name(n);
+        self.dag.show(id, &names).to_string()
+    }
+
+    /// ∂f/∂x, ∂f/∂p and the unknowns' partials, built in the DAG.
+    pub fn partials(&mut self) -> Partials {
+        let nx = self.states.len();
+        let np = self.params.len();
+        let nz = self.unknowns.len();
+        let f = self.dxdt.clone();
+        let r: Vec<Id> = self.unknowns.iter().map(|u| u.residual).collect();
+        let mut by = |roots: &[Id], leaf: Node| self.dag.derivative(roots, leaf);
+        let cols = |n: usize,
+                    leaf: fn(u32) -> Node,
+                    roots: &[Id],
+                    by: &mut dyn FnMut(&[Id], Node) -> Vec<Id>| {
+            let c: Vec<Vec<Id>> = (0..n).map(|j| by(roots, leaf(j as u32))).collect();
+            // Transpose: row per root.
+            (0..roots.len())
+                .map(|i| c.iter().map(|col| col[i]).collect())
+                .collect::<Vec<Vec<Id>>>()
+        };
+        Partials {
+            dfdx: cols(nx, Node::State, &f, &mut by),
+            dfdp: cols(np, Node::Param, &f, &mut by),
+            dfdz: cols(nz, Node::Unknown, &f, &mut by),
+            drdx: cols(nx, Node::State, &r, &mut by),
+            drdz: cols(nz, Node::Unknown, &r, &mut by),
+            drdp: cols(np, Node::Param, &r, &mut by),
+        }
+    }
+
+    pub fn param_index(&self, name: &str) -> Option<usize> {
+        self.params.iter().position(|p| p.name == name)
+    }
+}
+
+impl fmt::Display for StateSpace {
+    /// The listing `shhs equations` prints; deterministic, and what the snapshots hold.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let g = &self.graph;
+        writeln!(f, "model {}", self.name)?;
+        writeln!(f, "states ({})", self.states.len())?;
+        for (i, s) in self.states.iter().enumerate() {
+            let unit = match s.kind {
+                StateKind::Energy { .. } if s.dim.same(Dim::new(2, 1, -2, 0)) => "J".to_string(),
+                _ => s.dim.to_string(),
+            };
+            writeln!(
+                f,
+                "  x{i} {} — {} [{unit}], initial {}",
+                s.name,
+                s.meaning,
+                self.show(s.initial)
+            )?;
+        }
+        writeln!(f, "parameters ({})", self.params.len())?;
+        for p in &self.params {
+            writeln!(f, "  {} = {} [{}]", p.name, fmt_num(p.value), p.dim)?;
+        }
+        if !self.inputs.is_empty() {
+            writeln!(f, "inputs ({})", self.inputs.len())?;
+            for u in &self.inputs {
+                writeln!(
+                    f,
+                    "  {} = column {} of {} [{}]",
+                    u.name, u.column, u.path, u.dim
+                )?;
+            }
+        }
+        writeln!(f, "causality")?;
+        write!(
+            f,
+            "{}",
+            crate::causality::Show {
+                g,
+                c: &self.causality
+            }
+        )?;
+        let mut storages = Vec::new();
+        for (i, el) in g.elements.iter().enumerate() {
+            if let Some(s) = self.causality.storage[i] {
+                storages.push(
+                    format!("{} {:?}", el.name, s)
+                        .to_lowercase()
+                        .replace("integral", "integral")
+                        .to_string(),
+                );
+            }
+        }
+        if !storages.is_empty() {
+            writeln!(f, "  storages: {}", storages.join(", "))?;
+        }
+        writeln!(f, "algebraic loops ({})", self.loops.len())?;
+        for (k, l) in self.loops.iter().enumerate() {
+            let how = match l.solution {
+                LoopSolution::Symbolic => "linear, solved symbolically".to_string(),
+                LoopSolution::Newton { linear: true } => {
+                    "linear, solved at run time (one Newton step)".to_string()
+                }
+                LoopSolution::Newton { linear: false } => {
+                    "nonlinear, Newton iteration in the right-hand side".to_string()
+                }
+            };
+            writeln!(
+                f,
+                "  loop {k}: {}; torn: {}; {how}",
+                l.elements.join(", "),
+                l.torn.join(", ")
+            )?;
+        }
+        if !self.eliminated.is_empty() {
+            writeln!(f, "eliminated storages ({})", self.eliminated.len())?;
+            for e in &self.eliminated {
+                let el = &g.elements[e.element as usize];
+                writeln!(
+                    f,
+                    "  {} ({}): derivative causality, coupled to {}; e = {}; f = {}",
+                    el.name,
+                    el.kind.name(),
+                    e.coupled.join(", "),
+                    self.show(e.effort),
+                    self.show(e.flow)
+                )?;
+            }
+        }
+        if !self.unknowns.is_empty() {
+            writeln!(f, "run-time unknowns ({})", self.unknowns.len())?;
+            for u in &self.unknowns {
+                writeln!(f, "  0 = {}   (for {})", self.show(u.residual), u.name)?;
+            }
+        }
+        writeln!(f, "derivatives")?;
+        for (i, s) in self.states.iter().enumerate() {
+            writeln!(f, "  d({})/dt = {}", s.name, self.show(self.dxdt[i]))?;
+        }
+        if !self.outputs.is_empty() {
+            writeln!(f, "outputs")?;
+            for o in &self.outputs {
+                writeln!(f, "  {} = {} [{}]", o.name, self.show(o.value), o.dim)?;
+            }
+        }
+        Ok(())
+    }
+}

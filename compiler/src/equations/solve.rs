@@ -1,0 +1,302 @@
+//! Solving the algebraic unknowns: blocks by strongly connected components, small linear
+//! blocks symbolically, the rest left to the run-time Newton iteration.
+
+use super::build::{Builder, UnkOrigin};
+use super::*;
+use rustc_hash::FxHashMap as HashMap;
+
+/// Linear blocks up to this size are solved symbolically; larger ones at run time.
+const SYMBOLIC_LIMIT: usize = 4;
+
+impl Builder<'_> {
+    pub(super) fn finish(mut self) -> StateSpace {
+        let n = self.unknowns.len();
+        let residual: Vec<Id> = self
+            .unknowns
+            .iter()
+            .map(|u| u.residual.expect("every unknown has a residual"))
+            .collect();
+        let blocks = components(&self.dag, &residual);
+
+        let mut subst: HashMap<Node, Id> = HashMap::default();
+        let mut numeric: Vec<(Vec<u32>, bool)> = Vec::new();
+        let mut solution: Vec<Option<LoopSolution>> = vec![None; n];
+        let mut current = residual.clone();
+        for block in blocks {
+            // Earlier symbolic solutions go in first.
+            let roots: Vec<Id> = block.iter().map(|&u| current[u as usize]).collect();
+            let m = self.dag.substitute(&roots, &subst);
+            for (&u, r) in block.iter().zip(&roots) {
+                current[u as usize] = m[r];
+            }
+            let res: Vec<Id> = block.iter().map(|&u| current[u as usize]).collect();
+            let jac: Vec<Vec<Id>> = {
+                let cols: Vec<Vec<Id>> = block
+                    .iter()
+                    .map(|&u| self.dag.derivative(&res, Node::Unknown(u)))
+                    .collect();
+                (0..block.len())
+                    .map(|i| cols.iter().map(|c| c[i]).collect())
+                    .collect()
+            };
+            let in_block = |n: Node| matches!(n, Node::Unknown(u) if block.contains(&u));
+            let linear = jac
+                .iter()
+                .flatten()
+                .all(|&j| !self.dag.depends(j, in_block));
+            let solved = if linear && block.len() <= SYMBOLIC_LIMIT {
+                // r(z) = J z + r(0) = 0  ⇒  J z = -r(0).
+                let zero: HashMap<Node, Id> = block
+                    .iter()
+                    .map(|&u| (Node::Unknown(u), self.dag.num(0.0)))
+                    .collect();
+                let m0 = self.dag.substitute(&res, &zero);
+                let rhs: Vec<Id> = res.iter().map(|r| self.dag.neg(m0[r])).collect();
+                gauss(&mut self.dag, jac, rhs)
+            } else {
+                None
+            };
+            match solved {
+                Some(z) => {
+                    for (&u, z) in block.iter().zip(z) {
+                        subst.insert(Node::Unknown(u), z);
+                        solution[u as usize] = Some(LoopSolution::Symbolic);
+                    }
+                }
+                None => {
+                    for &u in &block {
+                        solution[u as usize] = Some(LoopSolution::Newton { linear });
+                    }
+                    numeric.push((block, linear));
+                }
+            }
+        }
+
+        // Everything else, with the symbolic solutions in.
+        let mut roots: Vec<Id> = self.dxdt.clone();
+        roots.extend(self.outputs.iter().map(|o| o.value));
+        roots.extend(self.eliminated.iter().flat_map(|e| [e.effort, e.flow]));
+        roots.extend(
+            numeric
+                .iter()
+                .flat_map(|(b, _)| b.iter().map(|&u| current[u as usize])),
+        );
+        let m = self.dag.substitute(&roots, &subst);
+
+        // Renumber the run-time unknowns 0..k in solve order.
+        let mut renumber: HashMap<Node, Id> = HashMap::default();
+        let mut unknowns = Vec::new();
+        let mut blocks = Vec::new();
+        let mut order: Vec<u32> = Vec::new();
+        for (b, linear) in &numeric {
+            let mut ids = Vec::new();
+            for &u in b {
+                let k = order.len() as u32;
+                order.push(u);
+                ids.push(k);
+                let info = &self.unknowns[u as usize];
+                let leaf = self.dag.leaf(
+                    Node::Unknown(1_000_000_000 + k),
+                    info.dim.unwrap_or(Dim::NONE),
+                );
+                renumber.insert(Node::Unknown(u), leaf);
+            }
+            blocks.push(Block {
+                unknowns: ids,
+                linear: *linear,
+            });
+        }
+        let roots2: Vec<Id> = roots.iter().map(|r| m[r]).collect();
+        let m2 = self.dag.substitute(&roots2, &renumber);
+        // Second pass: the temporary indices to their final ones.
+        let mut fin: HashMap<Node, Id> = HashMap::default();
+        for (k, &u) in order.iter().enumerate() {
+            let dim = self.unknowns[u as usize].dim;
+            let leaf = self.dag.fresh_unknown(k as u32, dim);
+            fin.insert(Node::Unknown(1_000_000_000 + k as u32), leaf);
+        }
+        let roots3: Vec<Id> = roots2.iter().map(|r| m2[r]).collect();
+        let m3 = self.dag.substitute(&roots3, &fin);
+        let map = |id: Id| m3[&m2[&m[&id]]];
+
+        let dxdt: Vec<Id> = self.dxdt.iter().map(|&d| map(d)).collect();
+        let outputs: Vec<OutputInfo> = self
+            .outputs
+            .iter()
+            .map(|o| OutputInfo {
+                name: o.name.clone(),
+                value: map(o.value),
+                dim: o.dim,
+            })
+            .collect();
+        let eliminated: Vec<EliminatedInfo> = self
+            .eliminated
+            .iter()
+            .map(|e| EliminatedInfo {
+                element: e.element,
+                coupled: e.coupled.clone(),
+                effort: map(e.effort),
+                flow: map(e.flow),
+            })
+            .collect();
+        for &u in &order {
+            let info = &self.unknowns[u as usize];
+            unknowns.push(UnknownInfo {
+                name: info.name.clone(),
+                dim: info.dim,
+                residual: map(current[u as usize]),
+            });
+        }
+
+        // Loops for the listing: one per zero-order loop torn while building.
+        let mut loops = Vec::new();
+        for (k, (torn, elements)) in self.loops.iter().enumerate() {
+            let u = self
+                .unknowns
+                .iter()
+                .position(|x| x.origin == UnkOrigin::Loop(k))
+                .expect("a loop has its unknown");
+            loops.push(LoopInfo {
+                torn: torn.clone(),
+                elements: elements.clone(),
+                solution: solution[u].clone().expect("every unknown is solved"),
+            });
+        }
+        for (u, x) in self.unknowns.iter().enumerate() {
+            if let UnkOrigin::Inverse(r) = x.origin {
+                loops.push(LoopInfo {
+                    torn: vec![x.name.clone()],
+                    elements: vec![self.g.elements[r as usize].name.clone()],
+                    solution: solution[u].clone().expect("every unknown is solved"),
+                });
+            }
+        }
+
+        StateSpace {
+            name: self.g.name.clone(),
+            graph: self.g.clone(),
+            causality: self.c,
+            dag: self.dag,
+            params: self.params,
+            inputs: self.inputs,
+            states: self.states,
+            dxdt,
+            unknowns,
+            blocks,
+            outputs,
+            loops,
+            eliminated,
+        }
+    }
+}
+
+/// Blocks of unknowns that must be solved together, dependencies first (Tarjan).
+fn components(dag: &Dag, residual: &[Id]) -> Vec<Vec<u32>> {
+    let n = residual.len();
+    let deps: Vec<Vec<u32>> = residual
+        .iter()
+        .map(|&r| {
+            let mut d: Vec<u32> = dag
+                .reachable(&[r])
+                .into_iter()
+                .filter_map(|id| {
+                    if let Node::Unknown(u) = dag.node(id) {
+                        Some(u)
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            d.sort();
+            d
+        })
+        .collect();
+    struct T<'a> {
+        deps: &'a [Vec<u32>],
+        index: Vec<Option<usize>>,
+        low: Vec<usize>,
+        on: Vec<bool>,
+        stack: Vec<u32>,
+        next: usize,
+        out: Vec<Vec<u32>>,
+    }
+    fn visit(t: &mut T, v: u32) {
+        t.index[v as usize] = Some(t.next);
+        t.low[v as usize] = t.next;
+        t.next += 1;
+        t.stack.push(v);
+        t.on[v as usize] = true;
+        for &w in &t.deps[v as usize] {
+            match t.index[w as usize] {
+                None => {
+                    visit(t, w);
+                    t.low[v as usize] = t.low[v as usize].min(t.low[w as usize]);
+                }
+                Some(i) if t.on[w as usize] => t.low[v as usize] = t.low[v as usize].min(i),
+                _ => {}
+            }
+        }
+        if Some(t.low[v as usize]) == t.index[v as usize] {
+            let mut c = Vec::new();
+            while let Some(w) = t.stack.pop() {
+                t.on[w as usize] = false;
+                c.push(w);
+                if w == v {
+                    break;
+                }
+            }
+            c.sort();
+            t.out.push(c);
+        }
+    }
+    let mut t = T {
+        deps: &deps,
+        index: vec![None; n],
+        low: vec![0; n],
+        on: vec![false; n],
+        stack: Vec::new(),
+        next: 0,
+        out: Vec::new(),
+    };
+    for v in 0..n as u32 {
+        if t.index[v as usize].is_none() {
+            visit(&mut t, v);
+        }
+    }
+    t.out
+}
+
+/// Solve `a z = b` symbolically by Gaussian elimination; `None` if no pivot is found.
+fn gauss(dag: &mut Dag, mut a: Vec<Vec<Id>>, mut b: Vec<Id>) -> Option<Vec<Id>> {
+    let n = b.len();
+    for col in 0..n {
+        // A constant pivot is safest; otherwise any that is not the constant zero.
+        let pivot = (col..n)
+            .find(|&r| dag.constant(a[r][col]).is_some_and(|v| v != 0.0))
+            .or_else(|| (col..n).find(|&r| dag.constant(a[r][col]) != Some(0.0)))?;
+        a.swap(col, pivot);
+        b.swap(col, pivot);
+        for r in col + 1..n {
+            if dag.constant(a[r][col]) == Some(0.0) {
+                continue;
+            }
+            let factor = dag.div(a[r][col], a[col][col]);
+            for k in col..n {
+                let t = dag.mul(factor, a[col][k]);
+                a[r][k] = dag.sub(a[r][k], t);
+            }
+            let t = dag.mul(factor, b[col]);
+            b[r] = dag.sub(b[r], t);
+        }
+    }
+    let mut z = vec![0; n];
+    for r in (0..n).rev() {
+        let mut acc = b[r];
+        for k in r + 1..n {
+            let t = dag.mul(a[r][k], z[k]);
+            acc = dag.sub(acc, t);
+        }
+        z[r] = dag.div(acc, a[r][r]);
+    }
+    Some(z)
+}
