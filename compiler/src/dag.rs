@@ -697,7 +697,8 @@ mod tests {
         assert_eq!(d.add(x, y), d.add(y, x));
         let two = d.num(2.0);
         let three = d.num(3.0);
-        assert_eq!(d.constant(d.clone().mul(two, three)), Some(6.0));
+        let six = d.mul(two, three);
+        assert_eq!(d.constant(six), Some(6.0));
         let zero = d.num(0.0);
         assert_eq!(d.add(x, zero), x);
         assert_eq!(d.mul(x, zero), zero);
