@@ -3,7 +3,8 @@
 //! the yardstick the generated code is tested against, so it favours plainness.
 
 use crate::dag::{eval_bin, eval_un, Id, Node};
-use crate::equations::{Partials, StateSpace};
+use crate::equations::{Block, Partials, StateSpace};
+use nalgebra::{DMatrix, DVector};
 
 /// Why the unknowns could not be solved.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,48 +84,106 @@ impl Interp {
         }
     }
 
-    /// Solve the unknowns block by block (Newton with the symbolic Jacobian).
+    /// Solve the unknowns block by block: Newton with the symbolic Jacobian, damped by
+    /// the natural monotonicity test (Deuflhard): a step λΔ is taken when the next
+    /// simplified Newton correction is smaller than (1 − λ/2)‖Δ‖. Starts from the last
+    /// solution, and once more from zero if that fails.
     pub fn solve(&mut self, t: f64, x: &[f64], p: &[f64], u: &[f64]) -> Result<(), SolveFailure> {
         let blocks = self.ss.blocks.clone();
         for block in &blocks {
-            let n = block.unknowns.len();
-            let mut it = 0;
-            loop {
-                self.sweep(t, x, p, u);
-                let r: Vec<f64> = block
-                    .unknowns
-                    .iter()
-                    .map(|&k| self.vals[self.ss.unknowns[k as usize].residual as usize])
-                    .collect();
-                let j = nalgebra::DMatrix::from_fn(n, n, |a, b| {
-                    let (ka, kb) = (block.unknowns[a] as usize, block.unknowns[b] as usize);
-                    self.vals[self.parts.drdz[ka][kb] as usize]
-                });
-                let step = j
-                    .lu()
-                    .solve(&nalgebra::DVector::from_vec(r.iter().map(|v| -v).collect()));
-                let Some(step) = step.filter(|s| s.iter().all(|v| v.is_finite())) else {
-                    return Err(self.failure(block.unknowns[0], it));
-                };
-                let mut worst = (0.0f64, block.unknowns[0]);
-                for (a, &k) in block.unknowns.iter().enumerate() {
-                    let z = &mut self.z[k as usize];
-                    *z += step[a];
-                    let rel = step[a].abs() / (z.abs() + 1e-300);
-                    if rel > worst.0 {
-                        worst = (rel, k);
+            let start: Vec<f64> = block.unknowns.iter().map(|&k| self.z[k as usize]).collect();
+            if self.newton(block, t, x, p, u).is_err() {
+                for &k in &block.unknowns {
+                    self.z[k as usize] = 0.0;
+                }
+                if let Err(e) = self.newton(block, t, x, p, u) {
+                    for (&k, v) in block.unknowns.iter().zip(start) {
+                        self.z[k as usize] = v;
                     }
-                }
-                it += 1;
-                if block.linear || worst.0 <= 1e-12 {
-                    break;
-                }
-                if it >= MAX_NEWTON {
-                    return Err(self.failure(worst.1, it));
+                    return Err(e);
                 }
             }
         }
         Ok(())
+    }
+
+    /// Residuals and Jacobian of one block at the current unknowns.
+    fn block_system(
+        &mut self,
+        block: &Block,
+        t: f64,
+        x: &[f64],
+        p: &[f64],
+        u: &[f64],
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        self.sweep(t, x, p, u);
+        let n = block.unknowns.len();
+        let r = DVector::from_fn(n, |a, _| {
+            self.vals[self.ss.unknowns[block.unknowns[a] as usize].residual as usize]
+        });
+        let j = DMatrix::from_fn(n, n, |a, b| {
+            let (ka, kb) = (block.unknowns[a] as usize, block.unknowns[b] as usize);
+            self.vals[self.parts.drdz[ka][kb] as usize]
+        });
+        (r, j)
+    }
+
+    /// Scaled size of a correction: relative to the unknowns, absolute near zero.
+    fn size(&self, block: &Block, d: &DVector<f64>) -> f64 {
+        block
+            .unknowns
+            .iter()
+            .zip(d.iter())
+            .map(|(&k, v)| v.abs() / (self.z[k as usize].abs() + 1e-30))
+            .fold(0.0, f64::max)
+    }
+
+    fn newton(
+        &mut self,
+        block: &Block,
+        t: f64,
+        x: &[f64],
+        p: &[f64],
+        u: &[f64],
+    ) -> Result<(), SolveFailure> {
+        let first = block.unknowns[0];
+        for it in 0..MAX_NEWTON {
+            let (r, j) = self.block_system(block, t, x, p, u);
+            let lu = j.lu();
+            let Some(step) = lu.solve(&(-&r)).filter(|s| s.iter().all(|v| v.is_finite())) else {
+                return Err(self.failure(first, it));
+            };
+            let norm = step.norm();
+            if block.linear {
+                self.shift(block, &step, 1.0);
+                return Ok(());
+            }
+            if self.size(block, &step) <= 1e-12 {
+                self.shift(block, &step, 1.0);
+                return Ok(());
+            }
+            let mut lambda = 1.0;
+            loop {
+                self.shift(block, &step, lambda);
+                let (r2, _) = self.block_system(block, t, x, p, u);
+                let next = lu.solve(&(-&r2)).map_or(f64::INFINITY, |s| s.norm());
+                if next.is_finite() && next <= (1.0 - lambda / 2.0) * norm {
+                    break;
+                }
+                self.shift(block, &step, -lambda);
+                lambda /= 2.0;
+                if lambda < 1e-10 {
+                    return Err(self.failure(first, it));
+                }
+            }
+        }
+        Err(self.failure(first, MAX_NEWTON))
+    }
+
+    fn shift(&mut self, block: &Block, step: &DVector<f64>, lambda: f64) {
+        for (a, &k) in block.unknowns.iter().enumerate() {
+            self.z[k as usize] += lambda * step[a];
+        }
     }
 
     fn failure(&self, k: u32, iterations: usize) -> SolveFailure {
@@ -188,19 +247,19 @@ impl Interp {
         x: &[f64],
         p: &[f64],
         u: &[f64],
-    ) -> Result<nalgebra::DMatrix<f64>, SolveFailure> {
+    ) -> Result<DMatrix<f64>, SolveFailure> {
         self.solve(t, x, p, u)?;
         self.sweep(t, x, p, u);
         let v = |id: Id| self.vals[id as usize];
         let nx = x.len();
         let nz = self.z.len();
-        let fx = nalgebra::DMatrix::from_fn(nx, nx, |i, j| v(self.parts.dfdx[i][j]));
+        let fx = DMatrix::from_fn(nx, nx, |i, j| v(self.parts.dfdx[i][j]));
         if nz == 0 {
             return Ok(fx);
         }
-        let fz = nalgebra::DMatrix::from_fn(nx, nz, |i, j| v(self.parts.dfdz[i][j]));
-        let rz = nalgebra::DMatrix::from_fn(nz, nz, |i, j| v(self.parts.drdz[i][j]));
-        let rx = nalgebra::DMatrix::from_fn(nz, nx, |i, j| v(self.parts.drdx[i][j]));
+        let fz = DMatrix::from_fn(nx, nz, |i, j| v(self.parts.dfdz[i][j]));
+        let rz = DMatrix::from_fn(nz, nz, |i, j| v(self.parts.drdz[i][j]));
+        let rx = DMatrix::from_fn(nz, nx, |i, j| v(self.parts.drdx[i][j]));
         let dzdx = rz.lu().solve(&rx).ok_or_else(|| self.failure(0, 0))?;
         Ok(fx - fz * dzdx)
     }

@@ -19,6 +19,7 @@ pub fn state_space(path: &str) -> StateSpace {
 fn every_model_has_a_stable_equation_listing() {
     let mut files = shhs_files("models/examples");
     files.extend(shhs_files("models"));
+    files.extend(shhs_files("tests/models"));
     for path in files {
         let ss = state_space(&path);
         insta::with_settings!({ snapshot_path => "snapshots/equations", prepend_module_to_snapshot => false, omit_expression => true, description => path.clone() }, {
@@ -377,4 +378,126 @@ fn inertias_through_a_gear_become_one() {
             vec![("j1.p", j1 * t / (j1 + j2 / (n * n)))]
         },
     );
+}
+
+/// Bisection on a decreasing function; the reference the Newton blocks are checked against.
+fn root(mut lo: f64, mut hi: f64, h: impl Fn(f64) -> f64) -> f64 {
+    assert!(
+        h(lo) >= 0.0 && h(hi) <= 0.0,
+        "no sign change in [{lo}, {hi}]"
+    );
+    for _ in 0..300 {
+        let mid = 0.5 * (lo + hi);
+        if h(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+fn sqrt_reg(x: f64, x0: f64) -> f64 {
+    x / (x * x + x0 * x0).sqrt().sqrt()
+}
+fn smooth_step(x: f64, w: f64) -> f64 {
+    0.5 * (1.0 + (x / w).tanh())
+}
+
+#[test]
+fn two_nonlinear_resistors_in_series() {
+    let path = "tests/models/orifices-in-series.shhs";
+    agrees(
+        path,
+        &[("tank1.q", 4e-2), ("tank2.q", 8e-2)],
+        (0.0, 1.0),
+        |a| {
+            let (p1, p2) = (a.x("tank1.q") / a.p("C1"), a.x("tank2.q") / a.p("C2"));
+            let (cd, area, rho, dpl) = (a.p("Cd"), a.p("A"), a.p("rho"), a.p("dp_lin"));
+            let (g, gl, pc) = (a.p("G"), a.p("G_leak"), a.p("p_crack"));
+            let orifice = |e: f64| cd * area * sqrt_reg(2.0 * e / rho, 2.0 * dpl / rho);
+            let check = |e: f64| g * (e - pc) * smooth_step(e - pc, 0.2e5) + gl * e;
+            let d = p1 - p2;
+            let span = d.abs() + 1e8;
+            let eo = root(-span, span, |eo| check(d - eo) - orifice(eo));
+            let f = orifice(eo);
+            vec![("tank1.q", -f), ("tank2.q", f)]
+        },
+    );
+}
+
+#[test]
+fn four_way_junction_without_storage() {
+    agrees(
+        "tests/models/four-way-junction.shhs",
+        &[
+            ("pump_side.q", 3e-5),
+            ("accumulator.q", 3e-2),
+            ("motor_side.q", 6e-5),
+        ],
+        (0.0, 1.0),
+        |a| {
+            let pm = a.x("pump_side.q") / a.p("C_p");
+            let pa = a.x("accumulator.q") / a.p("C_a");
+            let pt = a.x("motor_side.q") / a.p("C_m");
+            let (r1, r2, cd, av, rho) =
+                (a.p("R_h1"), a.p("R_h2"), a.p("Cd"), a.p("A_v"), a.p("rho"));
+            let (pset, go, gc) = (a.p("p_set"), a.p("G_open"), a.p("G_closed"));
+            let valve = |e: f64| cd * av * sqrt_reg(2.0 * e / rho, 2.0 * 1e5 / rho);
+            let relief = |e: f64| go * (e - pset) * smooth_step(e - pset, 1e5) + gc * e;
+            let balance = |p2: f64| (pm - p2) / r1 + valve(pa - p2) - relief(p2) - (p2 - pt) / r2;
+            let p2 = root(-1e9, 1e9, balance);
+            vec![
+                ("pump_side.q", -(pm - p2) / r1),
+                ("accumulator.q", -valve(pa - p2)),
+                ("motor_side.q", (p2 - pt) / r2),
+            ]
+        },
+    );
+}
+
+/// The Jacobian (symbolic partials, unknowns eliminated by the implicit function theorem)
+/// against central differences of the right-hand side.
+#[test]
+fn jacobians_match_finite_differences() {
+    for (path, scale) in [
+        (
+            "tests/models/four-way-junction.shhs",
+            vec![3e-5, 3e-2, 6e-5],
+        ),
+        ("tests/models/orifices-in-series.shhs", vec![4e-2, 8e-2]),
+        ("models/examples/two-masses.shhs", vec![1.0]),
+        ("models/examples/dc-motor.shhs", vec![1e-3, 1e-2]),
+    ] {
+        let ss = state_space(path);
+        let mut interp = Interp::new(&ss);
+        let p = interp.params();
+        let mut rng = Rng::new(42);
+        for _ in 0..20 {
+            let x: Vec<f64> = scale.iter().map(|s| s * rng.range(0.2, 1.0)).collect();
+            let jac = interp.jacobian(0.3, &x, &p, &[]).unwrap();
+            for j in 0..x.len() {
+                let h = 1e-6 * x[j].abs().max(1e-12);
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[j] += h;
+                xm[j] -= h;
+                let (mut fp, mut fm) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+                interp.rhs(0.3, &xp, &p, &[], &mut fp).unwrap();
+                interp.rhs(0.3, &xm, &p, &[], &mut fm).unwrap();
+                for i in 0..x.len() {
+                    let fd = (fp[i] - fm[i]) / (2.0 * h);
+                    let tol = 1e-5 * (fd.abs().max(jac[(i, j)].abs()))
+                        + 1e-9
+                            * (0..x.len())
+                                .map(|k| jac[(i, k)].abs() * scale[k] / scale[j])
+                                .fold(0.0, f64::max);
+                    assert!(
+                        (fd - jac[(i, j)]).abs() <= tol,
+                        "{path}: ∂f{i}/∂x{j} = {} but differences give {fd}",
+                        jac[(i, j)]
+                    );
+                }
+            }
+        }
+    }
 }

@@ -148,27 +148,39 @@ impl Builder<'_> {
             });
         }
 
-        // Loops for the listing: one per zero-order loop torn while building.
-        let mut loops = Vec::new();
-        for (k, (torn, elements)) in self.loops.iter().enumerate() {
-            let u = self
-                .unknowns
-                .iter()
-                .position(|x| x.origin == UnkOrigin::Loop(k))
-                .expect("a loop has its unknown");
-            loops.push(LoopInfo {
-                torn: torn.clone(),
-                elements: elements.clone(),
-                solution: solution[u].clone().expect("every unknown is solved"),
-            });
+        // Loops for the listing: the torn and inverted variables of one block together.
+        let mut loops: Vec<LoopInfo> = Vec::new();
+        let mut block_of = vec![usize::MAX; n];
+        for (bi, b) in components(&self.dag, &residual).iter().enumerate() {
+            for &u in b {
+                block_of[u as usize] = bi;
+            }
         }
+        let mut seen: Vec<usize> = Vec::new();
         for (u, x) in self.unknowns.iter().enumerate() {
-            if let UnkOrigin::Inverse(r) = x.origin {
-                loops.push(LoopInfo {
-                    torn: vec![x.name.clone()],
-                    elements: vec![self.g.elements[r as usize].name.clone()],
-                    solution: solution[u].clone().expect("every unknown is solved"),
-                });
+            let elements: Vec<String> = match x.origin {
+                UnkOrigin::Loop(k) => self.loops[k].1.clone(),
+                UnkOrigin::Inverse(r) => vec![self.g.elements[r as usize].name.clone()],
+                UnkOrigin::Derivative(_) => continue,
+            };
+            let solution = solution[u].clone().expect("every unknown is solved");
+            match seen.iter().position(|&b| b == block_of[u]) {
+                Some(i) => {
+                    loops[i].torn.push(x.name.clone());
+                    loops[i].elements.extend(elements);
+                    loops[i].elements.sort();
+                    loops[i].elements.dedup();
+                }
+                None => {
+                    seen.push(block_of[u]);
+                    let mut elements = elements;
+                    elements.sort();
+                    loops.push(LoopInfo {
+                        torn: vec![x.name.clone()],
+                        elements,
+                        solution,
+                    });
+                }
             }
         }
 
