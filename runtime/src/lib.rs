@@ -1,7 +1,12 @@
-//! The `shhs` runtime: tables and drive cycles (and, as the project grows, the `System`
-//! trait, integrators, energy accounting and optimisers).
+//! The `shhs` runtime: the `System` trait, integrators, tables and drive cycles.
 //!
 //! The runtime never depends on the compiler: it can be tested and benchmarked with
 //! hand-written systems.
 
+pub mod integrate;
+pub mod linalg;
+pub mod system;
 pub mod table;
+
+pub use integrate::{integrate, Failure, FailureKind, Method, Options, Stats};
+pub use system::{RhsError, System};

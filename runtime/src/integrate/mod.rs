@@ -1,0 +1,330 @@
+//! Integrators: an adaptive explicit pair (Dormand–Prince 5(4)) and an adaptive L-stable
+//! Rosenbrock method with the analytic Jacobian (Rodas4), under one driver that never
+//! steps across a breakpoint (the samples of a drive cycle), stops on the output grid,
+//! and ends a failure with the time, the state and what was computed so far.
+
+mod dopri5;
+mod rodas4;
+
+use crate::system::{RhsError, System};
+use std::fmt;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Dormand–Prince 5(4), explicit: for non-stiff models.
+    Dopri5,
+    /// Rodas4 (Hairer–Wanner), L-stable Rosenbrock of order 4(3): for stiff models.
+    Rodas4,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Dopri5 => "dopri5",
+            Method::Rodas4 => "rodas4",
+        }
+    }
+    /// The order of the embedded (lower) solution plus one, for step-size control.
+    fn error_exponent(self) -> f64 {
+        match self {
+            Method::Dopri5 => 1.0 / 5.0,
+            Method::Rodas4 => 1.0 / 4.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub method: Method,
+    pub rtol: f64,
+    pub atol: f64,
+    /// Record the solution on this grid (and at the end); `None` records every step.
+    pub every: Option<f64>,
+    /// The largest step.
+    pub h_max: f64,
+    /// Take steps of exactly this size with no error control (for convergence studies).
+    pub fixed_step: Option<f64>,
+    pub max_steps: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            method: Method::Rodas4,
+            rtol: 1e-6,
+            atol: 1e-9,
+            every: None,
+            h_max: f64::INFINITY,
+            fixed_step: None,
+            max_steps: 50_000_000,
+        }
+    }
+}
+
+/// Counts of the work done.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stats {
+    pub steps: usize,
+    pub rejected: usize,
+    pub rhs: usize,
+    pub jacobians: usize,
+    pub factorizations: usize,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum FailureKind {
+    /// The step needed fell below what floating point can resolve at this time.
+    StepSizeUnderflow,
+    /// A state or derivative became NaN or infinite.
+    NonFinite,
+    /// The right-hand side could not be evaluated (an algebraic loop did not solve).
+    Rhs(RhsError),
+    /// `max_steps` was reached.
+    TooManySteps,
+}
+
+/// Why an integration stopped early: when, and which state is to blame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Failure {
+    pub kind: FailureKind,
+    pub t: f64,
+    /// The state most responsible (the largest error, or the first non-finite one).
+    pub state: Option<usize>,
+    pub stats: Stats,
+}
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.kind {
+            FailureKind::StepSizeUnderflow => {
+                write!(f, "the step size underflowed at t = {} s", self.t)
+            }
+            FailureKind::NonFinite => {
+                write!(f, "a state became NaN or infinite at t = {} s", self.t)
+            }
+            FailureKind::Rhs(e) => write!(f, "the right-hand side failed at t = {} s: {e}", self.t),
+            FailureKind::TooManySteps => write!(
+                f,
+                "more than the allowed number of steps by t = {} s",
+                self.t
+            ),
+        }
+    }
+}
+
+/// Scaled RMS norm of an error vector.
+fn error_norm(err: &[f64], x0: &[f64], x1: &[f64], o: &Options) -> (f64, usize) {
+    let n = err.len().max(1) as f64;
+    let mut s = 0.0;
+    let mut worst = (0.0, 0);
+    for i in 0..err.len() {
+        let sc = o.atol + o.rtol * x0[i].abs().max(x1[i].abs());
+        let e = err[i] / sc;
+        if !(e.abs() <= worst.0) {
+            worst = (e.abs(), i);
+        }
+        s += e * e;
+    }
+    ((s / n).sqrt(), worst.1)
+}
+
+/// One step of a method: from (t, x) with step h to `x1`, with an error estimate.
+pub(crate) trait Stepper {
+    /// Called at the start and after every stop, where the derivative may jump.
+    fn restart(
+        &mut self,
+        sys: &mut dyn System,
+        t: f64,
+        x: &[f64],
+        stats: &mut Stats,
+    ) -> Result<(), RhsError>;
+    fn step(
+        &mut self,
+        sys: &mut dyn System,
+        t: f64,
+        h: f64,
+        x: &[f64],
+        x1: &mut [f64],
+        err: &mut [f64],
+        stats: &mut Stats,
+    ) -> Result<(), RhsError>;
+    /// The step was accepted: (t + h, x1) is the new point.
+    fn accept(&mut self);
+    /// dx/dt at the start of the current step.
+    fn f0(&self) -> &[f64];
+}
+
+/// Integrate from `t0` to `t1`, updating `x` in place; `observe(t, x)` sees the solution
+/// at the start, on the output grid (or every step) and at the end.
+pub fn integrate(
+    sys: &mut dyn System,
+    t0: f64,
+    t1: f64,
+    x: &mut [f64],
+    o: &Options,
+    observe: &mut dyn FnMut(f64, &[f64]),
+) -> Result<Stats, Failure> {
+    let n = x.len();
+    let mut stats = Stats::default();
+    let mut stepper: Box<dyn Stepper> = match o.method {
+        Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
+        Method::Rodas4 => Box::new(rodas4::Rodas4::new(n)),
+    };
+    let fail = |kind, t, state, stats| {
+        Err(Failure {
+            kind,
+            t,
+            state,
+            stats,
+        })
+    };
+
+    // Stops: breakpoints inside (t0, t1), the output grid, and t1.
+    let mut stops: Vec<f64> = sys
+        .breakpoints()
+        .iter()
+        .copied()
+        .filter(|&b| b > t0 && b < t1)
+        .collect();
+    let mut grid: Vec<f64> = Vec::new();
+    if let Some(dt) = o.every {
+        let mut k = 1.0;
+        while t0 + k * dt < t1 - 1e-12 * dt {
+            grid.push(t0 + k * dt);
+            k += 1.0;
+        }
+    }
+    stops.extend(&grid);
+    stops.push(t1);
+    stops.sort_by(f64::total_cmp);
+    stops.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
+
+    observe(t0, x);
+    let mut t = t0;
+    let mut x1 = vec![0.0; n];
+    let mut err = vec![0.0; n];
+    if let Err(e) = stepper.restart(sys, t, x, &mut stats) {
+        return fail(FailureKind::Rhs(e), t, None, stats);
+    }
+    let mut h = match o.fixed_step {
+        Some(h) => h,
+        None => initial_step(sys, t, x, stepper.f0(), o, &mut stats).min(o.h_max),
+    };
+    let mut gi = 0; // next grid point
+    for &stop in &stops {
+        while t < stop {
+            if stats.steps + stats.rejected >= o.max_steps {
+                return fail(FailureKind::TooManySteps, t, None, stats);
+            }
+            let last = h >= stop - t;
+            let hs = if last { stop - t } else { h.min(o.h_max) };
+            let h_min = 16.0 * f64::EPSILON * t.abs().max(stop.abs()).max(1e-300);
+            if hs < h_min && !last {
+                let (_, worst) = error_norm(&err, x, &x1, o);
+                return fail(FailureKind::StepSizeUnderflow, t, Some(worst), stats);
+            }
+            let r = stepper.step(sys, t, hs, x, &mut x1, &mut err, &mut stats);
+            let (e, worst) = match r {
+                Ok(()) if x1.iter().all(|v| v.is_finite()) => {
+                    if o.fixed_step.is_some() {
+                        (0.0, 0)
+                    } else {
+                        error_norm(&err, x, &x1, o)
+                    }
+                }
+                Ok(()) => (
+                    f64::INFINITY,
+                    x1.iter().position(|v| !v.is_finite()).unwrap_or(0),
+                ),
+                Err(ref why) => {
+                    if hs < 1e3 * h_min || o.fixed_step.is_some() {
+                        return fail(FailureKind::Rhs(why.clone()), t, None, stats);
+                    }
+                    (f64::INFINITY, 0)
+                }
+            };
+            if e <= 1.0 {
+                stats.steps += 1;
+                t = if last { stop } else { t + hs };
+                x.copy_from_slice(&x1);
+                stepper.accept();
+                if o.every.is_none() && t < stop {
+                    observe(t, x);
+                }
+                if o.fixed_step.is_none() {
+                    let fac = if e == 0.0 {
+                        5.0
+                    } else {
+                        (0.9 * e.powf(-o.method.error_exponent())).clamp(0.2, 5.0)
+                    };
+                    // A step shortened only to land on the stop does not shrink the next one.
+                    h = if last { h.max(hs * fac) } else { hs * fac };
+                }
+            } else {
+                stats.rejected += 1;
+                if !e.is_finite() && hs < 1e3 * h_min {
+                    return fail(FailureKind::NonFinite, t, Some(worst), stats);
+                }
+                h = if e.is_finite() {
+                    hs * (0.9 * e.powf(-o.method.error_exponent())).clamp(0.1, 0.9)
+                } else {
+                    hs * 0.25
+                };
+            }
+        }
+        // At a stop: record it if it is on the grid (or the end), and restart the method.
+        let on_grid = gi < grid.len() && (grid[gi] - stop).abs() <= 1e-12 * stop.abs().max(1.0);
+        if on_grid {
+            gi += 1;
+        }
+        if on_grid || o.every.is_none() || stop == t1 {
+            observe(stop, x);
+        }
+        if stop < t1 {
+            if let Err(e) = stepper.restart(sys, t, x, &mut stats) {
+                return fail(FailureKind::Rhs(e), t, None, stats);
+            }
+        }
+    }
+    Ok(stats)
+}
+
+/// Hairer's starting step: an explicit Euler probe of the local derivative scale.
+fn initial_step(
+    sys: &mut dyn System,
+    t: f64,
+    x: &[f64],
+    f0: &[f64],
+    o: &Options,
+    stats: &mut Stats,
+) -> f64 {
+    let n = x.len();
+    let sc = |i: usize| o.atol + o.rtol * x[i].abs();
+    let norm = |v: &dyn Fn(usize) -> f64| {
+        ((0..n).map(|i| (v(i) / sc(i)).powi(2)).sum::<f64>() / n.max(1) as f64).sqrt()
+    };
+    let d0 = norm(&|i| x[i]);
+    let d1 = norm(&|i| f0[i]);
+    let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
+    let x1: Vec<f64> = (0..n).map(|i| x[i] + h0 * f0[i]).collect();
+    let mut f1 = vec![0.0; n];
+    stats.rhs += 1;
+    if sys.rhs(t + h0, &x1, &mut f1).is_err() {
+        return h0;
+    }
+    let d2 = norm(&|i| (f1[i] - f0[i]) / h0);
+    let q = 1.0 / o.method.error_exponent();
+    let h1 = if d1.max(d2) <= 1e-15 {
+        (h0 * 1e-3).max(1e-6)
+    } else {
+        (0.01 / d1.max(d2)).powf(1.0 / q)
+    };
+    (100.0 * h0).min(h1)
+}
+
+#[cfg(test)]
+mod tests;

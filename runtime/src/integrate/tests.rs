@@ -1,0 +1,227 @@
+//! Integrators on hand-written systems with known solutions.
+
+use super::*;
+
+/// x' = f(t, x) from a closure, with an optional analytic Jacobian.
+struct Ode<F: FnMut(f64, &[f64], &mut [f64])> {
+    n: usize,
+    f: F,
+    breaks: Vec<f64>,
+}
+
+impl<F: FnMut(f64, &[f64], &mut [f64])> System for Ode<F> {
+    fn len(&self) -> usize {
+        self.n
+    }
+    fn rhs(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), RhsError> {
+        (self.f)(t, x, dx);
+        Ok(())
+    }
+    fn breakpoints(&self) -> &[f64] {
+        &self.breaks
+    }
+}
+
+fn ode<F: FnMut(f64, &[f64], &mut [f64])>(n: usize, f: F) -> Ode<F> {
+    Ode {
+        n,
+        f,
+        breaks: Vec::new(),
+    }
+}
+
+fn run(sys: &mut dyn System, t1: f64, x: &mut [f64], o: &Options) -> Stats {
+    integrate(sys, 0.0, t1, x, o, &mut |_, _| {}).unwrap_or_else(|f| panic!("{f}"))
+}
+
+#[test]
+fn both_methods_meet_tight_tolerances_on_decay() {
+    for method in [Method::Dopri5, Method::Rodas4] {
+        let o = Options {
+            method,
+            rtol: 1e-10,
+            atol: 1e-14,
+            ..Options::default()
+        };
+        let mut x = [1.0];
+        run(&mut ode(1, |_, x, d| d[0] = -2.0 * x[0]), 3.0, &mut x, &o);
+        let exact = (-6.0f64).exp();
+        assert!(
+            ((x[0] - exact) / exact).abs() < 1e-8,
+            "{method:?}: {} vs {exact}",
+            x[0]
+        );
+    }
+}
+
+/// The observed order under halving of a fixed step matches each method's order.
+#[test]
+fn observed_orders_of_convergence() {
+    // x' = -x + sin t, x(0) = 1: x = 1.5 e^{-t} + (sin t - cos t)/2.
+    let exact = |t: f64| 1.5 * (-t).exp() + 0.5 * (t.sin() - t.cos());
+    for (method, order, hs) in [
+        (Method::Dopri5, 5.0, [0.05, 0.025, 0.0125]),
+        (Method::Rodas4, 4.0, [0.1, 0.05, 0.025]),
+    ] {
+        let errs: Vec<f64> = hs
+            .iter()
+            .map(|&h| {
+                let o = Options {
+                    method,
+                    fixed_step: Some(h),
+                    ..Options::default()
+                };
+                let mut x = [1.0];
+                run(
+                    &mut ode(1, |t, x, d| d[0] = -x[0] + t.sin()),
+                    2.0,
+                    &mut x,
+                    &o,
+                );
+                (x[0] - exact(2.0)).abs()
+            })
+            .collect();
+        for w in errs.windows(2) {
+            let p = (w[0] / w[1]).log2();
+            assert!(
+                (p - order).abs() < 0.35,
+                "{method:?}: observed order {p:.2}, expected {order}"
+            );
+        }
+    }
+}
+
+/// Van der Pol with μ = 1000: stiff. Rodas4 crosses it in few steps; its result agrees
+/// with a tight Dopri5 reference over a short, still tractable interval.
+#[test]
+fn rodas4_handles_a_stiff_oscillator() {
+    let vdp = |_: f64, x: &[f64], d: &mut [f64]| {
+        d[0] = x[1];
+        d[1] = 1000.0 * ((1.0 - x[0] * x[0]) * x[1]) - x[0];
+    };
+    let o = Options {
+        method: Method::Rodas4,
+        rtol: 1e-6,
+        atol: 1e-9,
+        ..Options::default()
+    };
+    let mut x = [2.0, 0.0];
+    let stats = run(&mut ode(2, vdp), 1500.0, &mut x, &o);
+    assert!(stats.steps < 5000, "{stats:?}");
+    let mut xs = [2.0, 0.0];
+    let mut xr = [2.0, 0.0];
+    run(&mut ode(2, vdp), 10.0, &mut xs, &o);
+    let tight = Options {
+        method: Method::Dopri5,
+        rtol: 1e-11,
+        atol: 1e-13,
+        ..Options::default()
+    };
+    run(&mut ode(2, vdp), 10.0, &mut xr, &tight);
+    assert!((xs[0] - xr[0]).abs() < 1e-5, "{} vs {}", xs[0], xr[0]);
+}
+
+/// A lossless oscillator keeps its energy over 100 periods.
+#[test]
+fn a_lossless_oscillator_keeps_its_energy() {
+    for method in [Method::Dopri5, Method::Rodas4] {
+        let o = Options {
+            method,
+            rtol: 1e-10,
+            atol: 1e-12,
+            ..Options::default()
+        };
+        let mut x = [1.0, 0.0];
+        run(
+            &mut ode(2, |_, x, d| {
+                d[0] = x[1];
+                d[1] = -x[0];
+            }),
+            200.0 * std::f64::consts::PI,
+            &mut x,
+            &o,
+        );
+        let e = 0.5 * (x[0] * x[0] + x[1] * x[1]);
+        assert!((e - 0.5).abs() < 1e-6, "{method:?}: energy {e}");
+    }
+}
+
+/// A blow-up ends with a failure at the right time, naming the state, after recording
+/// what was computed.
+#[test]
+fn a_blow_up_fails_with_time_and_state() {
+    for method in [Method::Dopri5, Method::Rodas4] {
+        let o = Options {
+            method,
+            ..Options::default()
+        };
+        let mut x = [0.0, 1.0];
+        let mut seen = 0;
+        let f = integrate(
+            &mut ode(2, |_, x, d| {
+                d[0] = 0.0;
+                d[1] = x[1] * x[1];
+            }),
+            0.0,
+            2.0,
+            &mut x,
+            &o,
+            &mut |_, _| seen += 1,
+        )
+        .expect_err("x' = x² from 1 blows up at t = 1");
+        assert!((f.t - 1.0).abs() < 1e-3, "{method:?}: failed at {}", f.t);
+        assert_eq!(f.state, Some(1), "{method:?}: {f:?}");
+        assert!(seen > 1, "the computed part was observed");
+    }
+}
+
+/// Breakpoints are never stepped over: a table-like input with a kink at 1.5 s is
+/// integrated exactly, where stepping across the kink costs accuracy.
+#[test]
+fn breakpoints_are_not_straddled() {
+    let ramp = |t: f64, _: &[f64], d: &mut [f64]| d[0] = if t < 1.5 { t } else { 3.0 - t };
+    let o = Options {
+        method: Method::Dopri5,
+        rtol: 1e-4,
+        atol: 1e-6,
+        ..Options::default()
+    };
+    let mut calls: Vec<f64> = Vec::new();
+    let mut x = [0.0];
+    let mut sys = Ode {
+        n: 1,
+        f: ramp,
+        breaks: vec![1.5],
+    };
+    integrate(&mut sys, 0.0, 3.0, &mut x, &o, &mut |t, _| calls.push(t)).unwrap();
+    assert!((x[0] - 2.25).abs() < 1e-12, "x(3) = {}", x[0]);
+    assert!(calls.contains(&1.5));
+    let mut y = [0.0];
+    integrate(&mut ode(1, ramp), 0.0, 3.0, &mut y, &o, &mut |_, _| {}).unwrap();
+    assert!(
+        (y[0] - 2.25).abs() > 1e-10,
+        "without the breakpoint the kink costs accuracy: {}",
+        y[0]
+    );
+}
+
+#[test]
+fn the_output_grid_is_exact() {
+    let o = Options {
+        method: Method::Rodas4,
+        every: Some(0.25),
+        ..Options::default()
+    };
+    let mut ts = Vec::new();
+    let mut x = [1.0];
+    integrate(
+        &mut ode(1, |_, x, d| d[0] = -x[0]),
+        0.0,
+        1.0,
+        &mut x,
+        &o,
+        &mut |t, _| ts.push(t),
+    )
+    .unwrap();
+    assert_eq!(ts, [0.0, 0.25, 0.5, 0.75, 1.0]);
+}

@@ -1,0 +1,83 @@
+//! In-place dense LU with partial pivoting on a preallocated nalgebra matrix, so the
+//! stiff integrator factorises without allocating in its step loop.
+
+use nalgebra::{DMatrix, DVector};
+
+/// Factorise `a` in place (L below the diagonal, unit diagonal implied; U on and above).
+/// Returns false if a pivot is zero or not finite.
+pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
+    let n = a.nrows();
+    for k in 0..n {
+        let mut p = k;
+        let mut best = a[(k, k)].abs();
+        for i in k + 1..n {
+            let v = a[(i, k)].abs();
+            if v > best {
+                best = v;
+                p = i;
+            }
+        }
+        piv[k] = p;
+        if !(best > 0.0) || !best.is_finite() {
+            return false;
+        }
+        if p != k {
+            a.swap_rows(p, k);
+        }
+        let d = a[(k, k)];
+        for i in k + 1..n {
+            a[(i, k)] /= d;
+        }
+        for j in k + 1..n {
+            let akj = a[(k, j)];
+            if akj != 0.0 {
+                for i in k + 1..n {
+                    let l = a[(i, k)];
+                    a[(i, j)] -= l * akj;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Solve with a factorisation from `lu_in_place`, overwriting `b` with the solution.
+pub fn lu_solve(a: &DMatrix<f64>, piv: &[usize], b: &mut DVector<f64>) {
+    let n = a.nrows();
+    for k in 0..n {
+        if piv[k] != k {
+            b.swap_rows(k, piv[k]);
+        }
+    }
+    for i in 0..n {
+        let mut s = b[i];
+        for j in 0..i {
+            s -= a[(i, j)] * b[j];
+        }
+        b[i] = s;
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for j in i + 1..n {
+            s -= a[(i, j)] * b[j];
+        }
+        b[i] = s / a[(i, i)];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solves_a_pivoting_system() {
+        let m = DMatrix::from_row_slice(3, 3, &[0.0, 2.0, 1.0, 1.0, 1.0, 1.0, 4.0, -1.0, 3.0]);
+        let x = DVector::from_vec(vec![1.0, -2.0, 0.5]);
+        let mut b = &m * &x;
+        let mut a = m.clone();
+        let mut piv = vec![0; 3];
+        assert!(lu_in_place(&mut a, &mut piv));
+        lu_solve(&a, &piv, &mut b);
+        assert!((b - x).norm() < 1e-14);
+    }
+}

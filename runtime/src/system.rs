@@ -1,0 +1,62 @@
+//! The `System` trait: what an integrator needs of a model.
+
+use std::fmt;
+
+/// A right-hand side that could not be evaluated (an algebraic loop that did not solve).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RhsError {
+    pub message: String,
+}
+
+impl fmt::Display for RhsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+/// An ordinary differential equation dx/dt = f(t, x), with its Jacobian.
+///
+/// Implementations hold their own parameters and inputs; they are called many times per
+/// step and must not allocate.
+pub trait System {
+    /// The number of states.
+    fn len(&self) -> usize;
+
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// dx/dt at (t, x).
+    fn rhs(&mut self, t: f64, x: &[f64], dxdt: &mut [f64]) -> Result<(), RhsError>;
+
+    /// ∂f/∂x at (t, x), column-major n×n (`jac[i + n*j]` = ∂fᵢ/∂xⱼ). The default is a
+    /// forward difference, for systems without an analytic Jacobian.
+    fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+        let n = self.len();
+        let mut f0 = vec![0.0; n];
+        let mut f1 = vec![0.0; n];
+        let mut xp = x.to_vec();
+        self.rhs(t, x, &mut f0)?;
+        for j in 0..n {
+            let h = f64::EPSILON.sqrt() * x[j].abs().max(1e-8);
+            xp[j] = x[j] + h;
+            self.rhs(t, &xp, &mut f1)?;
+            xp[j] = x[j];
+            for i in 0..n {
+                jac[i + n * j] = (f1[i] - f0[i]) / h;
+            }
+        }
+        Ok(())
+    }
+
+    /// Times at which the right-hand side has a kink or a jump (the samples of a table
+    /// input): no step is taken across one.
+    fn breakpoints(&self) -> &[f64] {
+        &[]
+    }
+
+    /// A name for state `i`, for messages.
+    fn state_name(&self, i: usize) -> String {
+        format!("x{i}")
+    }
+}
