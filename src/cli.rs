@@ -35,6 +35,31 @@ enum Command {
         #[command(flatten)]
         set: SetArgs,
     },
+    /// Compile to native code and integrate; write a CSV and print a summary.
+    Simulate {
+        file: String,
+        /// End time (units accepted; default: the end of the input tables, else 10 s).
+        #[arg(long, value_name = "TIME")]
+        t_end: Option<String>,
+        #[command(flatten)]
+        set: SetArgs,
+        #[arg(long, default_value_t = 1e-6)]
+        rtol: f64,
+        #[arg(long, default_value_t = 1e-10)]
+        atol: f64,
+        /// `rodas4` (stiff, default) or `dopri5` (explicit).
+        #[arg(long, default_value = "rodas4")]
+        method: MethodArg,
+        /// Write time, states and outputs to this CSV file.
+        #[arg(short = 'o', long = "output", value_name = "CSV")]
+        output: Option<String>,
+        /// Record on this time grid (units accepted), not every step.
+        #[arg(long, value_name = "DT")]
+        every: Option<String>,
+        /// The summary as `text` or `json`.
+        #[arg(long, default_value = "text")]
+        format: Format,
+    },
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
         file: String,
@@ -46,6 +71,18 @@ enum Command {
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Emit {
     Graph,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Rodas4,
+    Dopri5,
+}
+
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum Format {
+    Text,
+    Json,
 }
 
 #[derive(clap::Args)]
@@ -109,6 +146,58 @@ pub fn run() -> i32 {
             }
             Err(code) => code,
         }),
+        Command::Simulate {
+            file,
+            t_end,
+            set,
+            rtol,
+            atol,
+            method,
+            output,
+            every,
+            format,
+        } => {
+            let parse_time = |what: &str, v: &Option<String>| -> Result<Option<f64>, String> {
+                v.as_ref()
+                    .map(|s| {
+                        quantity(s, units::Dim::new(0, 0, 1, 0))
+                            .map_err(|e| format!("--{what} {s}: {e}"))
+                    })
+                    .transpose()
+            };
+            let (t_end, every) = match (parse_time("t-end", &t_end), parse_time("every", &every)) {
+                (Ok(a), Ok(b)) => (a, b),
+                (Err(e), _) | (_, Err(e)) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            if !(rtol > 0.0 && atol > 0.0)
+                || t_end.is_some_and(|t| !(t > 0.0))
+                || every.is_some_and(|d| !(d > 0.0))
+            {
+                eprintln!("error: --rtol, --atol, --t-end and --every must be positive");
+                return EXIT_USAGE;
+            }
+            let method = match method {
+                MethodArg::Rodas4 => shhs_runtime::Method::Rodas4,
+                MethodArg::Dopri5 => shhs_runtime::Method::Dopri5,
+            };
+            let options = shhs_runtime::Options {
+                method,
+                rtol,
+                atol,
+                every,
+                ..Default::default()
+            };
+            let req = crate::simulate::Request {
+                t_end,
+                options,
+                csv: output,
+                json: format == Format::Json,
+            };
+            with_model(&file, &set, |r| simulate(r, &req))
+        }
         Command::Graph { file, set } => with_model(&file, &set, |r| {
             match shhs_compiler::causality::assign(&r.graph) {
                 Ok(c) => {
@@ -124,6 +213,81 @@ pub fn run() -> i32 {
             }
         }),
     }
+}
+
+fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 {
+    let ss = match derive(r) {
+        Ok(ss) => ss,
+        Err(code) => return code,
+    };
+    let (outcome, csv) = match crate::simulate::run(&ss, req) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return EXIT_MODEL;
+        }
+    };
+    if let Some(path) = &req.csv {
+        if let Err(e) = crate::simulate::write_atomic(path, &csv) {
+            eprintln!("error: {e}");
+            return EXIT_USAGE;
+        }
+    }
+    print!(
+        "{}",
+        crate::simulate::summary(&ss, &outcome, req.options.method, req.json)
+    );
+    match &outcome.failure {
+        None => 0,
+        Some(f) => {
+            eprintln!("error: {}", crate::simulate::describe_failure(&ss, f));
+            if let Some(path) = &req.csv {
+                eprintln!("  the results up to the failure are in {path}, marked incomplete");
+            }
+            crate::simulate::EXIT_NUMERICAL
+        }
+    }
+}
+
+/// A quantity with an optional unit (`1369`, `20min`, `0.5 s`), in SI, of dimension `dim`.
+fn quantity(text: &str, dim: units::Dim) -> Result<f64, String> {
+    let (v, d) = parse_value(text)?;
+    if let Some(d) = d {
+        if !d.same(dim) {
+            return Err(format!("expected a quantity in {dim}, got {d}"));
+        }
+    }
+    Ok(v)
+}
+
+/// `12.5`, `11cc/rev`, `2 bar`: the SI value and the dimension of its unit, if written.
+fn parse_value(value: &str) -> Result<(f64, Option<units::Dim>), String> {
+    let value = value.trim();
+    let split = value
+        .char_indices()
+        .find(|&(i, c)| {
+            c.is_alphabetic()
+                && !((c == 'e' || c == 'E')
+                    && value[i + 1..]
+                        .starts_with(|d: char| d.is_ascii_digit() || d == '-' || d == '+'))
+        })
+        .map_or(value.len(), |(i, _)| i);
+    let (num, unit) = value.split_at(split);
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{}` is not a number", num.trim()))?;
+    let (factor, dim) = if unit.trim().is_empty() {
+        (1.0, None)
+    } else {
+        let u = units::parse_unit_text(unit.trim())?;
+        (u.factor, Some(u.dim))
+    };
+    let si = v * factor;
+    if !si.is_finite() {
+        return Err("the value is not finite".into());
+    }
+    Ok((si, dim))
 }
 
 /// Derive the state equations, rendering any diagnostic; `Err` holds the exit code.
@@ -181,32 +345,8 @@ fn parse_overrides(items: &[String]) -> Result<Overrides, String> {
                 "`--set {item}`: write NAME=VALUE, e.g. `--set V_a=10L`"
             ));
         };
-        let (name, value) = (name.trim(), value.trim());
-        let split = value
-            .char_indices()
-            .find(|&(i, c)| {
-                c.is_alphabetic()
-                    && !((c == 'e' || c == 'E')
-                        && value[i + 1..]
-                            .starts_with(|d: char| d.is_ascii_digit() || d == '-' || d == '+'))
-            })
-            .map_or(value.len(), |(i, _)| i);
-        let (num, unit) = value.split_at(split);
-        let v: f64 = num
-            .trim()
-            .parse()
-            .map_err(|_| format!("`--set {item}`: `{}` is not a number", num.trim()))?;
-        let (factor, dim) = if unit.trim().is_empty() {
-            (1.0, None)
-        } else {
-            let u =
-                units::parse_unit_text(unit.trim()).map_err(|e| format!("`--set {item}`: {e}"))?;
-            (u.factor, Some(u.dim))
-        };
-        let si = v * factor;
-        if !si.is_finite() {
-            return Err(format!("`--set {item}`: the value is not finite"));
-        }
+        let name = name.trim();
+        let (si, dim) = parse_value(value).map_err(|e| format!("`--set {item}`: {e}"))?;
         if o.values.insert(name.to_string(), (si, dim)).is_some() {
             return Err(format!("`--set {name}` is given twice"));
         }

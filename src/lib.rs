@@ -2,5 +2,6 @@
 //! compiler reads through. This is the only crate that touches the file system and prints.
 
 pub mod cli;
+pub mod simulate;
 
 pub use cli::FsLoader;

@@ -27,3 +27,4 @@ pub use source::{Loader, MemoryLoader};
 pub fn check(root: &str, loader: &dyn Loader, overrides: &Overrides) -> Result<Resolved, Failure> {
     resolve::resolve(root, loader, overrides)
 }
+pub mod codegen;

@@ -1,0 +1,107 @@
+//! The one ABI of generated code, and the only `unsafe` in the compiler.
+//!
+//! Every generated function has the C signature
+//!
+//! ```text
+//! extern "C" fn(t: f64, x: *const f64, p: *const f64, u: *const f64, z: *const f64, out: *mut f64)
+//! ```
+//!
+//! reading the states `x`, parameters `p`, inputs `u` and run-time unknowns `z`, and
+//! writing its results to `out`. Math the ISA has no instruction for is imported from the
+//! `extern "C"` functions below, by the names in [`SYMBOLS`].
+//!
+//! # Safety
+//!
+//! A generated function reads exactly `StateSpace::states.len()` values from `x`,
+//! `params.len()` from `p`, `inputs.len()` from `u`, `unknowns.len()` from `z`, and writes
+//! exactly as many values to `out` as the function has results. [`Function::call`] checks
+//! those lengths before it calls, and the `JITModule` that owns the code outlives every
+//! `Function` (both live in `CompiledModel`). Generated code never stores a pointer and
+//! never calls back into Rust except the pure math functions here.
+
+/// The signature of generated code.
+pub type RawFn =
+    unsafe extern "C" fn(f64, *const f64, *const f64, *const f64, *const f64, *mut f64);
+
+/// A generated function with the lengths it was compiled for.
+#[derive(Clone, Copy)]
+pub struct Function {
+    raw: RawFn,
+    pub lens: Lens,
+    pub outputs: usize,
+}
+
+/// How many values each argument array holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Lens {
+    pub x: usize,
+    pub p: usize,
+    pub u: usize,
+    pub z: usize,
+}
+
+impl Function {
+    /// # Safety
+    /// `code` must be generated code with the ABI above for these lengths, alive for as
+    /// long as the `Function` is used.
+    pub(crate) unsafe fn new(code: *const u8, lens: Lens, outputs: usize) -> Function {
+        // SAFETY: the caller promises `code` has the `RawFn` signature.
+        let raw = unsafe { std::mem::transmute::<*const u8, RawFn>(code) };
+        Function { raw, lens, outputs }
+    }
+
+    /// Run it. Panics if a slice has the wrong length (a bug in the caller, never input).
+    pub fn call(&self, t: f64, x: &[f64], p: &[f64], u: &[f64], z: &[f64], out: &mut [f64]) {
+        assert_eq!(x.len(), self.lens.x, "states");
+        assert_eq!(p.len(), self.lens.p, "parameters");
+        assert_eq!(u.len(), self.lens.u, "inputs");
+        assert_eq!(z.len(), self.lens.z, "unknowns");
+        assert_eq!(out.len(), self.outputs, "results");
+        // SAFETY: the lengths match what the code was generated for (checked above), and
+        // the code is alive (see the module's Safety section).
+        unsafe {
+            (self.raw)(
+                t,
+                x.as_ptr(),
+                p.as_ptr(),
+                u.as_ptr(),
+                z.as_ptr(),
+                out.as_mut_ptr(),
+            )
+        }
+    }
+}
+
+macro_rules! unary {
+    ($($name:ident => $f:expr),* $(,)?) => {
+        $(extern "C" fn $name(x: f64) -> f64 { $f(x) })*
+    };
+}
+
+unary! {
+    shhs_exp => f64::exp,
+    shhs_ln => f64::ln,
+    shhs_log10 => f64::log10,
+    shhs_sin => f64::sin,
+    shhs_cos => f64::cos,
+    shhs_tan => f64::tan,
+    shhs_tanh => f64::tanh,
+    shhs_atan => f64::atan,
+}
+
+extern "C" fn shhs_pow(a: f64, b: f64) -> f64 {
+    a.powf(b)
+}
+
+/// Imported math: symbol name, address, arity.
+pub const SYMBOLS: [(&str, *const u8, usize); 9] = [
+    ("shhs_exp", shhs_exp as *const u8, 1),
+    ("shhs_ln", shhs_ln as *const u8, 1),
+    ("shhs_log10", shhs_log10 as *const u8, 1),
+    ("shhs_sin", shhs_sin as *const u8, 1),
+    ("shhs_cos", shhs_cos as *const u8, 1),
+    ("shhs_tan", shhs_tan as *const u8, 1),
+    ("shhs_tanh", shhs_tanh as *const u8, 1),
+    ("shhs_atan", shhs_atan as *const u8, 1),
+    ("shhs_pow", shhs_pow as *const u8, 2),
+];

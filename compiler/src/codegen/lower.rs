@@ -1,0 +1,112 @@
+//! Lowering: the DAG nodes that some results need, in id (topological) order, become
+//! straight-line Cranelift IR; the results are stored to `out`.
+
+use crate::dag::{Bin, Dag, Id, Node, Un};
+use cranelift_codegen::ir::condcodes::FloatCC;
+use cranelift_codegen::ir::{types, FuncRef, InstBuilder, MemFlagsData, Value};
+use cranelift_frontend::FunctionBuilder;
+use std::collections::HashMap;
+
+/// The imported math functions, declared in the function being built.
+pub struct Imports {
+    pub by_name: HashMap<&'static str, FuncRef>,
+}
+
+/// Emit code computing `roots` into `out[k]`; `args` are the function's parameters
+/// `(t, x, p, u, z, out)`.
+pub fn emit(b: &mut FunctionBuilder, dag: &Dag, roots: &[Id], args: &[Value], imports: &Imports) {
+    let (t, x, p, u, z, out) = (args[0], args[1], args[2], args[3], args[4], args[5]);
+    let mf = MemFlagsData::trusted().with_readonly();
+    let order = dag.reachable(roots);
+    let mut v: HashMap<Id, Value> = HashMap::with_capacity(order.len());
+    let zero = b.ins().f64const(0.0);
+    let one = b.ins().f64const(1.0);
+    let offset = |i: u32| i32::try_from(8 * i as usize).expect("arrays fit 2 GiB");
+    let flag = |b: &mut FunctionBuilder, cc: FloatCC, a: Value, c: Value| {
+        let f = b.ins().fcmp(cc, a, c);
+        b.ins().select(f, one, zero)
+    };
+    for id in order {
+        let val = match dag.node(id) {
+            Node::Const(bits) => b.ins().f64const(f64::from_bits(bits)),
+            Node::Time => t,
+            Node::Param(i) => b.ins().load(types::F64, mf, p, offset(i)),
+            Node::State(i) => b.ins().load(types::F64, mf, x, offset(i)),
+            Node::Input(i) => b.ins().load(types::F64, mf, u, offset(i)),
+            Node::Unknown(i) => b.ins().load(types::F64, mf, z, offset(i)),
+            Node::Un(op, a) => {
+                let a = v[&a];
+                match op {
+                    Un::Neg => b.ins().fneg(a),
+                    Un::Sqrt => b.ins().sqrt(a),
+                    Un::Abs => b.ins().fabs(a),
+                    Un::Not => flag(b, FloatCC::Equal, a, zero),
+                    Un::Step => flag(b, FloatCC::GreaterThanOrEqual, a, zero),
+                    Un::Sign => {
+                        let pos = flag(b, FloatCC::GreaterThan, a, zero);
+                        let neg = flag(b, FloatCC::LessThan, a, zero);
+                        b.ins().fsub(pos, neg)
+                    }
+                    Un::Exp
+                    | Un::Ln
+                    | Un::Log10
+                    | Un::Sin
+                    | Un::Cos
+                    | Un::Tan
+                    | Un::Tanh
+                    | Un::Atan => {
+                        let name = match op {
+                            Un::Exp => "shhs_exp",
+                            Un::Ln => "shhs_ln",
+                            Un::Log10 => "shhs_log10",
+                            Un::Sin => "shhs_sin",
+                            Un::Cos => "shhs_cos",
+                            Un::Tan => "shhs_tan",
+                            Un::Tanh => "shhs_tanh",
+                            _ => "shhs_atan",
+                        };
+                        let call = b.ins().call(imports.by_name[name], &[a]);
+                        b.inst_results(call)[0]
+                    }
+                }
+            }
+            Node::Bin(op, a, c) => {
+                let (a, c) = (v[&a], v[&c]);
+                match op {
+                    Bin::Add => b.ins().fadd(a, c),
+                    Bin::Mul => b.ins().fmul(a, c),
+                    Bin::Div => b.ins().fdiv(a, c),
+                    Bin::Min => b.ins().fmin(a, c),
+                    Bin::Max => b.ins().fmax(a, c),
+                    Bin::Pow => {
+                        let call = b.ins().call(imports.by_name["shhs_pow"], &[a, c]);
+                        b.inst_results(call)[0]
+                    }
+                    Bin::Lt => flag(b, FloatCC::LessThan, a, c),
+                    Bin::Le => flag(b, FloatCC::LessThanOrEqual, a, c),
+                    Bin::Eq => flag(b, FloatCC::Equal, a, c),
+                    Bin::Ne => flag(b, FloatCC::NotEqual, a, c),
+                    Bin::And | Bin::Or => {
+                        let x1 = b.ins().fcmp(FloatCC::NotEqual, a, zero);
+                        let x2 = b.ins().fcmp(FloatCC::NotEqual, c, zero);
+                        let r = if op == Bin::And {
+                            b.ins().band(x1, x2)
+                        } else {
+                            b.ins().bor(x1, x2)
+                        };
+                        b.ins().select(r, one, zero)
+                    }
+                }
+            }
+            Node::Select(c, a, e) => {
+                let cond = b.ins().fcmp(FloatCC::NotEqual, v[&c], zero);
+                b.ins().select(cond, v[&a], v[&e])
+            }
+        };
+        v.insert(id, val);
+    }
+    let store = MemFlagsData::trusted();
+    for (k, r) in roots.iter().enumerate() {
+        b.ins().store(store, v[r], out, offset(k as u32));
+    }
+}

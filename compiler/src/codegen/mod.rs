@@ -1,0 +1,231 @@
+//! Native code: the state equations JIT-compiled with Cranelift into functions of one ABI
+//! (`abi`), and a [`Simulation`] that runs them as a `runtime::System`.
+//!
+//! First the partial derivatives are built in the DAG; then each group of results (the
+//! right-hand side, the Jacobian blocks, the residuals, the outputs, the sensitivities) is
+//! lowered into one function; then the module is finalised and the pointers kept beside
+//! the module that owns their code.
+
+pub mod abi;
+mod lower;
+mod simulation;
+
+pub use abi::{Function, Lens};
+pub use simulation::{Series, Simulation};
+
+use crate::dag::Id;
+use crate::equations::StateSpace;
+use cranelift_codegen::ir::{types, AbiParam, InstBuilder};
+use cranelift_codegen::settings::{self, Configurable};
+use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
+use cranelift_jit::{JITBuilder, JITModule};
+use cranelift_module::{Linkage, Module};
+use std::collections::HashMap;
+use std::fmt;
+
+#[derive(Clone, Debug, Default)]
+pub struct CompileOptions {
+    /// Also compile ∂f/∂p and ∂r/∂p, for gradients.
+    pub sensitivities: bool,
+}
+
+/// Code generation failed (a Cranelift error: a bug, or a model beyond its limits).
+#[derive(Debug, Clone)]
+pub struct CodegenError(pub String);
+
+impl fmt::Display for CodegenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "code generation failed: {}", self.0)
+    }
+}
+
+impl std::error::Error for CodegenError {}
+
+/// The compiled functions of one model. Matrices are column-major.
+pub struct Functions {
+    /// dx/dt.
+    pub rhs: Function,
+    /// ∂f/∂x (nx×nx), ∂f/∂z (nx×nz), ∂r/∂x (nz×nx), ∂r/∂z (nz×nz).
+    pub dfdx: Function,
+    pub dfdz: Option<Function>,
+    pub drdx: Option<Function>,
+    pub drdz: Option<Function>,
+    /// The residuals of every run-time unknown.
+    pub residuals: Option<Function>,
+    pub outputs: Function,
+    /// Initial states from parameters.
+    pub initial: Function,
+    /// ∂f/∂p (nx×np) and ∂r/∂p (nz×np), with `CompileOptions::sensitivities`.
+    pub dfdp: Option<Function>,
+    pub drdp: Option<Function>,
+}
+
+/// A model compiled to native code. Owns the JIT module, so its functions stay valid.
+pub struct CompiledModel {
+    pub ss: StateSpace,
+    pub fns: Functions,
+    /// Keeps the code alive; never read.
+    _module: JITModule,
+}
+
+fn column_major(m: &[Vec<Id>]) -> Vec<Id> {
+    let rows = m.len();
+    let cols = m.first().map_or(0, |r| r.len());
+    let mut out = Vec::with_capacity(rows * cols);
+    for j in 0..cols {
+        for row in m {
+            out.push(row[j]);
+        }
+    }
+    out
+}
+
+impl CompiledModel {
+    pub fn new(ss: &StateSpace, opts: &CompileOptions) -> Result<CompiledModel, CodegenError> {
+        let err = |e: &dyn fmt::Display| CodegenError(e.to_string());
+        let mut ss = ss.clone();
+        let parts = ss.partials();
+        let lens = Lens {
+            x: ss.states.len(),
+            p: ss.params.len(),
+            u: ss.inputs.len(),
+            z: ss.unknowns.len(),
+        };
+
+        let mut flags = settings::builder();
+        flags.set("opt_level", "speed").map_err(|e| err(&e))?;
+        flags
+            .set("use_colocated_libcalls", "false")
+            .map_err(|e| err(&e))?;
+        flags.set("is_pic", "false").map_err(|e| err(&e))?;
+        let isa = cranelift_native::builder()
+            .map_err(|e| err(&e))?
+            .finish(settings::Flags::new(flags))
+            .map_err(|e| err(&e))?;
+        let mut jb = JITBuilder::with_isa(isa, cranelift_module::default_libcall_names());
+        for (name, addr, _) in abi::SYMBOLS {
+            jb.symbol(name, addr);
+        }
+        let mut module = JITModule::new(jb);
+        let mut g = Gen {
+            module: &mut module,
+            ctx: FunctionBuilderContext::new(),
+            pending: Vec::new(),
+        };
+
+        let unknowns: Vec<Id> = ss.unknowns.iter().map(|u| u.residual).collect();
+        let initial: Vec<Id> = ss.states.iter().map(|s| s.initial).collect();
+        let outputs: Vec<Id> = ss.outputs.iter().map(|o| o.value).collect();
+        let has_z = lens.z > 0;
+        g.function("rhs", &ss, &ss.dxdt)?;
+        g.function("dfdx", &ss, &column_major(&parts.dfdx))?;
+        g.function("outputs", &ss, &outputs)?;
+        g.function("initial", &ss, &initial)?;
+        if has_z {
+            g.function("dfdz", &ss, &column_major(&parts.dfdz))?;
+            g.function("drdx", &ss, &column_major(&parts.drdx))?;
+            g.function("drdz", &ss, &column_major(&parts.drdz))?;
+            g.function("residuals", &ss, &unknowns)?;
+        }
+        if opts.sensitivities {
+            g.function("dfdp", &ss, &column_major(&parts.dfdp))?;
+            if has_z {
+                g.function("drdp", &ss, &column_major(&parts.drdp))?;
+            }
+        }
+        let pending = std::mem::take(&mut g.pending);
+        module.finalize_definitions().map_err(|e| err(&e))?;
+        let mut made: HashMap<&'static str, Function> = HashMap::new();
+        for (name, id, n) in pending {
+            let code = module.get_finalized_function(id);
+            // SAFETY: `code` was generated by `Gen::function` with the ABI of `abi` for
+            // these lengths, and `module`, which owns it, is kept in the `CompiledModel`.
+            made.insert(name, unsafe { Function::new(code, lens, n) });
+        }
+        let fns = Functions {
+            rhs: made["rhs"],
+            dfdx: made["dfdx"],
+            dfdz: made.get("dfdz").copied(),
+            drdx: made.get("drdx").copied(),
+            drdz: made.get("drdz").copied(),
+            residuals: made.get("residuals").copied(),
+            outputs: made["outputs"],
+            initial: made["initial"],
+            dfdp: made.get("dfdp").copied(),
+            drdp: made.get("drdp").copied(),
+        };
+        Ok(CompiledModel {
+            ss,
+            fns,
+            _module: module,
+        })
+    }
+
+    pub fn lens(&self) -> Lens {
+        self.fns.rhs.lens
+    }
+}
+
+/// Declares and defines functions in the module; their ids wait for finalisation.
+struct Gen<'m> {
+    module: &'m mut JITModule,
+    ctx: FunctionBuilderContext,
+    pending: Vec<(&'static str, cranelift_module::FuncId, usize)>,
+}
+
+impl Gen<'_> {
+    /// Build, declare and define `name`, computing `roots`.
+    fn function(
+        &mut self,
+        name: &'static str,
+        ss: &StateSpace,
+        roots: &[Id],
+    ) -> Result<(), CodegenError> {
+        let err = |e: &dyn fmt::Display| CodegenError(format!("{name}: {e}"));
+        let ptr = self.module.target_config().pointer_type();
+        let mut ctx = self.module.make_context();
+        ctx.func.signature.params.push(AbiParam::new(types::F64));
+        for _ in 0..5 {
+            ctx.func.signature.params.push(AbiParam::new(ptr));
+        }
+        let mut math = self.module.make_signature();
+        math.params.push(AbiParam::new(types::F64));
+        math.returns.push(AbiParam::new(types::F64));
+        let mut math2 = math.clone();
+        math2.params.push(AbiParam::new(types::F64));
+        let mut ids = Vec::new();
+        for (sym, _, arity) in abi::SYMBOLS {
+            let sig = if arity == 1 { &math } else { &math2 };
+            let id = self
+                .module
+                .declare_function(sym, Linkage::Import, sig)
+                .map_err(|e| err(&e))?;
+            ids.push((sym, id));
+        }
+        {
+            let mut b = FunctionBuilder::new(&mut ctx.func, &mut self.ctx);
+            let block = b.create_block();
+            b.append_block_params_for_function_params(block);
+            b.switch_to_block(block);
+            b.seal_block(block);
+            let args = b.block_params(block).to_vec();
+            let mut by_name = HashMap::new();
+            for (sym, id) in ids {
+                by_name.insert(sym, self.module.declare_func_in_func(id, b.func));
+            }
+            lower::emit(&mut b, &ss.dag, roots, &args, &lower::Imports { by_name });
+            b.ins().return_(&[]);
+            b.finalize(self.module.target_config());
+        }
+        let id = self
+            .module
+            .declare_function(name, Linkage::Local, &ctx.func.signature)
+            .map_err(|e| err(&e))?;
+        self.module
+            .define_function(id, &mut ctx)
+            .map_err(|e| err(&e))?;
+        self.module.clear_context(&mut ctx);
+        self.pending.push((name, id, roots.len()));
+        Ok(())
+    }
+}

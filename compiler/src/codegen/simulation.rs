@@ -1,0 +1,335 @@
+//! A compiled model with its parameters, inputs and unknowns: a `runtime::System`.
+
+use super::CompiledModel;
+use nalgebra::{DMatrix, DVector};
+use shhs_runtime::linalg::{lu_in_place, lu_solve};
+use shhs_runtime::{RhsError, System};
+
+/// One input column sampled over time (SI), interpolated linearly and held constant
+/// beyond its ends.
+#[derive(Clone, Debug)]
+pub struct Series {
+    pub times: Vec<f64>,
+    pub values: Vec<f64>,
+}
+
+impl Series {
+    /// The value at `t`, starting the search at `*cursor` (kept between calls).
+    pub fn at(&self, t: f64, cursor: &mut usize) -> f64 {
+        let n = self.times.len();
+        if n == 0 {
+            return 0.0;
+        }
+        if t <= self.times[0] {
+            return self.values[0];
+        }
+        if t >= self.times[n - 1] {
+            return self.values[n - 1];
+        }
+        let mut i = (*cursor).min(n - 2);
+        while i > 0 && self.times[i] > t {
+            i -= 1;
+        }
+        while i + 1 < n - 1 && self.times[i + 1] <= t {
+            i += 1;
+        }
+        *cursor = i;
+        let (t0, t1) = (self.times[i], self.times[i + 1]);
+        let w = (t - t0) / (t1 - t0);
+        self.values[i] + w * (self.values[i + 1] - self.values[i])
+    }
+}
+
+const MAX_NEWTON: usize = 100;
+
+pub struct Simulation<'m> {
+    pub model: &'m CompiledModel,
+    /// Parameters, in `StateSpace::params` order.
+    pub p: Vec<f64>,
+    series: Vec<Series>,
+    cursor: Vec<usize>,
+    u: Vec<f64>,
+    /// The run-time unknowns; the last solution is the next starting guess.
+    pub z: Vec<f64>,
+    breaks: Vec<f64>,
+    r: Vec<f64>,
+    rz: Vec<f64>,
+    w: DMatrix<f64>,
+    piv: Vec<usize>,
+    step: DVector<f64>,
+    fz: Vec<f64>,
+    rx: Vec<f64>,
+    col: DVector<f64>,
+}
+
+impl<'m> Simulation<'m> {
+    /// `series[i]` feeds `StateSpace::inputs[i]`.
+    pub fn new(model: &'m CompiledModel, series: Vec<Series>) -> Result<Self, String> {
+        let ss = &model.ss;
+        if series.len() != ss.inputs.len() {
+            return Err(format!(
+                "the model reads {} input columns, {} were given",
+                ss.inputs.len(),
+                series.len()
+            ));
+        }
+        let mut breaks: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.times.iter().copied())
+            .collect();
+        breaks.sort_by(f64::total_cmp);
+        breaks.dedup();
+        let (nx, nz) = (ss.states.len(), ss.unknowns.len());
+        Ok(Simulation {
+            model,
+            p: ss.params.iter().map(|p| p.value).collect(),
+            cursor: vec![0; series.len()],
+            u: vec![0.0; series.len()],
+            series,
+            z: vec![0.0; nz],
+            breaks,
+            r: vec![0.0; nz],
+            rz: vec![0.0; nz * nz],
+            w: DMatrix::zeros(nz, nz),
+            piv: vec![0; nz],
+            step: DVector::zeros(nz),
+            fz: vec![0.0; nx * nz],
+            rx: vec![0.0; nz * nx],
+            col: DVector::zeros(nz),
+        })
+    }
+
+    /// Set a parameter by name; `false` if there is none.
+    pub fn set(&mut self, name: &str, value: f64) -> bool {
+        match self.model.ss.param_index(name) {
+            Some(i) => {
+                self.p[i] = value;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The initial state for the current parameters.
+    pub fn initial(&self) -> Vec<f64> {
+        let l = self.model.lens();
+        let mut x0 = vec![0.0; l.x];
+        let zeros = (vec![0.0; l.x], vec![0.0; l.u], vec![0.0; l.z]);
+        self.model
+            .fns
+            .initial
+            .call(0.0, &zeros.0, &self.p, &zeros.1, &zeros.2, &mut x0);
+        x0
+    }
+
+    fn inputs_at(&mut self, t: f64) {
+        for (k, s) in self.series.iter().enumerate() {
+            self.u[k] = s.at(t, &mut self.cursor[k]);
+        }
+    }
+
+    /// The outputs at (t, x).
+    pub fn outputs(&mut self, t: f64, x: &[f64], out: &mut [f64]) -> Result<(), RhsError> {
+        self.inputs_at(t);
+        self.solve(t, x)?;
+        self.model
+            .fns
+            .outputs
+            .call(t, x, &self.p, &self.u, &self.z, out);
+        Ok(())
+    }
+
+    /// Solve the run-time unknowns block by block (damped Newton, as `interp` does).
+    fn solve(&mut self, t: f64, x: &[f64]) -> Result<(), RhsError> {
+        let ss = &self.model.ss;
+        for bi in 0..ss.blocks.len() {
+            if self.newton(bi, t, x).is_err() {
+                let start: Vec<f64> = ss.blocks[bi]
+                    .unknowns
+                    .iter()
+                    .map(|&k| self.z[k as usize])
+                    .collect();
+                for &k in &ss.blocks[bi].unknowns {
+                    self.z[k as usize] = 0.0;
+                }
+                if let Err(e) = self.newton(bi, t, x) {
+                    for (&k, v) in ss.blocks[bi].unknowns.iter().zip(start) {
+                        self.z[k as usize] = v;
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Residuals of block `bi` into `self.step` (negated), its Jacobian factorised in `w`.
+    fn block_system(&mut self, bi: usize, t: f64, x: &[f64], factor: bool) -> bool {
+        let f = &self.model.fns;
+        let block = &self.model.ss.blocks[bi];
+        let nz = self.z.len();
+        f.residuals
+            .expect("a model with unknowns has residuals")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.r);
+        let n = block.unknowns.len();
+        if self.step.len() != n {
+            self.step = DVector::zeros(n);
+        }
+        for (a, &k) in block.unknowns.iter().enumerate() {
+            self.step[a] = -self.r[k as usize];
+        }
+        if factor {
+            f.drdz.expect("a model with unknowns has ∂r/∂z").call(
+                t,
+                x,
+                &self.p,
+                &self.u,
+                &self.z,
+                &mut self.rz,
+            );
+            if self.w.nrows() != n {
+                self.w = DMatrix::zeros(n, n);
+                self.piv = vec![0; n];
+            }
+            for (a, &ka) in block.unknowns.iter().enumerate() {
+                for (b, &kb) in block.unknowns.iter().enumerate() {
+                    self.w[(a, b)] = self.rz[ka as usize + nz * kb as usize];
+                }
+            }
+            return lu_in_place(&mut self.w, &mut self.piv);
+        }
+        true
+    }
+
+    fn newton(&mut self, bi: usize, t: f64, x: &[f64]) -> Result<(), RhsError> {
+        let block = self.model.ss.blocks[bi].clone();
+        let fail = |s: &Self, it: usize| RhsError {
+            message: format!(
+                "the algebraic loop in `{}` did not solve ({it} Newton iterations)",
+                s.model.ss.unknowns[block.unknowns[0] as usize].name
+            ),
+        };
+        for it in 0..MAX_NEWTON {
+            if !self.block_system(bi, t, x, true) {
+                return Err(fail(self, it));
+            }
+            lu_solve(&self.w, &self.piv, &mut self.step);
+            if !self.step.iter().all(|v| v.is_finite()) {
+                return Err(fail(self, it));
+            }
+            let d = self.step.clone();
+            let norm = d.norm();
+            let size = block
+                .unknowns
+                .iter()
+                .zip(d.iter())
+                .map(|(&k, v)| v.abs() / (self.z[k as usize].abs() + 1e-30))
+                .fold(0.0, f64::max);
+            if block.linear || size <= 1e-12 {
+                self.shift(&block.unknowns, &d, 1.0);
+                return Ok(());
+            }
+            let mut lambda = 1.0;
+            loop {
+                self.shift(&block.unknowns, &d, lambda);
+                self.block_system(bi, t, x, false);
+                lu_solve(&self.w, &self.piv, &mut self.step);
+                let next = self.step.norm();
+                if next.is_finite() && next <= (1.0 - lambda / 2.0) * norm {
+                    break;
+                }
+                self.shift(&block.unknowns, &d, -lambda);
+                lambda /= 2.0;
+                if lambda < 1e-10 {
+                    return Err(fail(self, it));
+                }
+            }
+        }
+        Err(fail(self, MAX_NEWTON))
+    }
+
+    fn shift(&mut self, unknowns: &[u32], d: &DVector<f64>, lambda: f64) {
+        for (a, &k) in unknowns.iter().enumerate() {
+            self.z[k as usize] += lambda * d[a];
+        }
+    }
+}
+
+impl System for Simulation<'_> {
+    fn len(&self) -> usize {
+        self.model.ss.states.len()
+    }
+
+    fn rhs(&mut self, t: f64, x: &[f64], dxdt: &mut [f64]) -> Result<(), RhsError> {
+        self.inputs_at(t);
+        if !self.z.is_empty() {
+            self.solve(t, x)?;
+        }
+        self.model
+            .fns
+            .rhs
+            .call(t, x, &self.p, &self.u, &self.z, dxdt);
+        Ok(())
+    }
+
+    fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+        self.inputs_at(t);
+        let f = &self.model.fns;
+        if self.z.is_empty() {
+            f.dfdx.call(t, x, &self.p, &self.u, &self.z, jac);
+            return Ok(());
+        }
+        self.solve(t, x)?;
+        let (nx, nz) = (x.len(), self.z.len());
+        f.dfdx.call(t, x, &self.p, &self.u, &self.z, jac);
+        f.dfdz
+            .expect("∂f/∂z")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.fz);
+        f.drdx
+            .expect("∂r/∂x")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.rx);
+        f.drdz
+            .expect("∂r/∂z")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
+        // J = ∂f/∂x − ∂f/∂z (∂r/∂z)⁻¹ ∂r/∂x, column by column.
+        if self.w.nrows() != nz {
+            self.w = DMatrix::zeros(nz, nz);
+            self.piv = vec![0; nz];
+        }
+        for b in 0..nz {
+            for a in 0..nz {
+                self.w[(a, b)] = self.rz[a + nz * b];
+            }
+        }
+        if !lu_in_place(&mut self.w, &mut self.piv) {
+            return Err(RhsError {
+                message: "∂r/∂z is singular: an algebraic loop has no unique solution here".into(),
+            });
+        }
+        if self.col.len() != nz {
+            self.col = DVector::zeros(nz);
+        }
+        for j in 0..nx {
+            for a in 0..nz {
+                self.col[a] = self.rx[a + nz * j];
+            }
+            lu_solve(&self.w, &self.piv, &mut self.col);
+            for i in 0..nx {
+                let mut s = 0.0;
+                for a in 0..nz {
+                    s += self.fz[i + nx * a] * self.col[a];
+                }
+                jac[i + nx * j] -= s;
+            }
+        }
+        Ok(())
+    }
+
+    fn breakpoints(&self) -> &[f64] {
+        &self.breaks
+    }
+
+    fn state_name(&self, i: usize) -> String {
+        self.model.ss.states[i].name.clone()
+    }
+}

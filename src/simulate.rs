@@ -1,0 +1,228 @@
+//! `shhs simulate`: compile, load the input tables, integrate, write the CSV and the
+//! summary. Failures keep what was computed: the CSV is written up to the failure and
+//! marked incomplete.
+
+use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
+use shhs_compiler::equations::{StateKind, StateSpace};
+use shhs_runtime::table::Table;
+use shhs_runtime::{integrate, Failure, Method, Options, Stats};
+use std::fmt::Write as _;
+use std::time::Instant;
+
+/// Exit code of a simulation that failed numerically (partial results kept).
+pub const EXIT_NUMERICAL: i32 = 3;
+
+pub struct Request {
+    pub t_end: Option<f64>,
+    pub options: Options,
+    pub csv: Option<String>,
+    pub json: bool,
+}
+
+/// The tables an input column reads, in SI.
+pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, String> {
+    let mut cache: Vec<(String, Table)> = Vec::new();
+    let mut out = Vec::new();
+    for u in &ss.inputs {
+        if !cache.iter().any(|(p, _)| p == &u.path) {
+            let text = std::fs::read_to_string(&u.path)
+                .map_err(|e| format!("cannot read `{}`: {e}", u.path))?;
+            let t = Table::parse(&text).map_err(|e| format!("{}: {e}", u.path))?;
+            cache.push((u.path.clone(), t));
+        }
+        let t = &cache
+            .iter()
+            .find(|(p, _)| p == &u.path)
+            .expect("just loaded")
+            .1;
+        let col = |name: &str| {
+            t.column(name)
+                .ok_or_else(|| format!("{}: no column `{name}`", u.path))
+        };
+        let times: Vec<f64> = col(&u.time_column)?
+            .iter()
+            .map(|v| v * u.time_factor)
+            .collect();
+        if let Some(k) = times.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(format!(
+                "{}: the time column `{}` does not increase at row {}",
+                u.path,
+                u.time_column,
+                k + 2
+            ));
+        }
+        let values: Vec<f64> = col(&u.column)?.iter().map(|v| v * u.factor).collect();
+        out.push(Series { times, values });
+    }
+    Ok(out)
+}
+
+/// The CSV header: time, states and outputs with their units.
+fn header(ss: &StateSpace) -> String {
+    let mut h = String::from("t [s]");
+    for s in &ss.states {
+        let unit = match s.kind {
+            StateKind::Energy { .. } => "J".to_string(),
+            _ => s.dim.to_string(),
+        };
+        let _ = write!(h, ",{} [{unit}]", s.name);
+    }
+    for o in &ss.outputs {
+        let _ = write!(h, ",{} [{}]", o.name, o.dim);
+    }
+    h
+}
+
+pub struct Outcome {
+    pub stats: Stats,
+    pub failure: Option<Failure>,
+    pub wall: f64,
+    pub compile: f64,
+    pub t_end: f64,
+    pub final_x: Vec<f64>,
+}
+
+pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String), String> {
+    let t0 = Instant::now();
+    let model = CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
+    let compile = t0.elapsed().as_secs_f64();
+    let series = load_series(ss)?;
+    let t_end = req.t_end.unwrap_or_else(|| {
+        let last = series
+            .iter()
+            .filter_map(|s| s.times.last().copied())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if last.is_finite() {
+            last
+        } else {
+            10.0
+        }
+    });
+    let mut sim = Simulation::new(&model, series)?;
+    let mut x = sim.initial();
+    let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
+    let start = Instant::now();
+    let result = integrate(&mut sim, 0.0, t_end, &mut x, &req.options, &mut |t, x| {
+        rows.push((t, x.to_vec()))
+    });
+    let wall = start.elapsed().as_secs_f64();
+    let (stats, failure) = match result {
+        Ok(s) => (s, None),
+        Err(f) => (f.stats, Some(f)),
+    };
+    let mut csv = header(ss);
+    csv.push('\n');
+    let mut out = vec![0.0; ss.outputs.len()];
+    for (t, x) in &rows {
+        let _ = write!(csv, "{t}");
+        for v in x {
+            let _ = write!(csv, ",{v}");
+        }
+        match sim.outputs(*t, x, &mut out) {
+            Ok(()) => out.iter().for_each(|v| {
+                let _ = write!(csv, ",{v}");
+            }),
+            Err(_) => out.iter().for_each(|_| csv.push_str(",NaN")),
+        }
+        csv.push('\n');
+    }
+    if let Some(f) = &failure {
+        let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));
+    }
+    Ok((
+        Outcome {
+            stats,
+            failure,
+            wall,
+            compile,
+            t_end,
+            final_x: x,
+        },
+        csv,
+    ))
+}
+
+/// The failure in words, naming the state and the element it belongs to.
+pub fn describe_failure(ss: &StateSpace, f: &Failure) -> String {
+    let mut s = f.to_string();
+    if let Some(i) = f.state {
+        let st = &ss.states[i];
+        let _ = write!(s, "; state `{}` ({})", st.name, st.meaning);
+    }
+    s
+}
+
+/// Write a file atomically: to a temporary beside it, then rename.
+pub fn write_atomic(path: &str, text: &str) -> Result<(), String> {
+    let tmp = format!("{path}.tmp-{}", std::process::id());
+    std::fs::write(&tmp, text).map_err(|e| format!("cannot write `{tmp}`: {e}"))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("cannot write `{path}`: {e}")
+    })
+}
+
+pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> String {
+    let energies: Vec<(String, f64)> = ss
+        .states
+        .iter()
+        .zip(&o.final_x)
+        .filter(|(s, _)| matches!(s.kind, StateKind::Energy { .. }))
+        .map(|(s, v)| (s.name.clone(), *v))
+        .collect();
+    if json {
+        let mut e = serde_json::Map::new();
+        for (n, v) in &energies {
+            e.insert(n.clone(), serde_json::json!(v));
+        }
+        let v = serde_json::json!({
+            "model": ss.name,
+            "method": method.name(),
+            "t_end": o.t_end,
+            "complete": o.failure.is_none(),
+            "failure": o.failure.as_ref().map(|f| describe_failure(ss, f)),
+            "steps": o.stats.steps,
+            "rejected_steps": o.stats.rejected,
+            "rhs_evaluations": o.stats.rhs,
+            "jacobian_evaluations": o.stats.jacobians,
+            "factorizations": o.stats.factorizations,
+            "compile_seconds": o.compile,
+            "wall_seconds": o.wall,
+            "final_energies_J": e,
+        });
+        return format!("{v:#}\n");
+    }
+    let mut s = String::new();
+    let status = match &o.failure {
+        None => "complete".to_string(),
+        Some(f) => format!("FAILED — {}", describe_failure(ss, f)),
+    };
+    let _ = writeln!(
+        s,
+        "{}: {} to t = {} s with {} ({status})",
+        ss.name,
+        if o.failure.is_none() {
+            "simulated"
+        } else {
+            "stopped"
+        },
+        o.t_end,
+        method.name()
+    );
+    let st = &o.stats;
+    let _ = writeln!(
+        s,
+        "  steps {} (rejected {}), rhs evaluations {}, Jacobians {}, factorizations {}",
+        st.steps, st.rejected, st.rhs, st.jacobians, st.factorizations
+    );
+    let _ = writeln!(
+        s,
+        "  compile {:.1} ms, integrate {:.1} ms",
+        o.compile * 1e3,
+        o.wall * 1e3
+    );
+    for (n, v) in energies {
+        let _ = writeln!(s, "  {n} = {:.6e} J", v);
+    }
+    s
+}
