@@ -55,6 +55,18 @@ pub trait System {
         &[]
     }
 
+    /// How many zero-crossing functions mark discontinuities of the right-hand side (the
+    /// conditions of `if … then … else`).
+    fn conditions_len(&self) -> usize {
+        0
+    }
+
+    /// The zero-crossing functions at (t, x). A step in which one changes sign is cut
+    /// at the crossing, so no step integrates across a jump.
+    fn conditions(&mut self, _t: f64, _x: &[f64], _g: &mut [f64]) -> Result<(), RhsError> {
+        Ok(())
+    }
+
     /// A name for state `i`, for messages.
     fn state_name(&self, i: usize) -> String {
         format!("x{i}")

@@ -3,6 +3,7 @@
 mod cli;
 mod equations;
 mod frontend;
+mod simulate;
 
 /// Every `.shhs` file directly in `dir`, sorted.
 pub fn shhs_files(dir: &str) -> Vec<String> {

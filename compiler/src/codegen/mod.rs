@@ -55,6 +55,8 @@ pub struct Functions {
     pub outputs: Function,
     /// Initial states from parameters.
     pub initial: Function,
+    /// Zero-crossing functions of the discontinuities (`StateSpace::conditions`).
+    pub conditions: Option<Function>,
     /// ∂f/∂p (nx×np) and ∂r/∂p (nz×np), with `CompileOptions::sensitivities`.
     pub dfdp: Option<Function>,
     pub drdp: Option<Function>,
@@ -117,6 +119,10 @@ impl CompiledModel {
         let initial: Vec<Id> = ss.states.iter().map(|s| s.initial).collect();
         let outputs: Vec<Id> = ss.outputs.iter().map(|o| o.value).collect();
         let has_z = lens.z > 0;
+        let conditions = ss.conditions();
+        if !conditions.is_empty() {
+            g.function("conditions", &ss, &conditions)?;
+        }
         g.function("rhs", &ss, &ss.dxdt)?;
         g.function("dfdx", &ss, &column_major(&parts.dfdx))?;
         g.function("outputs", &ss, &outputs)?;
@@ -151,6 +157,7 @@ impl CompiledModel {
             residuals: made.get("residuals").copied(),
             outputs: made["outputs"],
             initial: made["initial"],
+            conditions: made.get("conditions").copied(),
             dfdp: made.get("dfdp").copied(),
             drdp: made.get("drdp").copied(),
         };

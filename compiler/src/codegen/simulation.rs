@@ -7,7 +7,7 @@ use shhs_runtime::{RhsError, System};
 
 /// One input column sampled over time (SI), interpolated linearly and held constant
 /// beyond its ends.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Series {
     pub times: Vec<f64>,
     pub values: Vec<f64>,
@@ -327,6 +327,22 @@ impl System for Simulation<'_> {
 
     fn breakpoints(&self) -> &[f64] {
         &self.breaks
+    }
+
+    fn conditions_len(&self) -> usize {
+        self.model.fns.conditions.map_or(0, |f| f.outputs)
+    }
+
+    fn conditions(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), RhsError> {
+        let Some(f) = self.model.fns.conditions else {
+            return Ok(());
+        };
+        self.inputs_at(t);
+        if !self.z.is_empty() {
+            self.solve(t, x)?;
+        }
+        f.call(t, x, &self.p, &self.u, &self.z, g);
+        Ok(())
     }
 
     fn state_name(&self, i: usize) -> String {

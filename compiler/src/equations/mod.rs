@@ -198,6 +198,28 @@ impl StateSpace {
         }
     }
 
+    /// Zero-crossing functions of the discontinuities in the right-hand side: `a − b` of
+    /// every comparison and the argument of every `step`/`sign`, in node order.
+    pub fn conditions(&mut self) -> Vec<Id> {
+        use crate::dag::{Bin, Un};
+        let mut roots: Vec<Id> = self.dxdt.clone();
+        roots.extend(self.unknowns.iter().map(|u| u.residual));
+        let mut out = Vec::new();
+        for id in self.dag.reachable(&roots) {
+            match self.dag.node(id) {
+                Node::Bin(Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne, a, b) => {
+                    out.push(self.dag.sub(a, b))
+                }
+                Node::Un(Un::Step | Un::Sign, a) => out.push(a),
+                _ => {}
+            }
+        }
+        out.sort();
+        out.dedup();
+        out.retain(|&g| self.dag.constant(g).is_none());
+        out
+    }
+
     pub fn param_index(&self, name: &str) -> Option<usize> {
         self.params.iter().position(|p| p.name == name)
     }

@@ -56,7 +56,7 @@ impl Default for Options {
             every: None,
             h_max: f64::INFINITY,
             fixed_step: None,
-            max_steps: 50_000_000,
+            max_steps: 2_000_000,
         }
     }
 }
@@ -69,6 +69,8 @@ pub struct Stats {
     pub rhs: usize,
     pub jacobians: usize,
     pub factorizations: usize,
+    /// Discontinuities located (a condition changed sign inside a step).
+    pub events: usize,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -81,6 +83,9 @@ pub enum FailureKind {
     Rhs(RhsError),
     /// `max_steps` was reached.
     TooManySteps,
+    /// Condition `k` switches back and forth at one time (a sliding mode): the model's
+    /// switch needs hysteresis or a smooth transition.
+    Chattering(usize),
 }
 
 /// Why an integration stopped early: when, and which state is to blame.
@@ -106,6 +111,11 @@ impl fmt::Display for Failure {
             FailureKind::TooManySteps => write!(
                 f,
                 "more than the allowed number of steps by t = {} s",
+                self.t
+            ),
+            FailureKind::Chattering(k) => write!(
+                f,
+                "condition {k} switches back and forth at t = {} s (chattering); give the switch hysteresis or a smooth_step",
                 self.t
             ),
         }
@@ -211,6 +221,18 @@ pub fn integrate(
         None => initial_step(sys, t, x, stepper.f0(), o, &mut stats).min(o.h_max),
     };
     let mut gi = 0; // next grid point
+                    // Discontinuities: the conditions at the start of the current step.
+    let nc = sys.conditions_len();
+    let (mut g0, mut g1) = (vec![0.0; nc], vec![0.0; nc]);
+    let (mut xm, mut em) = (vec![0.0; n], vec![0.0; n]);
+    if nc > 0 {
+        if let Err(e) = sys.conditions(t, x, &mut g0) {
+            return fail(FailureKind::Rhs(e), t, None, stats);
+        }
+    }
+    // Events found in a row at nearly one time: a sliding mode, no longer located.
+    let mut chatter = 0usize;
+    let mut last_event = f64::NEG_INFINITY;
     for &stop in &stops {
         while t < stop {
             if stats.steps + stats.rejected >= o.max_steps {
@@ -243,11 +265,108 @@ pub fn integrate(
                     (f64::INFINITY, 0)
                 }
             };
+            if nc > 0 && e.is_finite() && o.fixed_step.is_none() {
+                // A condition that changes sign inside the step: cut the step there.
+                let t_end = if last { stop } else { t + hs };
+                let crossed = match sys.conditions(t_end, &x1, &mut g1) {
+                    Ok(()) => changed(&g0, &g1),
+                    Err(_) => false,
+                };
+                if crossed {
+                    if chatter >= 8 {
+                        let k = (0..nc)
+                            .find(|&k| changed(&g0[k..k + 1], &g1[k..k + 1]))
+                            .unwrap_or(0);
+                        return fail(FailureKind::Chattering(k), t, None, stats);
+                    }
+                    // Bisect for the crossing.
+                    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+                    let resolution = 8.0 * f64::EPSILON * t.abs().max(1.0);
+                    while (hi - lo) * hs > resolution {
+                        let mid = 0.5 * (lo + hi);
+                        let ok = stepper
+                            .step(sys, t, mid * hs, x, &mut xm, &mut em, &mut stats)
+                            .is_ok()
+                            && sys.conditions(t + mid * hs, &xm, &mut g1).is_ok();
+                        if !ok || changed(&g0, &g1) {
+                            hi = mid;
+                        } else {
+                            lo = mid;
+                        }
+                    }
+                    // Up to the crossing smoothly, if that part meets the tolerance …
+                    if lo > 0.0 {
+                        if let Err(why) =
+                            stepper.step(sys, t, lo * hs, x, &mut xm, &mut em, &mut stats)
+                        {
+                            return fail(FailureKind::Rhs(why), t, None, stats);
+                        }
+                        let (e_lo, _) = error_norm(&em, x, &xm, o);
+                        if !(e_lo <= 1.0) {
+                            stats.rejected += 1;
+                            let fac = if e_lo.is_finite() {
+                                (0.9 * e_lo.powf(-o.method.error_exponent())).clamp(0.1, 0.9)
+                            } else {
+                                0.25
+                            };
+                            h = lo * hs * fac;
+                            continue;
+                        }
+                        stats.steps += 1;
+                        t += lo * hs;
+                        x.copy_from_slice(&xm);
+                        stepper.accept();
+                    }
+                    // … then across it in a step too short to see the jump (lengthened
+                    // while rounding leaves the condition where it was).
+                    let mut across = ((hi - lo) * hs).max(resolution);
+                    let mut tries = 0;
+                    loop {
+                        if let Err(why) =
+                            stepper.step(sys, t, across, x, &mut xm, &mut em, &mut stats)
+                        {
+                            return fail(FailureKind::Rhs(why), t, None, stats);
+                        }
+                        let ok = sys.conditions(t + across, &xm, &mut g1).is_ok();
+                        tries += 1;
+                        if !ok || changed(&g0, &g1) || tries >= 8 {
+                            break;
+                        }
+                        across *= 4.0;
+                    }
+                    stats.steps += 1;
+                    stats.events += 1;
+                    t += across;
+                    x.copy_from_slice(&xm);
+                    if let Err(why) = stepper.restart(sys, t, x, &mut stats) {
+                        return fail(FailureKind::Rhs(why), t, None, stats);
+                    }
+                    chatter = if t - last_event < 1e-6 * t.abs().max(1.0) {
+                        chatter + 1
+                    } else {
+                        0
+                    };
+                    last_event = t;
+                    if let Err(why) = sys.conditions(t, x, &mut g0) {
+                        return fail(FailureKind::Rhs(why), t, None, stats);
+                    }
+                    if o.every.is_none() {
+                        observe(t, x);
+                    }
+                    h = hs;
+                    continue;
+                }
+            }
             if e <= 1.0 {
                 stats.steps += 1;
                 t = if last { stop } else { t + hs };
                 x.copy_from_slice(&x1);
                 stepper.accept();
+                if nc > 0 {
+                    if let Err(why) = sys.conditions(t, x, &mut g0) {
+                        return fail(FailureKind::Rhs(why), t, None, stats);
+                    }
+                }
                 if o.every.is_none() && t < stop {
                     observe(t, x);
                 }
@@ -284,9 +403,20 @@ pub fn integrate(
             if let Err(e) = stepper.restart(sys, t, x, &mut stats) {
                 return fail(FailureKind::Rhs(e), t, None, stats);
             }
+            if nc > 0 {
+                if let Err(e) = sys.conditions(t, x, &mut g0) {
+                    return fail(FailureKind::Rhs(e), t, None, stats);
+                }
+            }
         }
     }
     Ok(stats)
+}
+
+/// Whether any condition changed sign (−, 0, +) between two points.
+fn changed(a: &[f64], b: &[f64]) -> bool {
+    let s = |v: f64| (v > 0.0) as i8 - (v < 0.0) as i8;
+    a.iter().zip(b).any(|(&x, &y)| s(x) != s(y))
 }
 
 /// Hairer's starting step: an explicit Euler probe of the local derivative scale.

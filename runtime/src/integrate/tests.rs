@@ -225,3 +225,111 @@ fn the_output_grid_is_exact() {
     .unwrap();
     assert_eq!(ts, [0.0, 0.25, 0.5, 0.75, 1.0]);
 }
+
+/// A system with one condition: `x' = if g(t, x) ≥ 0 then a else b`.
+struct Switch<G: Fn(f64, &[f64]) -> f64> {
+    g: G,
+    a: f64,
+    b: f64,
+}
+
+impl<G: Fn(f64, &[f64]) -> f64> System for Switch<G> {
+    fn len(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, t: f64, x: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+        d[0] = if (self.g)(t, x) >= 0.0 {
+            self.a
+        } else {
+            self.b
+        };
+        Ok(())
+    }
+    fn conditions_len(&self) -> usize {
+        1
+    }
+    fn conditions(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), RhsError> {
+        g[0] = (self.g)(t, x);
+        Ok(())
+    }
+}
+
+/// A jump in the right-hand side is located, not stepped over: exact results at tight
+/// tolerances, few rejected steps.
+#[test]
+fn discontinuities_are_located() {
+    for method in [Method::Dopri5, Method::Rodas4] {
+        let o = Options {
+            method,
+            rtol: 1e-10,
+            atol: 1e-14,
+            ..Options::default()
+        };
+        // A jump in time: x' = 1 after t = 0.5.
+        let mut x = [0.0];
+        let s = run(
+            &mut Switch {
+                g: |t: f64, _: &[f64]| t - 0.5,
+                a: 1.0,
+                b: 0.0,
+            },
+            1.0,
+            &mut x,
+            &o,
+        );
+        assert!((x[0] - 0.5).abs() < 1e-12, "{method:?}: {}", x[0]);
+        assert_eq!(s.events, 1);
+        assert!(s.rejected < 10, "{method:?}: {s:?}");
+        // A jump in state: x grows at 1 until it reaches 0.3, then at 3.
+        let mut x = [0.0];
+        let s = run(
+            &mut Switch {
+                g: |_: f64, x: &[f64]| x[0] - 0.3,
+                a: 3.0,
+                b: 1.0,
+            },
+            1.0,
+            &mut x,
+            &o,
+        );
+        assert!(
+            (x[0] - (0.3 + 3.0 * 0.7)).abs() < 1e-11,
+            "{method:?}: {}",
+            x[0]
+        );
+        assert_eq!(s.events, 1);
+    }
+}
+
+/// A sliding mode (the condition pushes the state back onto the switching surface) is
+/// reported as chattering soon after it starts (Rodas4 may slide along the surface for a
+/// step before it sees the switching), not integrated forever.
+#[test]
+fn a_sliding_mode_is_reported_not_chattered_through() {
+    for method in [Method::Dopri5, Method::Rodas4] {
+        let o = Options {
+            method,
+            rtol: 1e-8,
+            atol: 1e-12,
+            ..Options::default()
+        };
+        let mut x = [0.0];
+        let f = integrate(
+            &mut Switch {
+                g: |_: f64, x: &[f64]| x[0] - 0.1,
+                a: -1.0,
+                b: 1.0,
+            },
+            0.0,
+            1.0,
+            &mut x,
+            &o,
+            &mut |_, _| {},
+        )
+        .expect_err("a sliding mode");
+        assert_eq!(f.kind, FailureKind::Chattering(0), "{method:?}");
+        assert!(f.t >= 0.1 - 1e-9 && f.t < 0.2, "{method:?}: {}", f.t);
+        assert!((x[0] - 0.1).abs() < 1e-6, "{method:?}: x = {}", x[0]);
+        assert!(f.stats.steps < 1000, "{method:?}: {:?}", f.stats);
+    }
+}
