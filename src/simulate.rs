@@ -197,18 +197,27 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
         None => "complete".to_string(),
         Some(f) => format!("FAILED — {}", describe_failure(ss, f)),
     };
-    let _ = writeln!(
-        s,
-        "{}: {} to t = {} s with {} ({status})",
-        ss.name,
-        if o.failure.is_none() {
-            "simulated"
-        } else {
-            "stopped"
-        },
-        o.t_end,
-        method.name()
-    );
+    match &o.failure {
+        None => {
+            let _ = writeln!(
+                s,
+                "{}: simulated to t = {} s with {} ({status})",
+                ss.name,
+                o.t_end,
+                method.name()
+            );
+        }
+        Some(f) => {
+            let _ = writeln!(
+                s,
+                "{}: stopped at t = {} s of {} s with {} ({status})",
+                ss.name,
+                f.t,
+                o.t_end,
+                method.name()
+            );
+        }
+    }
     let st = &o.stats;
     let _ = writeln!(
         s,

@@ -65,23 +65,49 @@ fn temp(name: &str) -> String {
 #[test]
 fn simulate_writes_a_csv_with_units_and_a_summary() {
     let csv = temp("rc.csv");
-    let (code, out, err) = shhs(&["simulate", "models/examples/rc.shhs", "--t-end", "4s", "--every", "0.5 s", "-o", &csv]);
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "models/examples/rc.shhs",
+        "--t-end",
+        "4s",
+        "--every",
+        "0.5 s",
+        "-o",
+        &csv,
+    ]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("RcDischarge: simulated to t = 4 s with rodas4 (complete)"), "{out}");
+    assert!(
+        out.contains("RcDischarge: simulated to t = 4 s with rodas4 (complete)"),
+        "{out}"
+    );
     assert!(out.contains("E_heat = "), "{out}");
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next().unwrap(), "t [s],cap.q [C],E_heat [J],v [V],i [A]");
+    assert_eq!(
+        lines.next().unwrap(),
+        "t [s],cap.q [C],E_heat [J],v [V],i [A]"
+    );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 9, "t = 0, 0.5, …, 4");
     let last: Vec<f64> = rows[8].split(',').map(|v| v.parse().unwrap()).collect();
     assert_eq!(last[0], 4.0);
-    assert!((last[1] - (-2.0f64).exp()).abs() < 1e-5, "q(4) = {}", last[1]);
+    assert!(
+        (last[1] - (-2.0f64).exp()).abs() < 1e-5,
+        "q(4) = {}",
+        last[1]
+    );
 }
 
 #[test]
 fn simulate_summary_as_json_and_parameters_with_units() {
-    let (code, out, err) = shhs(&["simulate", "models/examples/rc.shhs", "--set", "R=4ohm", "--format", "json"]);
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "models/examples/rc.shhs",
+        "--set",
+        "R=4ohm",
+        "--format",
+        "json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).expect("json");
     assert_eq!(v["complete"], true);
@@ -100,13 +126,30 @@ fn simulate_summary_as_json_and_parameters_with_units() {
 #[test]
 fn a_numerical_failure_names_time_and_state_and_keeps_the_partial_csv() {
     let csv = temp("blow-up.csv");
-    let (code, out, err) = shhs(&["simulate", "tests/models/blow-up.shhs", "--t-end", "2", "-o", &csv]);
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "tests/models/blow-up.shhs",
+        "--t-end",
+        "2",
+        "-o",
+        &csv,
+    ]);
     assert_eq!(code, 3, "{out}\n{err}");
     assert!(err.contains("mass.p"), "{err}");
-    assert!(err.contains("at t = 0.99") || err.contains("at t = 1"), "{err}");
+    assert!(
+        err.contains("at t = 0.99") || err.contains("at t = 1"),
+        "{err}"
+    );
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.lines().count() > 3, "the computed part is kept");
-    assert!(text.trim_end().lines().last().unwrap().starts_with("# incomplete:"), "{text}");
+    assert!(
+        text.trim_end()
+            .lines()
+            .last()
+            .unwrap()
+            .starts_with("# incomplete:"),
+        "{text}"
+    );
 }
 
 #[test]

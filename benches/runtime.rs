@@ -1,0 +1,170 @@
+//! Speed of the generated code and the integrators, reported as ratios measured in one
+//! run: the right-hand side per call for the JIT, the reference interpreter and the same
+//! equations written by hand in Rust; text → compiled model; a 1,369 s UDDS simulation.
+//! Targets: JIT ≤ 1.25× hand-written, ≥ 20× faster than the interpreter.
+
+use criterion::{black_box, criterion_group, Criterion};
+use shhs::FsLoader;
+use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
+use shhs_compiler::equations::{derive, StateSpace};
+use shhs_compiler::interp::Interp;
+use shhs_compiler::{check, Overrides};
+use shhs_runtime::{integrate, Method, Options};
+
+fn state_space(path: &str) -> StateSpace {
+    let r = check(path, &FsLoader, &Overrides::default()).unwrap_or_else(|f| panic!("{f:?}"));
+    derive(&r.graph).unwrap_or_else(|_| panic!("{path} derives"))
+}
+
+/// The hydrostatic transmission's equations, by hand (states: line.q, inertia.p, E_in).
+struct Hand {
+    w_p: usize,
+    d_p: usize,
+    d_m: usize,
+    v: usize,
+    beta: usize,
+    r_l: usize,
+    j: usize,
+    b: usize,
+    t_l: usize,
+}
+
+impl Hand {
+    fn new(ss: &StateSpace) -> Hand {
+        let i = |n: &str| ss.param_index(n).unwrap();
+        Hand {
+            w_p: i("w_p"),
+            d_p: i("D_p"),
+            d_m: i("D_m"),
+            v: i("V_line"),
+            beta: i("beta"),
+            r_l: i("R_l"),
+            j: i("J"),
+            b: i("b"),
+            t_l: i("T_L"),
+        }
+    }
+    #[inline(never)]
+    fn rhs(&self, x: &[f64], p: &[f64], dx: &mut [f64]) {
+        let pr = x[0] / (p[self.v] / p[self.beta]);
+        let w = x[1] / p[self.j];
+        dx[0] = p[self.d_p] * p[self.w_p] - pr / p[self.r_l] - p[self.d_m] * w;
+        dx[1] = p[self.d_m] * pr - p[self.b] * w - p[self.t_l];
+        dx[2] = (p[self.w_p] * p[self.d_p] * pr).max(0.0);
+    }
+}
+
+fn rhs(c: &mut Criterion) {
+    let path = "models/examples/hydrostatic.shhs";
+    let ss = state_space(path);
+    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+    let mut interp = Interp::new(&ss);
+    let hand = Hand::new(&ss);
+    let p: Vec<f64> = ss.params.iter().map(|q| q.value).collect();
+    let x = [3e-6, 5.0, 0.0];
+    let mut dx = [0.0; 3];
+    // The three agree before they are timed.
+    let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+    hand.rhs(&x, &p, &mut a);
+    model.fns.rhs.call(0.0, &x, &p, &[], &[], &mut b);
+    assert!(
+        a.iter()
+            .zip(&b)
+            .all(|(u, v)| (u - v).abs() <= 1e-12 * u.abs().max(v.abs())),
+        "{a:?} vs {b:?}"
+    );
+    let mut g = c.benchmark_group("rhs_hydrostatic");
+    g.bench_function("jit", |bch| {
+        bch.iter(|| {
+            model
+                .fns
+                .rhs
+                .call(0.0, black_box(&x), black_box(&p), &[], &[], &mut dx)
+        })
+    });
+    g.bench_function("hand", |bch| {
+        bch.iter(|| hand.rhs(black_box(&x), black_box(&p), &mut dx))
+    });
+    g.bench_function("interp", |bch| {
+        bch.iter(|| {
+            interp
+                .rhs(0.0, black_box(&x), black_box(&p), &[], &mut dx)
+                .unwrap()
+        })
+    });
+    g.finish();
+}
+
+fn compile(c: &mut Criterion) {
+    let mut g = c.benchmark_group("text_to_native");
+    g.sample_size(20);
+    for path in [
+        "models/examples/hydrostatic.shhs",
+        "tests/models/modulated.shhs",
+        "tests/models/four-way-junction.shhs",
+    ] {
+        let name = std::path::Path::new(path)
+            .file_stem()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        g.bench_function(name, |bch| {
+            bch.iter(|| {
+                let ss = state_space(path);
+                CompiledModel::new(&ss, &CompileOptions::default())
+                    .unwrap()
+                    .lens()
+                    .x
+            })
+        });
+    }
+    g.finish();
+}
+
+fn udds(c: &mut Criterion) {
+    let ss = state_space("models/examples/hydrostatic-udds.shhs");
+    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+    let series = shhs::simulate::load_series(&ss).unwrap();
+    let mut g = c.benchmark_group("udds_hydrostatic");
+    g.sample_size(20);
+    for method in [Method::Rodas4, Method::Dopri5] {
+        g.bench_function(method.name(), |bch| {
+            bch.iter(|| {
+                let mut sim = Simulation::new(&model, series.clone()).unwrap();
+                let mut x = sim.initial();
+                let o = Options {
+                    method,
+                    rtol: 1e-6,
+                    atol: 1e-10,
+                    ..Options::default()
+                };
+                integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {})
+                    .unwrap()
+                    .steps
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, rhs, compile, udds);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    let m = |group: &str, id: &str| -> Option<f64> {
+        let text =
+            std::fs::read_to_string(format!("target/criterion/{group}/{id}/new/estimates.json"))
+                .ok()?;
+        let rest = &text[text.find("\"mean\"")?..];
+        let p = rest.find("\"point_estimate\":")? + "\"point_estimate\":".len();
+        rest[p..].split([',', '}']).next()?.trim().parse().ok()
+    };
+    if let (Some(j), Some(h), Some(i)) = (
+        m("rhs_hydrostatic", "jit"),
+        m("rhs_hydrostatic", "hand"),
+        m("rhs_hydrostatic", "interp"),
+    ) {
+        println!("rhs (hydrostatic): JIT = {:.2}× hand-written (target ≤ 1.25×); interpreter = {:.1}× JIT (target ≥ 20×)", j / h, i / j);
+    }
+}
