@@ -54,6 +54,8 @@ pub struct Component {
 
 #[derive(Clone, Debug)]
 pub struct ParamDecl {
+    /// `signal x`: may depend on time, states and signals (a component's command input).
+    pub signal: bool,
     pub name: Ident,
     pub unit: Option<UnitExpr>,
     pub default: Option<Expr>,

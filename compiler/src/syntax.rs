@@ -271,7 +271,11 @@ impl Lower<'_> {
 
     fn param(&self, p: Pair<Rule>) -> Result<ParamDecl, Diagnostic> {
         let span = self.span(&p);
-        let mut it = self.children(p);
+        let mut it = self.children(p).peekable();
+        let signal = it.peek().is_some_and(|c| c.as_rule() == Rule::signal_mark);
+        if signal {
+            it.next();
+        }
         let name = self.ident(it.next().unwrap());
         let mut unit = None;
         let mut default = None;
@@ -283,6 +287,7 @@ impl Lower<'_> {
             }
         }
         Ok(ParamDecl {
+            signal,
             name,
             unit,
             default,

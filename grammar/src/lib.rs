@@ -24,6 +24,7 @@ impl Rule {
             model | kw_model => "a `model`",
             param_list => "a parameter list `(a, b = 2 Pa)`",
             param_spec => "a parameter",
+            signal_mark => "`signal`",
             block => "a block `{ … }`",
             statement => "a statement",
             param_decl | kw_param => "`param`",

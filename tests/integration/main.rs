@@ -3,6 +3,7 @@
 mod cli;
 mod equations;
 mod frontend;
+mod library;
 mod simulate;
 
 /// Every `.shhs` file directly in `dir`, sorted.

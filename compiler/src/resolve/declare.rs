@@ -136,6 +136,41 @@ impl<'a> Resolver<'a> {
                     .map(|a| (&a.value, caller))
             });
             let source = arg.or(p.default.as_ref().map(|d| (d, scope)));
+            if p.signal {
+                // A command input: an expression of the caller's, resolved like a signal.
+                match source {
+                    Some((e, s)) => {
+                        let id = self.signals.len() as u32;
+                        self.signals.push(ExprSlot {
+                            name: flat,
+                            span: p.span,
+                            source: e,
+                            scope: s,
+                            unit: p.unit.as_ref(),
+                            value: Lazy::Todo,
+                        });
+                        self.declare(scope, &p.name, Entity::Signal(id));
+                    }
+                    None => {
+                        let d = match call {
+                            Some((inst, _)) => Diagnostic::new(
+                                Code::MissingParameter,
+                                format!("`{}` needs the signal `{}`", inst.name.name, p.name.name),
+                            )
+                            .label(inst.span, format!("no `{} = …` given here", p.name.name))
+                            .label(p.name.span, "a signal input without a default"),
+                            None => Diagnostic::new(
+                                Code::MissingParameter,
+                                format!("signal `{}` has no value", p.name.name),
+                            )
+                            .label(p.name.span, "declared without a value"),
+                        };
+                        self.error(d);
+                        self.declare(scope, &p.name, Entity::Poisoned);
+                    }
+                }
+                continue;
+            }
             let overridden = self.overrides.values.get(&flat).copied();
             if source.is_none() && overridden.is_none() {
                 let d = match call {
@@ -276,6 +311,7 @@ impl<'a> Resolver<'a> {
             span,
             source: e,
             scope,
+            unit: None,
             value: Lazy::Todo,
         }
     }

@@ -93,6 +93,14 @@ impl<'a> Resolver<'a> {
                 };
                 (Expr::Num(v, dim), ty)
             }
+            // `pi`, unless the model names something so.
+            ExprKind::Path(p)
+                if p.parts.len() == 1
+                    && p.parts[0].name == "pi"
+                    && self.lookup(ctx.scope, "pi").is_none() =>
+            {
+                (Expr::Num(std::f64::consts::PI, None), Ty::Dim(Dim::NONE))
+            }
             ExprKind::Path(p) => match self.path(p, ctx) {
                 Some((r, ty)) => (Expr::Ref(r), ty),
                 None => (Expr::Num(f64::NAN, None), Ty::Unknown),
@@ -747,6 +755,18 @@ impl<'a> Resolver<'a> {
         let (src, scope) = (list(self)[i].source, list(self)[i].scope);
         let (x, t) = self.expr(src, Ctx::new(scope, allow, what_article(what)));
         let t = if t == Ty::Zero { Ty::Dim(Dim::NONE) } else { t };
+        let t = match list(self)[i].unit.map(crate::units::eval) {
+            Some(Ok(u)) => {
+                let label = format!("the signal `{}`", list(self)[i].name);
+                self.expect(t, u.dim, src.span, &label);
+                Ty::Dim(u.dim)
+            }
+            Some(Err(d)) => {
+                self.error(d);
+                Ty::Unknown
+            }
+            None => t,
+        };
         let label = format!("{what} `{}`", list(self)[i].name);
         let t = self.number(t, src.span, &label);
         if let Lazy::Busy = list(self)[i].value {

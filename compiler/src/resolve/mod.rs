@@ -185,6 +185,8 @@ pub(crate) struct ExprSlot<'a> {
     pub span: Span,
     pub source: &'a ast::Expr,
     pub scope: ScopeId,
+    /// The unit a component's `signal` parameter declares.
+    pub unit: Option<&'a ast::UnitExpr>,
     pub value: Lazy<(Expr, Ty)>,
 }
 
