@@ -57,15 +57,21 @@ pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, String> {
     Ok(out)
 }
 
+/// A state's unit: energies in J (the dimension alone cannot tell J from N·m).
+fn unit_of(s: &shhs_compiler::equations::StateInfo) -> String {
+    match s.kind {
+        StateKind::Energy { .. } if s.dim.same(shhs_compiler::units::Dim::new(2, 1, -2, 0)) => {
+            "J".to_string()
+        }
+        _ => s.dim.to_string(),
+    }
+}
+
 /// The CSV header: time, states and outputs with their units.
 fn header(ss: &StateSpace) -> String {
     let mut h = String::from("t [s]");
     for s in &ss.states {
-        let unit = match s.kind {
-            StateKind::Energy { .. } => "J".to_string(),
-            _ => s.dim.to_string(),
-        };
-        let _ = write!(h, ",{} [{unit}]", s.name);
+        let _ = write!(h, ",{} [{}]", s.name, unit_of(s));
     }
     for o in &ss.outputs {
         let _ = write!(h, ",{} [{}]", o.name, o.dim);
@@ -163,16 +169,17 @@ pub fn write_atomic(path: &str, text: &str) -> Result<(), String> {
 }
 
 pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> String {
-    let energies: Vec<(String, f64)> = ss
+    // Energies (and other integrals) at the end, with their units.
+    let energies: Vec<(String, f64, String)> = ss
         .states
         .iter()
         .zip(&o.final_x)
         .filter(|(s, _)| matches!(s.kind, StateKind::Energy { .. }))
-        .map(|(s, v)| (s.name.clone(), *v))
+        .map(|(s, v)| (s.name.clone(), *v, unit_of(s)))
         .collect();
     if json {
         let mut e = serde_json::Map::new();
-        for (n, v) in &energies {
+        for (n, v, _) in &energies {
             e.insert(n.clone(), serde_json::json!(v));
         }
         let v = serde_json::json!({
@@ -188,7 +195,7 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
             "factorizations": o.stats.factorizations,
             "compile_seconds": o.compile,
             "wall_seconds": o.wall,
-            "final_energies_J": e,
+            "final_integrals_SI": e,
         });
         return format!("{v:#}\n");
     }
@@ -230,8 +237,8 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
         o.compile * 1e3,
         o.wall * 1e3
     );
-    for (n, v) in energies {
-        let _ = writeln!(s, "  {n} = {:.6e} J", v);
+    for (n, v, unit) in energies {
+        let _ = writeln!(s, "  {n} = {v:.6e} {unit}");
     }
     s
 }

@@ -46,10 +46,11 @@ pub enum Bin {
     Or,
 }
 
-/// A leaf or an operation. Constants are stored by their bits so nodes can be hashed.
+/// A leaf or an operation. Constants are stored by their bits so nodes can be hashed, and
+/// with their dimension, so that `1 m/s` is not the number 1 and survives simplification.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Node {
-    Const(u64),
+    Const(u64, Dim),
     Time,
     /// An independent parameter (`StateSpace::params`).
     Param(u32),
@@ -96,12 +97,16 @@ impl Dag {
     }
     pub fn constant(&self, id: Id) -> Option<f64> {
         match self.nodes[id as usize] {
-            Node::Const(b) => Some(f64::from_bits(b)),
+            Node::Const(b, _) => Some(f64::from_bits(b)),
             _ => None,
         }
     }
+    /// Whether `id` is the dimensionless constant `v` (or zero, which has every unit).
     fn is(&self, id: Id, v: f64) -> bool {
-        self.constant(id) == Some(v)
+        match self.nodes[id as usize] {
+            Node::Const(b, d) => f64::from_bits(b) == v && (v == 0.0 || d.is_none()),
+            _ => false,
+        }
     }
 
     fn intern(&mut self, n: Node, dim: Option<Dim>) -> Id {
@@ -117,16 +122,14 @@ impl Dag {
 
     pub fn num(&mut self, v: f64) -> Id {
         let dim = if v == 0.0 { None } else { Some(Dim::NONE) };
-        self.intern(Node::Const(canon(v)), dim)
+        self.intern(Node::Const(canon(v), Dim::NONE), dim)
     }
-    /// A constant with a unit: kept as its own node only for its dimension.
+    /// A constant with a unit. Zero is zero in every unit, so it is one node.
     pub fn num_dim(&mut self, v: f64, dim: Dim) -> Id {
-        let id = self.num(v);
-        if v != 0.0 && self.dims[id as usize] != Some(dim) && !dim.is_none() {
-            // Same value, another dimension: the arena keys on value, so widen to "any".
-            self.dims[id as usize] = None;
+        if v == 0.0 || dim.is_none() {
+            return self.num(v);
         }
-        id
+        self.intern(Node::Const(canon(v), dim), Some(dim))
     }
     pub fn leaf(&mut self, n: Node, dim: Dim) -> Id {
         self.intern(n, Some(dim))
@@ -142,7 +145,12 @@ impl Dag {
 
     pub fn un(&mut self, op: Un, a: Id) -> Id {
         if let Some(x) = self.constant(a) {
-            return self.num(eval_un(op, x));
+            let dim = match op {
+                Un::Neg | Un::Abs => self.dim(a),
+                Un::Sqrt => self.dim(a).and_then(|d| d.sqrt()),
+                _ => None,
+            };
+            return self.num_dim(eval_un(op, x), dim.unwrap_or(Dim::NONE));
         }
         match (op, self.node(a)) {
             (Un::Neg, Node::Un(Un::Neg, x)) => return x,
@@ -161,7 +169,8 @@ impl Dag {
 
     pub fn bin(&mut self, op: Bin, a: Id, b: Id) -> Id {
         if let (Some(x), Some(y)) = (self.constant(a), self.constant(b)) {
-            return self.num(eval_bin(op, x, y));
+            let dim = self.bin_dim(op, a, b).unwrap_or(Dim::NONE);
+            return self.num_dim(eval_bin(op, x, y), dim);
         }
         // Commutative operations keep their operands in id order, so `a+b` and `b+a` meet.
         let (a, b) = match op {
@@ -253,8 +262,14 @@ impl Dag {
             Bin::Min | Bin::Max if a == b => return a,
             _ => {}
         }
+        let dim = self.bin_dim(op, a, b);
+        self.intern(Node::Bin(op, a, b), dim)
+    }
+
+    /// The dimension of `a op b`.
+    fn bin_dim(&self, op: Bin, a: Id, b: Id) -> Option<Dim> {
         let (da, db) = (self.dim(a), self.dim(b));
-        let dim = match op {
+        match op {
             Bin::Add | Bin::Min | Bin::Max => da.or(db),
             Bin::Mul => Some(da.unwrap_or(Dim::NONE).mul(db.unwrap_or(Dim::NONE))),
             Bin::Div => Some(da.unwrap_or(Dim::NONE).div(db.unwrap_or(Dim::NONE))),
@@ -266,8 +281,7 @@ impl Dag {
                 _ => Some(Dim::NONE),
             },
             _ => Some(Dim::NONE),
-        };
-        self.intern(Node::Bin(op, a, b), dim)
+        }
     }
 
     pub fn select(&mut self, c: Id, a: Id, b: Id) -> Id {
@@ -377,7 +391,7 @@ impl Dag {
         }
         let dd = |x: Id| d[&x];
         match n {
-            Node::Const(_)
+            Node::Const(..)
             | Node::Time
             | Node::Param(_)
             | Node::State(_)
@@ -587,7 +601,7 @@ fn prec(n: Node) -> u8 {
         Node::Bin(Bin::Add, ..) => 5,
         Node::Bin(Bin::Mul | Bin::Div, ..) => 6,
         Node::Un(Un::Neg, _) => 7,
-        Node::Const(b) if f64::from_bits(b) < 0.0 => 7,
+        Node::Const(b, _) if f64::from_bits(b) < 0.0 => 7,
         Node::Bin(Bin::Pow, ..) => 8,
         _ => 9,
     }
@@ -612,7 +626,11 @@ impl fmt::Display for Show<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let n = self.dag.node(self.id);
         match n {
-            Node::Const(b) => write!(f, "{}", crate::graph::fmt_num(f64::from_bits(b))),
+            Node::Const(b, d) if d.is_none() => {
+                write!(f, "{}", crate::graph::fmt_num(f64::from_bits(b)))
+            }
+            // A constant that carries a unit is shown with it, in SI.
+            Node::Const(b, d) => write!(f, "({} {d})", crate::graph::fmt_num(f64::from_bits(b))),
             Node::Time => write!(f, "t"),
             Node::Param(_) | Node::State(_) | Node::Input(_) | Node::Unknown(_) => {
                 write!(f, "{}", (self.names)(n))

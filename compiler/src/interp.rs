@@ -64,7 +64,7 @@ impl Interp {
     fn sweep(&mut self, t: f64, x: &[f64], p: &[f64], u: &[f64]) {
         for &id in &self.order {
             let v = match self.ss.dag.node(id) {
-                Node::Const(b) => f64::from_bits(b),
+                Node::Const(b, _) => f64::from_bits(b),
                 Node::Time => t,
                 Node::Param(i) => p[i as usize],
                 Node::State(i) => x[i as usize],
@@ -129,15 +129,6 @@ impl Interp {
     }
 
     /// Scaled size of a correction: relative to the unknowns, absolute near zero.
-    fn size(&self, block: &Block, d: &DVector<f64>) -> f64 {
-        block
-            .unknowns
-            .iter()
-            .zip(d.iter())
-            .map(|(&k, v)| v.abs() / (self.z[k as usize].abs() + 1e-30))
-            .fold(0.0, f64::max)
-    }
-
     fn newton(
         &mut self,
         block: &Block,
@@ -153,12 +144,36 @@ impl Interp {
             let Some(step) = lu.solve(&(-&r)).filter(|s| s.iter().all(|v| v.is_finite())) else {
                 return Err(self.failure(first, it));
             };
-            let norm = step.norm();
+            // Weights fixed for this iteration, so both norms of the test measure alike.
+            let w: Vec<f64> = block
+                .unknowns
+                .iter()
+                .map(|&k| {
+                    1.0 / self.z[k as usize]
+                        .abs()
+                        .max(self.ss.unknowns[k as usize].typical())
+                })
+                .collect();
+            let wnorm = |d: &DVector<f64>| {
+                w.iter()
+                    .zip(d.iter())
+                    .map(|(w, v)| (w * v).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            let norm = wnorm(&step);
             if block.linear {
                 self.shift(block, &step, 1.0);
                 return Ok(());
             }
-            if self.size(block, &step) <= 1e-12 {
+            // Converged when every correction is below 1e-10 of the unknown's size (or of
+            // its typical size, near zero), where rounding leaves the iteration.
+            let size = w
+                .iter()
+                .zip(step.iter())
+                .map(|(w, v)| (w * v).abs())
+                .fold(0.0, f64::max);
+            if size <= 1e-10 {
                 self.shift(block, &step, 1.0);
                 return Ok(());
             }
@@ -166,13 +181,18 @@ impl Interp {
             loop {
                 self.shift(block, &step, lambda);
                 let (r2, _) = self.block_system(block, t, x, p, u);
-                let next = lu.solve(&(-&r2)).map_or(f64::INFINITY, |s| s.norm());
+                let next = lu.solve(&(-&r2)).map_or(f64::INFINITY, |s| wnorm(&s));
                 if next.is_finite() && next <= (1.0 - lambda / 2.0) * norm {
                     break;
                 }
                 self.shift(block, &step, -lambda);
                 lambda /= 2.0;
                 if lambda < 1e-10 {
+                    // No decrease left: at rounding level that is convergence.
+                    if size <= 1e-7 {
+                        self.shift(block, &step, 1.0);
+                        return Ok(());
+                    }
                     return Err(self.failure(first, it));
                 }
             }

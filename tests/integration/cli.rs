@@ -112,7 +112,7 @@ fn simulate_summary_as_json_and_parameters_with_units() {
     let v: serde_json::Value = serde_json::from_str(&out).expect("json");
     assert_eq!(v["complete"], true);
     assert!(v["steps"].as_u64().unwrap() > 0);
-    assert!(v["final_energies_J"]["E_heat"].as_f64().unwrap() > 0.4);
+    assert!(v["final_integrals_SI"]["E_heat"].as_f64().unwrap() > 0.4);
     let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "--set", "R=4V"]);
     assert_eq!(code, 1, "a voltage is not a resistance: {err}");
     let (code, _, _) = shhs(&["simulate", "models/examples/rc.shhs", "--t-end", "-1"]);

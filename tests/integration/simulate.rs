@@ -61,7 +61,9 @@ fn jit_agrees_with_the_interpreter() {
             for i in 0..nx {
                 worst = worst.max(rel(a[i], b[i]));
             }
+            // `outputs` solves the unknowns again; compare at the point it used.
             let oi = interp.outputs(t, &x, &p, &u).unwrap();
+            let z = interp.z.clone();
             let mut oj = vec![0.0; oi.len()];
             model.fns.outputs.call(t, &x, &p, &u, &z, &mut oj);
             for (i, j) in oi.iter().zip(&oj) {

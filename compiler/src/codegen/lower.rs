@@ -28,7 +28,7 @@ pub fn emit(b: &mut FunctionBuilder, dag: &Dag, roots: &[Id], args: &[Value], im
     };
     for id in order {
         let val = match dag.node(id) {
-            Node::Const(bits) => b.ins().f64const(f64::from_bits(bits)),
+            Node::Const(bits, _) => b.ins().f64const(f64::from_bits(bits)),
             Node::Time => t,
             Node::Param(i) => b.ins().load(types::F64, mf, p, offset(i)),
             Node::State(i) => b.ins().load(types::F64, mf, x, offset(i)),

@@ -218,14 +218,25 @@ impl<'m> Simulation<'m> {
                 return Err(fail(self, it));
             }
             let d = self.step.clone();
-            let norm = d.norm();
-            let size = block
+            // Weights fixed for this iteration, so both norms of the test measure alike.
+            let w: Vec<f64> = block
                 .unknowns
                 .iter()
+                .map(|&k| {
+                    1.0 / self.z[k as usize]
+                        .abs()
+                        .max(self.model.ss.unknowns[k as usize].typical())
+                })
+                .collect();
+            let norm = weighted(&w, &d);
+            // Converged when every correction is below 1e-10 of the unknown's size (or of
+            // its typical size, near zero), where rounding leaves the iteration.
+            let size = w
+                .iter()
                 .zip(d.iter())
-                .map(|(&k, v)| v.abs() / (self.z[k as usize].abs() + 1e-30))
+                .map(|(w, v)| (w * v).abs())
                 .fold(0.0, f64::max);
-            if block.linear || size <= 1e-12 {
+            if block.linear || size <= 1e-10 {
                 self.shift(&block.unknowns, &d, 1.0);
                 return Ok(());
             }
@@ -234,13 +245,18 @@ impl<'m> Simulation<'m> {
                 self.shift(&block.unknowns, &d, lambda);
                 self.block_system(bi, t, x, false);
                 lu_solve(&self.w, &self.piv, &mut self.step);
-                let next = self.step.norm();
+                let next = weighted(&w, &self.step);
                 if next.is_finite() && next <= (1.0 - lambda / 2.0) * norm {
                     break;
                 }
                 self.shift(&block.unknowns, &d, -lambda);
                 lambda /= 2.0;
                 if lambda < 1e-10 {
+                    // No decrease left: at rounding level that is convergence.
+                    if size <= 1e-7 {
+                        self.shift(&block.unknowns, &d, 1.0);
+                        return Ok(());
+                    }
                     return Err(fail(self, it));
                 }
             }
@@ -348,4 +364,13 @@ impl System for Simulation<'_> {
     fn state_name(&self, i: usize) -> String {
         self.model.ss.states[i].name.clone()
     }
+}
+
+/// ‖w ∘ d‖₂.
+fn weighted(w: &[f64], d: &DVector<f64>) -> f64 {
+    w.iter()
+        .zip(d.iter())
+        .map(|(w, v)| (w * v).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }

@@ -152,6 +152,18 @@ pub struct Partials {
     pub drdp: Vec<Vec<Id>>,
 }
 
+impl UnknownInfo {
+    /// A typical magnitude, for weighing Newton corrections of unknowns in different units
+    /// against each other: 10 bar, 6 L/min, or 1 in SI for anything else.
+    pub fn typical(&self) -> f64 {
+        match self.dim {
+            Some(d) if d.same(Dim::new(-1, 1, -2, 0)) => 1e6,
+            Some(d) if d.same(Dim::new(3, 0, -1, 0)) => 1e-4,
+            _ => 1.0,
+        }
+    }
+}
+
 impl StateSpace {
     /// The name of a leaf, for listings.
     pub fn leaf_name(&self, n: Node) -> String {

@@ -768,7 +768,13 @@ impl<'a> Resolver<'a> {
             None => t,
         };
         let label = format!("{what} `{}`", list(self)[i].name);
-        let t = self.number(t, src.span, &label);
+        // A signal may be a condition (`signal braking = e < 0 m/s`); outputs and energies
+        // are numbers.
+        let t = if what == "signal" {
+            t
+        } else {
+            self.number(t, src.span, &label)
+        };
         if let Lazy::Busy = list(self)[i].value {
             list(self)[i].value = Lazy::Done((x, t));
         }

@@ -239,7 +239,14 @@ impl<'a> Resolver<'a> {
                             b.name()
                         ),
                     );
-                    self.check_displacement_angle(kind, (a, b), ty, span, &name);
+                    // Only a constant displacement is checked for its angle: a modulated
+                    // one may carry the angle through its signals (a torque D·p is per
+                    // radian), where the bookkeeping no longer says anything.
+                    let mut refs = Vec::new();
+                    x.refs(&mut refs);
+                    if refs.iter().all(|r| matches!(r, crate::expr::Ref::Param(_))) {
+                        self.check_displacement_angle(kind, (a, b), ty, span, &name);
+                    }
                 }
                 Law::Ratio(x)
             }
