@@ -54,9 +54,10 @@ pub struct Simulation<'m> {
     breaks: Vec<f64>,
     r: Vec<f64>,
     rz: Vec<f64>,
+    work: Vec<BlockWork>,
+    /// ∂r/∂z factorised for the Jacobian.
     w: DMatrix<f64>,
     piv: Vec<usize>,
-    step: DVector<f64>,
     fz: Vec<f64>,
     rx: Vec<f64>,
     col: DVector<f64>,
@@ -90,9 +91,9 @@ impl<'m> Simulation<'m> {
             breaks,
             r: vec![0.0; nz],
             rz: vec![0.0; nz * nz],
+            work: ss.blocks.iter().map(|b| BlockWork::new(b.unknowns.len())).collect(),
             w: DMatrix::zeros(nz, nz),
             piv: vec![0; nz],
-            step: DVector::zeros(nz),
             fz: vec![0.0; nx * nz],
             rx: vec![0.0; nz * nx],
             col: DVector::zeros(nz),
@@ -139,134 +140,139 @@ impl<'m> Simulation<'m> {
         Ok(())
     }
 
-    /// Solve the run-time unknowns block by block (damped Newton, as `interp` does).
+    /// Solve the run-time unknowns block by block (damped Newton, as `interp` does),
+    /// from the last solution and, if that fails, once more from zero.
     fn solve(&mut self, t: f64, x: &[f64]) -> Result<(), RhsError> {
-        let ss = &self.model.ss;
-        for bi in 0..ss.blocks.len() {
+        let model = self.model;
+        for (bi, block) in model.ss.blocks.iter().enumerate() {
             if self.newton(bi, t, x).is_err() {
-                let start: Vec<f64> = ss.blocks[bi]
-                    .unknowns
-                    .iter()
-                    .map(|&k| self.z[k as usize])
-                    .collect();
-                for &k in &ss.blocks[bi].unknowns {
+                let mut start = std::mem::take(&mut self.work[bi].start);
+                for (a, &k) in block.unknowns.iter().enumerate() {
+                    start[a] = self.z[k as usize];
                     self.z[k as usize] = 0.0;
                 }
-                if let Err(e) = self.newton(bi, t, x) {
-                    for (&k, v) in ss.blocks[bi].unknowns.iter().zip(start) {
-                        self.z[k as usize] = v;
+                let second = self.newton(bi, t, x);
+                if second.is_err() {
+                    for (a, &k) in block.unknowns.iter().enumerate() {
+                        self.z[k as usize] = start[a];
                     }
-                    return Err(e);
                 }
+                self.work[bi].start = start;
+                second?;
             }
         }
         Ok(())
     }
 
-    /// Residuals of block `bi` into `self.step` (negated), its Jacobian factorised in `w`.
+    /// The negated residuals of block `bi` into its `step`; with `factor`, its Jacobian
+    /// factorised in place.
     fn block_system(&mut self, bi: usize, t: f64, x: &[f64], factor: bool) -> bool {
-        let f = &self.model.fns;
-        let block = &self.model.ss.blocks[bi];
+        let model = self.model;
+        let f = &model.fns;
+        let block = &model.ss.blocks[bi];
         let nz = self.z.len();
-        f.residuals
-            .expect("a model with unknowns has residuals")
-            .call(t, x, &self.p, &self.u, &self.z, &mut self.r);
-        let n = block.unknowns.len();
-        if self.step.len() != n {
-            self.step = DVector::zeros(n);
-        }
+        f.residuals.expect("a model with unknowns has residuals").call(t, x, &self.p, &self.u, &self.z, &mut self.r);
+        let wk = &mut self.work[bi];
         for (a, &k) in block.unknowns.iter().enumerate() {
-            self.step[a] = -self.r[k as usize];
+            wk.step[a] = -self.r[k as usize];
         }
         if factor {
-            f.drdz.expect("a model with unknowns has ∂r/∂z").call(
-                t,
-                x,
-                &self.p,
-                &self.u,
-                &self.z,
-                &mut self.rz,
-            );
-            if self.w.nrows() != n {
-                self.w = DMatrix::zeros(n, n);
-                self.piv = vec![0; n];
-            }
+            f.drdz.expect("a model with unknowns has ∂r/∂z").call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
             for (a, &ka) in block.unknowns.iter().enumerate() {
                 for (b, &kb) in block.unknowns.iter().enumerate() {
-                    self.w[(a, b)] = self.rz[ka as usize + nz * kb as usize];
+                    wk.w[(a, b)] = self.rz[ka as usize + nz * kb as usize];
                 }
             }
-            return lu_in_place(&mut self.w, &mut self.piv);
+            return lu_in_place(&mut wk.w, &mut wk.piv);
         }
         true
     }
 
     fn newton(&mut self, bi: usize, t: f64, x: &[f64]) -> Result<(), RhsError> {
-        let block = self.model.ss.blocks[bi].clone();
-        let fail = |s: &Self, it: usize| RhsError {
+        let model = self.model;
+        let block = &model.ss.blocks[bi];
+        let fail = |it: usize| RhsError {
             message: format!(
                 "the algebraic loop in `{}` did not solve ({it} Newton iterations)",
-                s.model.ss.unknowns[block.unknowns[0] as usize].name
+                model.ss.unknowns[block.unknowns[0] as usize].name
             ),
         };
         for it in 0..MAX_NEWTON {
             if !self.block_system(bi, t, x, true) {
-                return Err(fail(self, it));
+                return Err(fail(it));
             }
-            lu_solve(&self.w, &self.piv, &mut self.step);
-            if !self.step.iter().all(|v| v.is_finite()) {
-                return Err(fail(self, it));
+            let wk = &mut self.work[bi];
+            lu_solve(&wk.w, &wk.piv, &mut wk.step);
+            if !wk.step.iter().all(|v| v.is_finite()) {
+                return Err(fail(it));
             }
-            let d = self.step.clone();
+            wk.d.copy_from(&wk.step);
             // Weights fixed for this iteration, so both norms of the test measure alike.
-            let w: Vec<f64> = block
-                .unknowns
-                .iter()
-                .map(|&k| {
-                    1.0 / self.z[k as usize]
-                        .abs()
-                        .max(self.model.ss.unknowns[k as usize].typical())
-                })
-                .collect();
-            let norm = weighted(&w, &d);
+            for (a, &k) in block.unknowns.iter().enumerate() {
+                wk.wts[a] = 1.0 / self.z[k as usize].abs().max(model.ss.unknowns[k as usize].typical());
+            }
+            let norm = weighted(&wk.wts, &wk.d);
             // Converged when every correction is below 1e-10 of the unknown's size (or of
             // its typical size, near zero), where rounding leaves the iteration.
-            let size = w
-                .iter()
-                .zip(d.iter())
-                .map(|(w, v)| (w * v).abs())
-                .fold(0.0, f64::max);
+            let size = wk.wts.iter().zip(wk.d.iter()).map(|(w, v)| (w * v).abs()).fold(0.0, f64::max);
             if block.linear || size <= 1e-10 {
-                self.shift(&block.unknowns, &d, 1.0);
+                self.shift(bi, 1.0);
                 return Ok(());
             }
             let mut lambda = 1.0;
             loop {
-                self.shift(&block.unknowns, &d, lambda);
+                self.shift(bi, lambda);
                 self.block_system(bi, t, x, false);
-                lu_solve(&self.w, &self.piv, &mut self.step);
-                let next = weighted(&w, &self.step);
+                let wk = &mut self.work[bi];
+                lu_solve(&wk.w, &wk.piv, &mut wk.step);
+                let next = weighted(&wk.wts, &wk.step);
                 if next.is_finite() && next <= (1.0 - lambda / 2.0) * norm {
                     break;
                 }
-                self.shift(&block.unknowns, &d, -lambda);
+                self.shift(bi, -lambda);
                 lambda /= 2.0;
                 if lambda < 1e-10 {
                     // No decrease left: at rounding level that is convergence.
                     if size <= 1e-7 {
-                        self.shift(&block.unknowns, &d, 1.0);
+                        self.shift(bi, 1.0);
                         return Ok(());
                     }
-                    return Err(fail(self, it));
+                    return Err(fail(it));
                 }
             }
         }
-        Err(fail(self, MAX_NEWTON))
+        Err(fail(MAX_NEWTON))
     }
 
-    fn shift(&mut self, unknowns: &[u32], d: &DVector<f64>, lambda: f64) {
-        for (a, &k) in unknowns.iter().enumerate() {
+    /// z += λ·d over block `bi`.
+    fn shift(&mut self, bi: usize, lambda: f64) {
+        let block = &self.model.ss.blocks[bi];
+        let d = &self.work[bi].d;
+        for (a, &k) in block.unknowns.iter().enumerate() {
             self.z[k as usize] += lambda * d[a];
+        }
+    }
+}
+
+/// Preallocated Newton buffers for one block, so the right-hand side never allocates.
+struct BlockWork {
+    w: DMatrix<f64>,
+    piv: Vec<usize>,
+    step: DVector<f64>,
+    d: DVector<f64>,
+    wts: Vec<f64>,
+    start: Vec<f64>,
+}
+
+impl BlockWork {
+    fn new(n: usize) -> BlockWork {
+        BlockWork {
+            w: DMatrix::zeros(n, n),
+            piv: vec![0; n],
+            step: DVector::zeros(n),
+            d: DVector::zeros(n),
+            wts: vec![0.0; n],
+            start: vec![0.0; n],
         }
     }
 }
@@ -308,10 +314,6 @@ impl System for Simulation<'_> {
             .expect("∂r/∂z")
             .call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
         // J = ∂f/∂x − ∂f/∂z (∂r/∂z)⁻¹ ∂r/∂x, column by column.
-        if self.w.nrows() != nz {
-            self.w = DMatrix::zeros(nz, nz);
-            self.piv = vec![0; nz];
-        }
         for b in 0..nz {
             for a in 0..nz {
                 self.w[(a, b)] = self.rz[a + nz * b];
@@ -321,9 +323,6 @@ impl System for Simulation<'_> {
             return Err(RhsError {
                 message: "∂r/∂z is singular: an algebraic loop has no unique solution here".into(),
             });
-        }
-        if self.col.len() != nz {
-            self.col = DVector::zeros(nz);
         }
         for j in 0..nx {
             for a in 0..nz {
