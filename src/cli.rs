@@ -59,6 +59,9 @@ enum Command {
         /// The summary as `text` or `json`.
         #[arg(long, default_value = "text")]
         format: Format,
+        /// Account for the energy into every element, by group, and its balance.
+        #[arg(long)]
+        audit: bool,
     },
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
@@ -156,6 +159,7 @@ pub fn run() -> i32 {
             output,
             every,
             format,
+            audit,
         } => {
             let parse_time = |what: &str, v: &Option<String>| -> Result<Option<f64>, String> {
                 v.as_ref()
@@ -191,6 +195,7 @@ pub fn run() -> i32 {
                 ..Default::default()
             };
             let req = crate::simulate::Request {
+                audit,
                 t_end,
                 options,
                 csv: output,
@@ -216,7 +221,7 @@ pub fn run() -> i32 {
 }
 
 fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 {
-    let ss = match derive(r) {
+    let ss = match derive_with(r, req.audit) {
         Ok(ss) => ss,
         Err(code) => return code,
     };
@@ -292,7 +297,15 @@ fn parse_value(value: &str) -> Result<(f64, Option<units::Dim>), String> {
 
 /// Derive the state equations, rendering any diagnostic; `Err` holds the exit code.
 fn derive(r: &shhs_compiler::Resolved) -> Result<shhs_compiler::equations::StateSpace, i32> {
-    shhs_compiler::equations::derive(&r.graph).map_err(|diags| {
+    derive_with(r, false)
+}
+
+fn derive_with(
+    r: &shhs_compiler::Resolved,
+    audit: bool,
+) -> Result<shhs_compiler::equations::StateSpace, i32> {
+    let opts = shhs_compiler::equations::DeriveOptions { audit };
+    shhs_compiler::equations::derive_with(&r.graph, &opts).map_err(|diags| {
         let color = std::io::stderr().is_terminal();
         eprint!("{}", diagnostic::render(&r.sources, &diags, color, 100));
         eprintln!(

@@ -13,6 +13,8 @@ use std::time::Instant;
 pub const EXIT_NUMERICAL: i32 = 3;
 
 pub struct Request {
+    /// Add the energy audit (energy into every one-port element) and report its balance.
+    pub audit: bool,
     pub t_end: Option<f64>,
     pub options: Options,
     pub csv: Option<String>,
@@ -55,6 +57,47 @@ pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, String> {
         out.push(Series { times, values });
     }
     Ok(out)
+}
+
+/// The energy audit at the end of a run, by top-level instance.
+pub struct Audit {
+    /// (group, energy into it), largest first.
+    pub groups: Vec<(String, f64)>,
+    /// Energy released by the elements that gave it (sources, emptied storages): the
+    /// negative audits, as a positive number.
+    pub delivered: f64,
+    /// The sum of every audit: zero but for integration error.
+    pub residual: f64,
+}
+
+impl Audit {
+    pub fn of(ss: &StateSpace, x: &[f64]) -> Option<Audit> {
+        let mut groups: Vec<(String, f64)> = Vec::new();
+        let (mut delivered, mut residual, mut any) = (0.0, 0.0, false);
+        for (s, v) in ss.states.iter().zip(x) {
+            let StateKind::Audit { element } = s.kind else {
+                continue;
+            };
+            any = true;
+            let el = &ss.graph.elements[element as usize];
+            residual += v;
+            delivered += (-v).max(0.0);
+            let g = el.name.split('.').next().unwrap_or(&el.name).to_string();
+            match groups.iter_mut().find(|(n, _)| *n == g) {
+                Some((_, e)) => *e += v,
+                None => groups.push((g, *v)),
+            }
+        }
+        groups.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()).then(a.0.cmp(&b.0)));
+        any.then_some(Audit {
+            groups,
+            delivered,
+            residual,
+        })
+    }
+    pub fn relative(&self) -> f64 {
+        self.residual.abs() / self.delivered.abs().max(1e-300)
+    }
 }
 
 /// A state's unit: energies in J (the dimension alone cannot tell J from N·m).
@@ -170,6 +213,7 @@ pub fn write_atomic(path: &str, text: &str) -> Result<(), String> {
 
 pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> String {
     // Energies (and other integrals) at the end, with their units.
+    let audit = Audit::of(ss, &o.final_x);
     let energies: Vec<(String, f64, String)> = ss
         .states
         .iter()
@@ -196,6 +240,12 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
             "compile_seconds": o.compile,
             "wall_seconds": o.wall,
             "final_integrals_SI": e,
+            "audit": audit.as_ref().map(|a| serde_json::json!({
+                "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
+                "delivered_J": a.delivered,
+                "residual_J": a.residual,
+                "residual_relative": a.relative(),
+            })),
         });
         return format!("{v:#}\n");
     }
@@ -239,6 +289,27 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
     );
     for (n, v, unit) in energies {
         let _ = writeln!(s, "  {n} = {v:.6e} {unit}");
+    }
+    if let Some(a) = audit {
+        let _ = writeln!(
+            s,
+            "energy audit (into each group; negative where it was given out):"
+        );
+        for (g, v) in &a.groups {
+            let _ = writeln!(
+                s,
+                "  {g:<16} {:>14.1} J  {:>6.2} %",
+                v,
+                100.0 * v / a.delivered.max(1e-300)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  balance: delivered {:.1} J, residual {:.3e} J ({:.2e} of delivered)",
+            a.delivered,
+            a.residual,
+            a.relative()
+        );
     }
     s
 }

@@ -160,3 +160,38 @@ fn every_example_simulates_with_its_defaults() {
         assert!(out.contains("(complete)"), "{path}: {out}");
     }
 }
+
+/// The energy audit of the series hybrid over a full UDDS: the energy into every element
+/// sums to zero (junctions and two-ports conserve power, so anything else is a sign or a
+/// term missing in the equations), and the model's own accounts agree with it.
+#[test]
+fn the_hybrids_energy_balance_closes_over_a_udds() {
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "models/shhs.shhs",
+        "--audit",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let a = &v["audit"];
+    let delivered = a["delivered_J"].as_f64().unwrap();
+    let e_in = v["final_integrals_SI"]["E_in"].as_f64().unwrap();
+    assert!(a["residual_relative"].as_f64().unwrap() <= 0.005, "{a}");
+    // The prime mover delivered what the model counts as E_in.
+    let pm = a["groups_J"]["prime_mover"].as_f64().unwrap();
+    assert!(
+        (pm + e_in).abs() <= 1e-6 * e_in,
+        "prime mover {pm} J, E_in {e_in} J"
+    );
+    assert!(delivered >= e_in, "{delivered} < {e_in}");
+    // Road and brake losses are the vehicle's; they are most of the output.
+    let car = a["groups_J"]["car"].as_f64().unwrap();
+    let road = v["final_integrals_SI"]["E_road"].as_f64().unwrap()
+        + v["final_integrals_SI"]["E_brake"].as_f64().unwrap();
+    assert!(
+        (car - road).abs() <= 0.01 * car,
+        "car {car} J vs road + brake {road} J (the rest is kinetic)"
+    );
+}

@@ -91,7 +91,11 @@ impl<'m> Simulation<'m> {
             breaks,
             r: vec![0.0; nz],
             rz: vec![0.0; nz * nz],
-            work: ss.blocks.iter().map(|b| BlockWork::new(b.unknowns.len())).collect(),
+            work: ss
+                .blocks
+                .iter()
+                .map(|b| BlockWork::new(b.unknowns.len()))
+                .collect(),
             w: DMatrix::zeros(nz, nz),
             piv: vec![0; nz],
             fz: vec![0.0; nx * nz],
@@ -171,13 +175,22 @@ impl<'m> Simulation<'m> {
         let f = &model.fns;
         let block = &model.ss.blocks[bi];
         let nz = self.z.len();
-        f.residuals.expect("a model with unknowns has residuals").call(t, x, &self.p, &self.u, &self.z, &mut self.r);
+        f.residuals
+            .expect("a model with unknowns has residuals")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.r);
         let wk = &mut self.work[bi];
         for (a, &k) in block.unknowns.iter().enumerate() {
             wk.step[a] = -self.r[k as usize];
         }
         if factor {
-            f.drdz.expect("a model with unknowns has ∂r/∂z").call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
+            f.drdz.expect("a model with unknowns has ∂r/∂z").call(
+                t,
+                x,
+                &self.p,
+                &self.u,
+                &self.z,
+                &mut self.rz,
+            );
             for (a, &ka) in block.unknowns.iter().enumerate() {
                 for (b, &kb) in block.unknowns.iter().enumerate() {
                     wk.w[(a, b)] = self.rz[ka as usize + nz * kb as usize];
@@ -209,12 +222,20 @@ impl<'m> Simulation<'m> {
             wk.d.copy_from(&wk.step);
             // Weights fixed for this iteration, so both norms of the test measure alike.
             for (a, &k) in block.unknowns.iter().enumerate() {
-                wk.wts[a] = 1.0 / self.z[k as usize].abs().max(model.ss.unknowns[k as usize].typical());
+                wk.wts[a] = 1.0
+                    / self.z[k as usize]
+                        .abs()
+                        .max(model.ss.unknowns[k as usize].typical());
             }
             let norm = weighted(&wk.wts, &wk.d);
             // Converged when every correction is below 1e-10 of the unknown's size (or of
             // its typical size, near zero), where rounding leaves the iteration.
-            let size = wk.wts.iter().zip(wk.d.iter()).map(|(w, v)| (w * v).abs()).fold(0.0, f64::max);
+            let size = wk
+                .wts
+                .iter()
+                .zip(wk.d.iter())
+                .map(|(w, v)| (w * v).abs())
+                .fold(0.0, f64::max);
             if block.linear || size <= 1e-10 {
                 self.shift(bi, 1.0);
                 return Ok(());

@@ -10,8 +10,13 @@ use crate::graph::{Domain, InputSource, Kind, Law};
 
 /// Derive the state equations of a checked bond graph.
 pub fn derive(g: &BondGraph) -> Result<StateSpace, Vec<Diagnostic>> {
+    derive_with(g, &DeriveOptions::default())
+}
+
+/// Derive with options (the energy audit).
+pub fn derive_with(g: &BondGraph, opts: &DeriveOptions) -> Result<StateSpace, Vec<Diagnostic>> {
     let c = causality::assign(g)?;
-    let mut b = Builder::new(g, c);
+    let mut b = Builder::new(g, c, opts.audit);
     b.build();
     if !b.diags.is_empty() {
         return Err(b.diags);
@@ -92,7 +97,7 @@ fn quantity(d: Domain, v: Var) -> &'static str {
 }
 
 impl<'g> Builder<'g> {
-    fn new(g: &'g BondGraph, c: Causality) -> Self {
+    fn new(g: &'g BondGraph, c: Causality, audit: bool) -> Self {
         let nb = g.bonds.len();
         let mut b = Builder {
             g,
@@ -130,13 +135,13 @@ impl<'g> Builder<'g> {
         for i in 0..g.params.len() {
             b.param(i as u32);
         }
-        b.declare_states();
+        b.declare_states(audit);
         b
     }
 
     /// States first, so every expression can name them: integral storages, controller
     /// states, energies.
-    fn declare_states(&mut self) {
+    fn declare_states(&mut self, audit: bool) {
         let g = self.g;
         for (i, el) in g.elements.iter().enumerate() {
             if self.c.storage[i] != Some(Storage::Integral) {
@@ -179,6 +184,21 @@ impl<'g> Builder<'g> {
                 None,
             );
         }
+        if audit {
+            for (i, el) in g.elements.iter().enumerate() {
+                if el.kind.is_junction() || el.kind.is_two_port() {
+                    continue;
+                }
+                let meaning = format!("energy into {} {}", el.kind.name(), el.name);
+                self.push_state(
+                    format!("audit.{}", el.name),
+                    StateKind::Audit { element: i as u32 },
+                    meaning,
+                    Dim::new(2, 1, -2, 0),
+                    None,
+                );
+            }
+        }
         self.der_unknown = vec![None; self.states.len()];
         // Initial values are expressions of parameters.
         for k in 0..self.states.len() {
@@ -192,7 +212,7 @@ impl<'g> Builder<'g> {
                 StateKind::Controller { index } => {
                     self.conv(&g.states[index as usize].initial, None)
                 }
-                StateKind::Energy { .. } => self.dag.num(0.0),
+                StateKind::Energy { .. } | StateKind::Audit { .. } => self.dag.num(0.0),
             };
             self.states[k].initial = init;
         }
@@ -235,6 +255,14 @@ impl<'g> Builder<'g> {
                     self.conv(&g.states[index as usize].derivative, None)
                 }
                 StateKind::Energy { index } => self.conv(&g.energies[index as usize].value, None),
+                StateKind::Audit { element } => {
+                    // Power into the element: e·f, signed by the bond's direction.
+                    let b = g.elements[element as usize].bonds[0];
+                    let e = self.var(Side::Effort, b);
+                    let f = self.var(Side::Flow, b);
+                    let p = self.dag.mul(e, f);
+                    self.dag.signed(self.sgn(element, b), p)
+                }
             };
             self.dxdt.push(d);
         }

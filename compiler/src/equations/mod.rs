@@ -11,7 +11,14 @@
 mod build;
 mod solve;
 
-pub use build::derive;
+pub use build::{derive, derive_with};
+
+/// What to derive besides the model's own equations.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DeriveOptions {
+    /// Add an audit quadrature per one-port element (`StateKind::Audit`).
+    pub audit: bool,
+}
 
 use crate::causality::Causality;
 use crate::dag::{Dag, Id, Node};
@@ -30,6 +37,10 @@ pub enum StateKind {
     Controller { index: u32 },
     /// An energy: the integral of its integrand.
     Energy { index: u32 },
+    /// The energy audit: the energy that has flowed into a one-port element (a source's
+    /// is negative while it delivers). Over all one-ports these sum to zero, because
+    /// junctions and two-ports conserve power.
+    Audit { element: u32 },
 }
 
 #[derive(Clone, Debug)]
