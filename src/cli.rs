@@ -62,6 +62,9 @@ enum Command {
         /// Account for the energy into every element, by group, and its balance.
         #[arg(long)]
         audit: bool,
+        /// Drive the model's `cycle` input with `udds`, `hwfet`, `us06`, `wltc` or a CSV file.
+        #[arg(long, value_name = "NAME|PATH")]
+        cycle: Option<String>,
     },
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
@@ -160,6 +163,7 @@ pub fn run() -> i32 {
             every,
             format,
             audit,
+            cycle,
         } => {
             let parse_time = |what: &str, v: &Option<String>| -> Result<Option<f64>, String> {
                 v.as_ref()
@@ -194,7 +198,15 @@ pub fn run() -> i32 {
                 every,
                 ..Default::default()
             };
+            let cycle = match cycle.map(|c| crate::simulate::cycle_path(&file, &c)).transpose() {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
             let req = crate::simulate::Request {
+                cycle,
                 audit,
                 t_end,
                 options,

@@ -13,6 +13,8 @@ use std::time::Instant;
 pub const EXIT_NUMERICAL: i32 = 3;
 
 pub struct Request {
+    /// Drive the model's `cycle` input from this table instead of the one it names.
+    pub cycle: Option<String>,
     /// Add the energy audit (energy into every one-port element) and report its balance.
     pub audit: bool,
     pub t_end: Option<f64>,
@@ -21,11 +23,49 @@ pub struct Request {
     pub json: bool,
 }
 
-/// The tables an input column reads, in SI.
+/// The standard cycles by name, and the file each is in.
+pub const CYCLES: [(&str, &str); 4] = [("udds", "udds.csv"), ("hwfet", "hwfet.csv"), ("us06", "us06.csv"), ("wltc", "wltc_3b.csv")];
+
+/// The file of `--cycle NAME|PATH`: a standard name is looked for in `cycles/` beside the
+/// model and above it.
+pub fn cycle_path(model: &str, cycle: &str) -> Result<String, String> {
+    let Some((_, file)) = CYCLES.iter().find(|(n, _)| *n == cycle) else {
+        return if std::path::Path::new(cycle).is_file() {
+            Ok(cycle.to_string())
+        } else {
+            Err(format!(
+                "--cycle {cycle}: no such file, and not one of {}",
+                CYCLES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+            ))
+        };
+    };
+    let dir = std::path::Path::new(model).parent().unwrap_or(std::path::Path::new("."));
+    for base in [dir.to_path_buf(), dir.join(".."), dir.join("../..")] {
+        let p = base.join("cycles").join(file);
+        if p.is_file() {
+            return Ok(p.to_string_lossy().into_owned());
+        }
+    }
+    Err(format!("--cycle {cycle}: cannot find cycles/{file} beside `{model}`"))
+}
+
+/// The tables an input column reads, in SI; `cycle` replaces the file of the input named
+/// `cycle`.
 pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, String> {
+    load_series_with(ss, None)
+}
+
+pub fn load_series_with(ss: &StateSpace, cycle: Option<&str>) -> Result<Vec<Series>, String> {
     let mut cache: Vec<(String, Table)> = Vec::new();
     let mut out = Vec::new();
+    let mut replaced = cycle.is_none();
     for u in &ss.inputs {
+        let mut u = u.clone();
+        if let (Some(c), Some("cycle")) = (cycle, u.name.split('.').next()) {
+            u.path = c.to_string();
+            replaced = true;
+        }
+        let u = &u;
         if !cache.iter().any(|(p, _)| p == &u.path) {
             let text = std::fs::read_to_string(&u.path)
                 .map_err(|e| format!("cannot read `{}`: {e}", u.path))?;
@@ -55,6 +95,9 @@ pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, String> {
         }
         let values: Vec<f64> = col(&u.column)?.iter().map(|v| v * u.factor).collect();
         out.push(Series { times, values });
+    }
+    if !replaced {
+        return Err("--cycle: the model has no table input named `cycle` to drive".into());
     }
     Ok(out)
 }
@@ -135,7 +178,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String), String> 
     let t0 = Instant::now();
     let model = CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
     let compile = t0.elapsed().as_secs_f64();
-    let series = load_series(ss)?;
+    let series = load_series_with(ss, req.cycle.as_deref())?;
     let t_end = req.t_end.unwrap_or_else(|| {
         let last = series
             .iter()
