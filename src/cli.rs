@@ -62,6 +62,9 @@ enum Command {
         /// Account for the energy into every element, by group, and its balance.
         #[arg(long)]
         audit: bool,
+        /// Draw every output against time into this SVG file.
+        #[arg(long, value_name = "SVG")]
+        plot: Option<String>,
         /// Drive the model's `cycle` input with `udds`, `hwfet`, `us06`, `wltc` or a CSV file.
         #[arg(long, value_name = "NAME|PATH")]
         cycle: Option<String>,
@@ -164,6 +167,7 @@ pub fn run() -> i32 {
             format,
             audit,
             cycle,
+            plot,
         } => {
             let parse_time = |what: &str, v: &Option<String>| -> Result<Option<f64>, String> {
                 v.as_ref()
@@ -198,7 +202,10 @@ pub fn run() -> i32 {
                 every,
                 ..Default::default()
             };
-            let cycle = match cycle.map(|c| crate::simulate::cycle_path(&file, &c)).transpose() {
+            let cycle = match cycle
+                .map(|c| crate::simulate::cycle_path(&file, &c))
+                .transpose()
+            {
                 Ok(c) => c,
                 Err(e) => {
                     eprintln!("error: {e}");
@@ -206,6 +213,7 @@ pub fn run() -> i32 {
                 }
             };
             let req = crate::simulate::Request {
+                plot,
                 cycle,
                 audit,
                 t_end,
@@ -237,17 +245,19 @@ fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 
         Ok(ss) => ss,
         Err(code) => return code,
     };
-    let (outcome, csv) = match crate::simulate::run(&ss, req) {
+    let (outcome, csv, svg) = match crate::simulate::run(&ss, req) {
         Ok(x) => x,
         Err(e) => {
             eprintln!("error: {e}");
             return EXIT_MODEL;
         }
     };
-    if let Some(path) = &req.csv {
-        if let Err(e) = crate::simulate::write_atomic(path, &csv) {
-            eprintln!("error: {e}");
-            return EXIT_USAGE;
+    for (path, text) in [(&req.csv, Some(&csv)), (&req.plot, svg.as_ref())] {
+        if let (Some(path), Some(text)) = (path, text) {
+            if let Err(e) = crate::simulate::write_atomic(path, text) {
+                eprintln!("error: {e}");
+                return EXIT_USAGE;
+            }
         }
     }
     print!(

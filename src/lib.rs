@@ -2,6 +2,7 @@
 //! compiler reads through. This is the only crate that touches the file system and prints.
 
 pub mod cli;
+pub mod plot;
 pub mod simulate;
 
 pub use cli::FsLoader;

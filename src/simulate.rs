@@ -13,6 +13,8 @@ use std::time::Instant;
 pub const EXIT_NUMERICAL: i32 = 3;
 
 pub struct Request {
+    /// Draw every output against time into this SVG file.
+    pub plot: Option<String>,
     /// Drive the model's `cycle` input from this table instead of the one it names.
     pub cycle: Option<String>,
     /// Add the energy audit (energy into every one-port element) and report its balance.
@@ -24,7 +26,12 @@ pub struct Request {
 }
 
 /// The standard cycles by name, and the file each is in.
-pub const CYCLES: [(&str, &str); 4] = [("udds", "udds.csv"), ("hwfet", "hwfet.csv"), ("us06", "us06.csv"), ("wltc", "wltc_3b.csv")];
+pub const CYCLES: [(&str, &str); 4] = [
+    ("udds", "udds.csv"),
+    ("hwfet", "hwfet.csv"),
+    ("us06", "us06.csv"),
+    ("wltc", "wltc_3b.csv"),
+];
 
 /// The file of `--cycle NAME|PATH`: a standard name is looked for in `cycles/` beside the
 /// model and above it.
@@ -35,18 +42,26 @@ pub fn cycle_path(model: &str, cycle: &str) -> Result<String, String> {
         } else {
             Err(format!(
                 "--cycle {cycle}: no such file, and not one of {}",
-                CYCLES.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+                CYCLES
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))
         };
     };
-    let dir = std::path::Path::new(model).parent().unwrap_or(std::path::Path::new("."));
+    let dir = std::path::Path::new(model)
+        .parent()
+        .unwrap_or(std::path::Path::new("."));
     for base in [dir.to_path_buf(), dir.join(".."), dir.join("../..")] {
         let p = base.join("cycles").join(file);
         if p.is_file() {
             return Ok(p.to_string_lossy().into_owned());
         }
     }
-    Err(format!("--cycle {cycle}: cannot find cycles/{file} beside `{model}`"))
+    Err(format!(
+        "--cycle {cycle}: cannot find cycles/{file} beside `{model}`"
+    ))
 }
 
 /// The tables an input column reads, in SI; `cycle` replaces the file of the input named
@@ -174,7 +189,7 @@ pub struct Outcome {
     pub final_x: Vec<f64>,
 }
 
-pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String), String> {
+pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), String> {
     let t0 = Instant::now();
     let model = CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
     let compile = t0.elapsed().as_secs_f64();
@@ -205,22 +220,40 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String), String> 
     let mut csv = header(ss);
     csv.push('\n');
     let mut out = vec![0.0; ss.outputs.len()];
+    let mut series: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); ss.outputs.len()];
     for (t, x) in &rows {
         let _ = write!(csv, "{t}");
         for v in x {
             let _ = write!(csv, ",{v}");
         }
-        match sim.outputs(*t, x, &mut out) {
-            Ok(()) => out.iter().for_each(|v| {
-                let _ = write!(csv, ",{v}");
-            }),
-            Err(_) => out.iter().for_each(|_| csv.push_str(",NaN")),
+        let ok = sim.outputs(*t, x, &mut out).is_ok();
+        for (k, v) in out.iter().enumerate() {
+            let v = if ok { *v } else { f64::NAN };
+            let _ = write!(csv, ",{v}");
+            series[k].push(v);
         }
         csv.push('\n');
     }
     if let Some(f) = &failure {
         let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));
     }
+    let plot = req.plot.as_ref().map(|_| {
+        let t: Vec<f64> = rows.iter().map(|(t, _)| *t).collect();
+        // The model's own outputs (its components' are in the CSV); all if it has none.
+        let top = ss.outputs.iter().any(|o| !o.name.contains('.'));
+        let panels: Vec<crate::plot::Panel> = ss
+            .outputs
+            .iter()
+            .zip(series)
+            .filter(|(o, _)| !top || !o.name.contains('.'))
+            .map(|(o, values)| crate::plot::Panel {
+                name: &o.name,
+                unit: o.dim.to_string(),
+                values,
+            })
+            .collect();
+        crate::plot::svg(&format!("{} — outputs against time", ss.name), &t, &panels)
+    });
     Ok((
         Outcome {
             stats,
@@ -231,6 +264,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String), String> 
             final_x: x,
         },
         csv,
+        plot,
     ))
 }
 

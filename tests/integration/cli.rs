@@ -199,15 +199,34 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
 #[test]
 fn cycles_by_name_and_by_path() {
     // WLTC's file starts with a byte-order mark.
-    let (code, out, err) = shhs(&["simulate", "models/examples/hydrostatic-udds.shhs", "--cycle", "wltc", "--format", "json"]);
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        "wltc",
+        "--format",
+        "json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["t_end"], 1800.0);
-    let (code, out, err) = shhs(&["simulate", "models/examples/hydrostatic-udds.shhs", "--cycle", "models/cycles/hwfet.csv", "--format", "json"]);
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        "models/cycles/hwfet.csv",
+        "--format",
+        "json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["t_end"], 765.0);
-    let (code, _, err) = shhs(&["simulate", "models/examples/hydrostatic-udds.shhs", "--cycle", "nope"]);
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        "nope",
+    ]);
     assert_eq!(code, 2, "{err}");
     let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "--cycle", "udds"]);
     assert_eq!(code, 1, "a model without a cycle input: {err}");
@@ -216,8 +235,32 @@ fn cycles_by_name_and_by_path() {
 #[test]
 fn a_malformed_cycle_row_is_reported_by_its_line() {
     let bad = temp("bad-cycle.csv");
-    std::fs::write(&bad, "cycSecs,cycMps,cycGrade,cycRoadType\n0,0,0,0\n1,0.5,0,0\n2,fast,0,0\n").unwrap();
-    let (code, _, err) = shhs(&["simulate", "models/examples/hydrostatic-udds.shhs", "--cycle", &bad]);
+    std::fs::write(
+        &bad,
+        "cycSecs,cycMps,cycGrade,cycRoadType\n0,0,0,0\n1,0.5,0,0\n2,fast,0,0\n",
+    )
+    .unwrap();
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        &bad,
+    ]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("line 4") && err.contains("`fast`"), "{err}");
+}
+
+#[test]
+fn plot_draws_the_models_outputs() {
+    let svg = temp("rc.svg");
+    let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "--plot", &svg]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg"), "{}", &text[..40]);
+    assert_eq!(
+        text.matches("<polyline").count(),
+        2,
+        "one panel per output of the model: v and i"
+    );
+    assert!(text.contains("v [V]") && text.contains("i [A]"));
 }
