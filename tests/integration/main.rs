@@ -4,6 +4,7 @@ mod cli;
 mod equations;
 mod frontend;
 mod library;
+mod mutate;
 mod simulate;
 
 /// Every `.shhs` file directly in `dir`, sorted.
