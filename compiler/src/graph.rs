@@ -337,6 +337,10 @@ impl fmt::Display for Show<'_> {
             }
         };
         match self.e {
+            // A literal written with a unit is shown with it, in SI (zero needs none).
+            Expr::Num(v, Some(d)) if !d.is_none() && *v != 0.0 => {
+                write!(f, "({} {d})", fmt_num(*v))
+            }
             Expr::Num(v, _) => write!(f, "{}", fmt_num(*v)),
             Expr::Ref(r) => write!(f, "{}", self.g.ref_name(*r)),
             Expr::Neg(a) => {
