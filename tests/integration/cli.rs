@@ -264,3 +264,21 @@ fn plot_draws_the_models_outputs() {
     );
     assert!(text.contains("v [V]") && text.contains("i [A]"));
 }
+
+/// The same command twice writes byte-identical results.
+#[test]
+fn simulations_are_deterministic() {
+    let (a, b) = (temp("det-a.csv"), temp("det-b.csv"));
+    for path in [&a, &b] {
+        let (code, _, err) = shhs(&[
+            "simulate",
+            "models/examples/hydrostatic-udds.shhs",
+            "-o",
+            path,
+        ]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let (x, y) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(x.len() > 100_000, "a real run: {} bytes", x.len());
+    assert!(x == y, "two runs of one command differ");
+}
