@@ -172,6 +172,12 @@ fn next_char_end(text: &str, p: usize) -> usize {
     text[p..].chars().next().map_or(p, |c| p + c.len_utf8())
 }
 
+/// The next child of a parse-tree node. The grammar fixes each node's children, so a
+/// missing one is a bug in the grammar or the lowering, not in the input.
+fn child<'i>(it: &mut impl Iterator<Item = Pair<'i, Rule>>) -> Pair<'i, Rule> {
+    it.next().expect("the grammar gives this node this child")
+}
+
 fn string_text(pair: Pair<Rule>) -> String {
     pair.into_inner()
         .next()
@@ -238,7 +244,7 @@ impl Lower<'_> {
     fn component(&self, p: Pair<Rule>, is_model: bool) -> Result<Component, Diagnostic> {
         let span = self.span(&p);
         let mut it = self.children(p);
-        let name = self.ident(it.next().unwrap());
+        let name = self.ident(child(&mut it));
         let mut params = Vec::new();
         let mut body = Vec::new();
         for c in it {
@@ -276,7 +282,7 @@ impl Lower<'_> {
         if signal {
             it.next();
         }
-        let name = self.ident(it.next().unwrap());
+        let name = self.ident(child(&mut it));
         let mut unit = None;
         let mut default = None;
         for c in it {
@@ -301,27 +307,27 @@ impl Lower<'_> {
         let mut it = self.children(p);
         Ok(match rule {
             Rule::port_decl => {
-                let name = self.ident(it.next().unwrap());
-                let domain = self.ident(it.next().unwrap());
+                let name = self.ident(child(&mut it));
+                let domain = self.ident(child(&mut it));
                 Stmt::Port(PortDecl { name, domain, span })
             }
             Rule::junction_decl => {
-                let name = self.ident(it.next().unwrap());
-                let kind = match it.next().unwrap().as_str() {
+                let name = self.ident(child(&mut it));
+                let kind = match child(&mut it).as_str() {
                     "0" => JunctionKind::Zero,
                     _ => JunctionKind::One,
                 };
                 Stmt::Junction(JunctionDecl { name, kind, span })
             }
             Rule::element_decl => {
-                let name = self.ident(it.next().unwrap());
-                let kind = self.ident(it.next().unwrap());
+                let name = self.ident(child(&mut it));
+                let kind = self.ident(child(&mut it));
                 let mut flags = Vec::new();
                 let mut args = Vec::new();
                 for group in it {
                     for a in group.into_inner() {
                         match a.as_rule() {
-                            Rule::flag => flags.push(self.ident(a.into_inner().next().unwrap())),
+                            Rule::flag => flags.push(self.ident(child(&mut a.into_inner()))),
                             Rule::named_arg => args.push(self.named_arg(a)?),
                             r => unreachable!("element arg {r:?}"),
                         }
@@ -340,7 +346,7 @@ impl Lower<'_> {
                 let mut arrows = Vec::new();
                 for c in it {
                     match c.as_rule() {
-                        Rule::endpoint => ends.push(self.path(c.into_inner().next().unwrap())),
+                        Rule::endpoint => ends.push(self.path(child(&mut c.into_inner()))),
                         Rule::arrow => arrows.push(if c.as_str() == "->" {
                             Arrow::Right
                         } else {
@@ -352,8 +358,8 @@ impl Lower<'_> {
                 Stmt::Bond(BondDecl { ends, arrows, span })
             }
             Rule::input_decl => {
-                let name = self.ident(it.next().unwrap());
-                let src = it.next().unwrap();
+                let name = self.ident(child(&mut it));
+                let src = child(&mut it);
                 let source = match src.as_rule() {
                     Rule::table_call => InputSource::Table(self.table(src)),
                     _ => InputSource::Expr(self.expr(src)?),
@@ -361,7 +367,7 @@ impl Lower<'_> {
                 Stmt::Input(InputDecl { name, source, span })
             }
             Rule::controller => {
-                let name = self.ident(it.next().unwrap());
+                let name = self.ident(child(&mut it));
                 let mut stmts = Vec::new();
                 for s in it {
                     let sspan = self.span(&s);
@@ -371,8 +377,8 @@ impl Lower<'_> {
                         continue;
                     }
                     let mut si = self.children(s);
-                    let n = self.ident(si.next().unwrap());
-                    let v = self.expr(si.next().unwrap())?;
+                    let n = self.ident(child(&mut si));
+                    let v = self.expr(child(&mut si))?;
                     stmts.push(match srule {
                         Rule::state_decl => CtrlStmt::State {
                             name: n,
@@ -395,8 +401,8 @@ impl Lower<'_> {
                 Stmt::Controller(ControllerDecl { name, stmts, span })
             }
             Rule::initial_decl => {
-                let target = self.path(it.next().unwrap());
-                let value = self.expr(it.next().unwrap())?;
+                let target = self.path(child(&mut it));
+                let value = self.expr(child(&mut it))?;
                 Stmt::Initial(InitialDecl {
                     target,
                     value,
@@ -404,13 +410,13 @@ impl Lower<'_> {
                 })
             }
             Rule::output_decl => {
-                let name = self.ident(it.next().unwrap());
-                let value = self.expr(it.next().unwrap())?;
+                let name = self.ident(child(&mut it));
+                let value = self.expr(child(&mut it))?;
                 Stmt::Output(OutputDecl { name, value, span })
             }
             Rule::energy_decl => {
-                let name = self.ident(it.next().unwrap());
-                let integrand = self.expr(it.next().unwrap())?;
+                let name = self.ident(child(&mut it));
+                let integrand = self.expr(child(&mut it))?;
                 Stmt::Energy(EnergyDecl {
                     name,
                     integrand,
@@ -418,8 +424,8 @@ impl Lower<'_> {
                 })
             }
             Rule::instance_decl => {
-                let name = self.ident(it.next().unwrap());
-                let component = self.ident(it.next().unwrap());
+                let name = self.ident(child(&mut it));
+                let component = self.ident(child(&mut it));
                 let args = it.map(|a| self.named_arg(a)).collect::<Result<_, _>>()?;
                 Stmt::Instance(InstanceDecl {
                     name,
@@ -435,23 +441,23 @@ impl Lower<'_> {
     fn named_arg(&self, p: Pair<Rule>) -> Result<NamedArg, Diagnostic> {
         let span = self.span(&p);
         let mut it = p.into_inner();
-        let name = self.ident(it.next().unwrap());
-        let value = self.expr(it.next().unwrap())?;
+        let name = self.ident(child(&mut it));
+        let value = self.expr(child(&mut it))?;
         Ok(NamedArg { name, value, span })
     }
 
     fn table(&self, p: Pair<Rule>) -> TableDecl {
         let span = self.span(&p);
         let mut it = self.children(p);
-        let s = it.next().unwrap();
+        let s = child(&mut it);
         let path_span = self.span(&s);
         let path = string_text(s);
         let columns = it
             .map(|c| {
                 let cspan = self.span(&c);
                 let mut ci = c.into_inner();
-                let name = self.ident(ci.next().unwrap());
-                let column = self.ident(ci.next().unwrap());
+                let name = self.ident(child(&mut ci));
+                let column = self.ident(child(&mut ci));
                 let unit = ci.next().map(|u| self.unit(u));
                 ColumnMap {
                     name,
@@ -472,9 +478,9 @@ impl Lower<'_> {
     fn unit(&self, p: Pair<Rule>) -> UnitExpr {
         debug_assert_eq!(p.as_rule(), Rule::unit);
         let mut it = p.into_inner();
-        let mut acc = self.unit_factor(it.next().unwrap());
+        let mut acc = self.unit_factor(child(&mut it));
         while let Some(op) = it.next() {
-            let rhs = self.unit_factor(it.next().unwrap());
+            let rhs = self.unit_factor(child(&mut it));
             acc = if op.as_str() == "*" {
                 UnitExpr::Mul(Box::new(acc), Box::new(rhs))
             } else {
@@ -487,7 +493,7 @@ impl Lower<'_> {
     fn unit_factor(&self, p: Pair<Rule>) -> UnitExpr {
         let span = self.span(&p);
         let mut it = p.into_inner();
-        let base = it.next().unwrap();
+        let base = child(&mut it);
         let base = match base.as_rule() {
             Rule::unit_name => UnitExpr::Name(Ident {
                 name: base.as_str().to_string(),
@@ -522,11 +528,11 @@ impl Lower<'_> {
             .filter(|c| !matches!(c.as_rule(), Rule::kw_if | Rule::kw_then | Rule::kw_else));
         let mk = |kind| Expr { kind, span };
         match rule {
-            Rule::expr => self.expr(it.next().unwrap()),
+            Rule::expr => self.expr(child(&mut it)),
             Rule::if_expr => {
-                let c = self.expr(it.next().unwrap())?;
-                let a = self.expr(it.next().unwrap())?;
-                let b = self.expr(it.next().unwrap())?;
+                let c = self.expr(child(&mut it))?;
+                let a = self.expr(child(&mut it))?;
+                let b = self.expr(child(&mut it))?;
                 Ok(mk(ExprKind::If(Box::new(c), Box::new(a), Box::new(b))))
             }
             Rule::or_expr | Rule::and_expr => {
@@ -535,7 +541,7 @@ impl Lower<'_> {
                 } else {
                     BinOp::And
                 };
-                let mut acc = self.expr(it.next().unwrap())?;
+                let mut acc = self.expr(child(&mut it))?;
                 for c in it {
                     if matches!(c.as_rule(), Rule::kw_or | Rule::kw_and) {
                         continue;
@@ -550,16 +556,16 @@ impl Lower<'_> {
                 Ok(acc)
             }
             Rule::not_expr => {
-                let first = it.next().unwrap();
+                let first = child(&mut it);
                 if first.as_rule() == Rule::not_op {
-                    let inner = self.expr(it.next().unwrap())?;
+                    let inner = self.expr(child(&mut it))?;
                     Ok(mk(ExprKind::Unary(UnOp::Not, Box::new(inner))))
                 } else {
                     self.expr(first)
                 }
             }
             Rule::cmp_expr | Rule::add_expr | Rule::mul_expr => {
-                let mut acc = self.expr(it.next().unwrap())?;
+                let mut acc = self.expr(child(&mut it))?;
                 while let Some(op) = it.next() {
                     let op = match op.as_str() {
                         "+" => BinOp::Add,
@@ -573,7 +579,7 @@ impl Lower<'_> {
                         "==" => BinOp::Eq,
                         _ => BinOp::Ne,
                     };
-                    let rhs = self.expr(it.next().unwrap())?;
+                    let rhs = self.expr(child(&mut it))?;
                     let s = acc.span.to(rhs.span);
                     acc = Expr {
                         kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
@@ -583,16 +589,16 @@ impl Lower<'_> {
                 Ok(acc)
             }
             Rule::unary => {
-                let first = it.next().unwrap();
+                let first = child(&mut it);
                 if first.as_rule() == Rule::neg {
-                    let inner = self.expr(it.next().unwrap())?;
+                    let inner = self.expr(child(&mut it))?;
                     Ok(mk(ExprKind::Unary(UnOp::Neg, Box::new(inner))))
                 } else {
                     self.expr(first)
                 }
             }
             Rule::pow_expr => {
-                let base = self.expr(it.next().unwrap())?;
+                let base = self.expr(child(&mut it))?;
                 match it.next() {
                     Some(e) => {
                         let e = self.expr(e)?;
@@ -606,7 +612,7 @@ impl Lower<'_> {
                 }
             }
             Rule::quantity => {
-                let num = it.next().unwrap();
+                let num = child(&mut it);
                 let value: f64 = num.as_str().parse().map_err(|_| {
                     Diagnostic::new(
                         Code::InvalidNumber,
@@ -628,7 +634,7 @@ impl Lower<'_> {
                 Ok(mk(ExprKind::Number { value, unit }))
             }
             Rule::call => {
-                let name = self.ident(it.next().unwrap());
+                let name = self.ident(child(&mut it));
                 let args = it.map(|a| self.expr(a)).collect::<Result<_, _>>()?;
                 Ok(mk(ExprKind::Call(name, args)))
             }
