@@ -174,13 +174,8 @@ impl Loader for MemoryLoader {
             .ok_or_else(|| "no such file".to_string())
     }
     fn table_columns(&self, path: &str) -> Result<Vec<String>, String> {
-        let text = self.load(path)?;
-        let header = text
-            .trim_start_matches('\u{feff}')
-            .lines()
-            .next()
-            .unwrap_or("");
-        Ok(header.split(',').map(|s| s.trim().to_string()).collect())
+        // The same header reading as the command line's loader.
+        shhs_runtime::table::header(&self.load(path)?).map_err(|e| e.to_string())
     }
 }
 

@@ -293,12 +293,11 @@ impl fmt::Display for StateSpace {
         let mut storages = Vec::new();
         for (i, el) in g.elements.iter().enumerate() {
             if let Some(s) = self.causality.storage[i] {
-                storages.push(
-                    format!("{} {:?}", el.name, s)
-                        .to_lowercase()
-                        .replace("integral", "integral")
-                        .to_string(),
-                );
+                let how = match s {
+                    crate::causality::Storage::Integral => "integral",
+                    crate::causality::Storage::Derivative => "derivative",
+                };
+                storages.push(format!("{} {how}", el.name));
             }
         }
         if !storages.is_empty() {
