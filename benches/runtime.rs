@@ -61,12 +61,14 @@ fn rhs(c: &mut Criterion) {
     let mut interp = Interp::new(&ss);
     let hand = Hand::new(&ss);
     let p: Vec<f64> = ss.params.iter().map(|q| q.value).collect();
+    // The JIT's parameter argument: the parameters and their derived values.
+    let pj = model.params(&p);
     let x = [3e-6, 5.0, 0.0];
     let mut dx = [0.0; 3];
     // The three agree before they are timed.
     let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
     hand.rhs(&x, &p, &mut a);
-    model.fns.rhs.call(0.0, &x, &p, &[], &[], &mut b);
+    model.fns.rhs.call(0.0, &x, &pj, &[], &[], &mut b);
     assert!(
         a.iter()
             .zip(&b)
@@ -79,7 +81,7 @@ fn rhs(c: &mut Criterion) {
             model
                 .fns
                 .rhs
-                .call(0.0, black_box(&x), black_box(&p), &[], &[], &mut dx)
+                .call(0.0, black_box(&x), black_box(&pj), &[], &[], &mut dx)
         })
     });
     g.bench_function("hand", |bch| {

@@ -4,16 +4,18 @@
 use nalgebra::{DMatrix, DVector};
 
 /// Factorise `a` in place (L below the diagonal, unit diagonal implied; U on and above).
-/// Returns false if a pivot is zero or not finite.
+/// Returns false if a pivot is zero or not finite. Works on the column-major storage
+/// directly, column by column, so the inner loops are contiguous and unchecked by index.
 pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
     let n = a.nrows();
+    let s = a.as_mut_slice();
     for k in 0..n {
+        let col = &s[n * k..n * (k + 1)];
         let mut p = k;
-        let mut best = a[(k, k)].abs();
-        for i in k + 1..n {
-            let v = a[(i, k)].abs();
-            if v > best {
-                best = v;
+        let mut best = col[k].abs();
+        for (i, v) in col.iter().enumerate().skip(k + 1) {
+            if v.abs() > best {
+                best = v.abs();
                 p = i;
             }
         }
@@ -22,18 +24,22 @@ pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
             return false;
         }
         if p != k {
-            a.swap_rows(p, k);
+            for j in 0..n {
+                s.swap(p + n * j, k + n * j);
+            }
         }
-        let d = a[(k, k)];
-        for i in k + 1..n {
-            a[(i, k)] /= d;
+        let (left, right) = s.split_at_mut(n * (k + 1));
+        let colk = &mut left[n * k..];
+        let d = colk[k];
+        for v in &mut colk[k + 1..] {
+            *v /= d;
         }
-        for j in k + 1..n {
-            let akj = a[(k, j)];
+        let lk = &colk[k + 1..];
+        for colj in right.chunks_exact_mut(n) {
+            let akj = colj[k];
             if akj != 0.0 {
-                for i in k + 1..n {
-                    let l = a[(i, k)];
-                    a[(i, j)] -= l * akj;
+                for (v, l) in colj[k + 1..].iter_mut().zip(lk) {
+                    *v -= l * akj;
                 }
             }
         }
@@ -44,24 +50,32 @@ pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
 /// Solve with a factorisation from `lu_in_place`, overwriting `b` with the solution.
 pub fn lu_solve(a: &DMatrix<f64>, piv: &[usize], b: &mut DVector<f64>) {
     let n = a.nrows();
+    let s = a.as_slice();
+    let b = b.as_mut_slice();
     for k in 0..n {
         if piv[k] != k {
-            b.swap_rows(k, piv[k]);
+            b.swap(k, piv[k]);
         }
     }
-    for i in 0..n {
-        let mut s = b[i];
-        for j in 0..i {
-            s -= a[(i, j)] * b[j];
+    // L y = b by columns (unit diagonal), then U x = y by columns, backwards.
+    for j in 0..n {
+        let bj = b[j];
+        if bj != 0.0 {
+            let col = &s[n * j + j + 1..n * (j + 1)];
+            for (v, l) in b[j + 1..].iter_mut().zip(col) {
+                *v -= l * bj;
+            }
         }
-        b[i] = s;
     }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for j in i + 1..n {
-            s -= a[(i, j)] * b[j];
+    for j in (0..n).rev() {
+        let col = &s[n * j..n * j + j + 1];
+        b[j] /= col[j];
+        let bj = b[j];
+        if bj != 0.0 {
+            for (v, u) in b[..j].iter_mut().zip(col) {
+                *v -= u * bj;
+            }
         }
-        b[i] = s / a[(i, i)];
     }
 }
 

@@ -33,7 +33,6 @@ fn jit_agrees_with_the_interpreter() {
         let model = compiled(&path);
         let ss = &model.ss;
         let mut interp = Interp::new(ss);
-        let mut sim = Simulation::new(&model, vec![Default::default(); ss.inputs.len()]).unwrap();
         let mut rng = Rng::new(7);
         let (nx, nu) = (ss.states.len(), ss.inputs.len());
         let scale: Vec<f64> = interp
@@ -51,13 +50,14 @@ fn jit_agrees_with_the_interpreter() {
             let x: Vec<f64> = scale.iter().map(|s| s * rng.range(-1.0, 1.0)).collect();
             let u: Vec<f64> = (0..nu).map(|_| rng.range(0.0, 20.0)).collect();
             let t = rng.range(0.0, 100.0);
-            sim.p.clone_from(&p);
+            // The compiled functions read the parameters' derived values after them.
+            let pj = model.params(&p);
             let mut a = vec![0.0; nx];
             let mut b = vec![0.0; nx];
             interp.rhs(t, &x, &p, &u, &mut a).unwrap();
             // The compiled code with the interpreter's unknowns: the same point exactly.
             let z = interp.z.clone();
-            model.fns.rhs.call(t, &x, &p, &u, &z, &mut b);
+            model.fns.rhs.call(t, &x, &pj, &u, &z, &mut b);
             for i in 0..nx {
                 worst = worst.max(rel(a[i], b[i]));
             }
@@ -65,13 +65,13 @@ fn jit_agrees_with_the_interpreter() {
             let oi = interp.outputs(t, &x, &p, &u).unwrap();
             let z = interp.z.clone();
             let mut oj = vec![0.0; oi.len()];
-            model.fns.outputs.call(t, &x, &p, &u, &z, &mut oj);
+            model.fns.outputs.call(t, &x, &pj, &u, &z, &mut oj);
             for (i, j) in oi.iter().zip(&oj) {
                 worst = worst.max(rel(*i, *j));
             }
             let ji = interp.jacobian(t, &x, &p, &u).unwrap();
             let mut jj = vec![0.0; nx * nx];
-            model.fns.dfdx.call(t, &x, &p, &u, &z, &mut jj);
+            model.fns.dfdx.call(t, &x, &pj, &u, &z, &mut jj);
             if z.is_empty() {
                 for c in 0..nx {
                     for r in 0..nx {
@@ -84,8 +84,6 @@ fn jit_agrees_with_the_interpreter() {
             worst <= 1e-12,
             "{path}: JIT and interpreter differ by {worst:e}"
         );
-        // And the compiled simulation (its own Newton) reproduces the interpreter's rhs.
-        let _ = sim.len();
     }
 }
 

@@ -7,13 +7,15 @@
 //! ```
 //!
 //! reading the states `x`, parameters `p`, inputs `u` and run-time unknowns `z`, and
-//! writing its results to `out`. Math the ISA has no instruction for is imported from the
+//! writing its results to `out`. `p` holds the parameters followed by the values of the
+//! parameter-only sub-expressions (`Lens::derived`), which `CompiledModel::params`
+//! computes once per parameter set so that no call recomputes them. Math the ISA has no instruction for is imported from the
 //! `extern "C"` functions below, by the names in [`SYMBOLS`].
 //!
 //! # Safety
 //!
 //! A generated function reads exactly `StateSpace::states.len()` values from `x`,
-//! `params.len()` from `p`, `inputs.len()` from `u`, `unknowns.len()` from `z`, and writes
+//! `params.len() + derived` from `p`, `inputs.len()` from `u`, `unknowns.len()` from `z`, and writes
 //! exactly as many values to `out` as the function has results. [`Function::call`] checks
 //! those lengths before it calls, and the `JITModule` that owns the code outlives every
 //! `Function` (both live in `CompiledModel`). Generated code never stores a pointer and
@@ -38,6 +40,8 @@ pub struct Lens {
     pub p: usize,
     pub u: usize,
     pub z: usize,
+    /// Parameter-only sub-expressions stored after the parameters in `p`.
+    pub derived: usize,
 }
 
 impl Function {
@@ -53,7 +57,11 @@ impl Function {
     /// Run it. Panics if a slice has the wrong length (a bug in the caller, never input).
     pub fn call(&self, t: f64, x: &[f64], p: &[f64], u: &[f64], z: &[f64], out: &mut [f64]) {
         assert_eq!(x.len(), self.lens.x, "states");
-        assert_eq!(p.len(), self.lens.p, "parameters");
+        assert_eq!(
+            p.len(),
+            self.lens.p + self.lens.derived,
+            "parameters and derived values (CompiledModel::params)"
+        );
         assert_eq!(u.len(), self.lens.u, "inputs");
         assert_eq!(z.len(), self.lens.z, "unknowns");
         assert_eq!(out.len(), self.outputs, "results");

@@ -12,12 +12,26 @@ pub struct Imports {
     pub by_name: HashMap<&'static str, FuncRef>,
 }
 
+/// Parameter-only sub-expressions that are read from `p[np + k]` instead of computed.
+#[derive(Default)]
+pub struct Derived {
+    pub np: u32,
+    pub slot: HashMap<Id, u32>,
+}
+
 /// Emit code computing `roots` into `out[k]`; `args` are the function's parameters
 /// `(t, x, p, u, z, out)`.
-pub fn emit(b: &mut FunctionBuilder, dag: &Dag, roots: &[Id], args: &[Value], imports: &Imports) {
+pub fn emit(
+    b: &mut FunctionBuilder,
+    dag: &Dag,
+    roots: &[Id],
+    args: &[Value],
+    imports: &Imports,
+    derived: &Derived,
+) {
     let (t, x, p, u, z, out) = (args[0], args[1], args[2], args[3], args[4], args[5]);
     let mf = MemFlagsData::trusted().with_readonly();
-    let order = dag.reachable(roots);
+    let order = reachable(dag, roots, derived);
     let mut v: HashMap<Id, Value> = HashMap::with_capacity(order.len());
     let zero = b.ins().f64const(0.0);
     let one = b.ins().f64const(1.0);
@@ -27,6 +41,11 @@ pub fn emit(b: &mut FunctionBuilder, dag: &Dag, roots: &[Id], args: &[Value], im
         b.ins().select(f, one, zero)
     };
     for id in order {
+        if let Some(&k) = derived.slot.get(&id) {
+            let val = b.ins().load(types::F64, mf, p, offset(derived.np + k));
+            v.insert(id, val);
+            continue;
+        }
         let val = match dag.node(id) {
             Node::Const(bits, _) => b.ins().f64const(f64::from_bits(bits)),
             Node::Time => t,
@@ -70,14 +89,23 @@ pub fn emit(b: &mut FunctionBuilder, dag: &Dag, roots: &[Id], args: &[Value], im
                     }
                 }
             }
-            Node::Bin(op, a, c) => {
-                let (a, c) = (v[&a], v[&c]);
+            Node::Bin(op, a, c_id) => {
+                let (a, c) = (v[&a], v[&c_id]);
                 match op {
                     Bin::Add => b.ins().fadd(a, c),
                     Bin::Mul => b.ins().fmul(a, c),
                     Bin::Div => b.ins().fdiv(a, c),
                     Bin::Min => b.ins().fmin(a, c),
                     Bin::Max => b.ins().fmax(a, c),
+                    Bin::Pow if small_integer(dag, c_id).is_some() => {
+                        let n = small_integer(dag, c_id).unwrap_or(1);
+                        let m = power(b, a, n.unsigned_abs());
+                        if n < 0 {
+                            b.ins().fdiv(one, m)
+                        } else {
+                            m
+                        }
+                    }
                     Bin::Pow => {
                         let call = b.ins().call(imports.by_name["shhs_pow"], &[a, c]);
                         b.inst_results(call)[0]
@@ -109,4 +137,61 @@ pub fn emit(b: &mut FunctionBuilder, dag: &Dag, roots: &[Id], args: &[Value], im
     for (k, r) in roots.iter().enumerate() {
         b.ins().store(store, v[r], out, offset(k as u32));
     }
+}
+
+/// The nodes `roots` need, in id (topological) order, stopping at derived values.
+fn reachable(dag: &Dag, roots: &[Id], derived: &Derived) -> Vec<Id> {
+    if derived.slot.is_empty() {
+        return dag.reachable(roots);
+    }
+    let mut seen = vec![false; dag.len()];
+    let mut stack: Vec<Id> = roots.to_vec();
+    while let Some(id) = stack.pop() {
+        if std::mem::replace(&mut seen[id as usize], true) || derived.slot.contains_key(&id) {
+            continue;
+        }
+        match dag.node(id) {
+            Node::Un(_, a) => stack.push(a),
+            Node::Bin(_, a, c) => stack.extend([a, c]),
+            Node::Select(c, a, e) => stack.extend([c, a, e]),
+            _ => {}
+        }
+    }
+    (0..dag.len() as Id).filter(|&i| seen[i as usize]).collect()
+}
+
+/// A constant exponent that is a whole number of modest size: x^n by multiplication,
+/// as exact as `powf` to an ulp or two and several times cheaper.
+fn small_integer(dag: &Dag, id: Id) -> Option<i32> {
+    match dag.node(id) {
+        Node::Const(bits, _) => {
+            let c = f64::from_bits(bits);
+            (c.fract() == 0.0 && c.abs() <= 16.0).then_some(c as i32)
+        }
+        _ => None,
+    }
+}
+
+/// a^n by repeated squaring (n ≥ 0).
+fn power(b: &mut FunctionBuilder, a: Value, n: u32) -> Value {
+    if n == 0 {
+        return b.ins().f64const(1.0);
+    }
+    let mut result: Option<Value> = None;
+    let mut base = a;
+    let mut e = n;
+    loop {
+        if e & 1 == 1 {
+            result = Some(match result {
+                Some(r) => b.ins().fmul(r, base),
+                None => base,
+            });
+        }
+        e >>= 1;
+        if e == 0 {
+            break;
+        }
+        base = b.ins().fmul(base, base);
+    }
+    result.unwrap_or(a)
 }

@@ -60,6 +60,8 @@ pub struct Functions {
     /// ∂f/∂p (nx×np) and ∂r/∂p (nz×np), with `CompileOptions::sensitivities`.
     pub dfdp: Option<Function>,
     pub drdp: Option<Function>,
+    /// The parameter-only sub-expressions (`Lens::derived`) from the parameters.
+    derived: Function,
 }
 
 /// A model compiled to native code. Owns the JIT module, so its functions stay valid.
@@ -87,11 +89,47 @@ impl CompiledModel {
         let err = |e: &dyn fmt::Display| CodegenError(e.to_string());
         let mut ss = ss.clone();
         let parts = ss.partials();
+        let unknowns: Vec<Id> = ss.unknowns.iter().map(|u| u.residual).collect();
+        let initial: Vec<Id> = ss.states.iter().map(|s| s.initial).collect();
+        let outputs: Vec<Id> = ss.outputs.iter().map(|o| o.value).collect();
+        let has_z = !ss.unknowns.is_empty();
+        let conditions = ss.conditions();
+        let mut groups: Vec<(&'static str, Vec<Id>)> = Vec::new();
+        if !conditions.is_empty() {
+            groups.push(("conditions", conditions));
+        }
+        groups.push(("rhs", ss.dxdt.clone()));
+        groups.push(("dfdx", column_major(&parts.dfdx)));
+        groups.push(("outputs", outputs));
+        groups.push(("initial", initial));
+        if has_z {
+            groups.push(("dfdz", column_major(&parts.dfdz)));
+            groups.push(("drdx", column_major(&parts.drdx)));
+            groups.push(("drdz", column_major(&parts.drdz)));
+            groups.push(("residuals", unknowns));
+        }
+        if opts.sensitivities {
+            groups.push(("dfdp", column_major(&parts.dfdp)));
+            if has_z {
+                groups.push(("drdp", column_major(&parts.drdp)));
+            }
+        }
+        let all: Vec<Id> = groups.iter().flat_map(|(_, r)| r.iter().copied()).collect();
+        let hoisted = parameter_only(&ss.dag, &all);
+        let derived = lower::Derived {
+            np: ss.params.len() as u32,
+            slot: hoisted
+                .iter()
+                .enumerate()
+                .map(|(k, &id)| (id, k as u32))
+                .collect(),
+        };
         let lens = Lens {
             x: ss.states.len(),
             p: ss.params.len(),
             u: ss.inputs.len(),
             z: ss.unknowns.len(),
+            derived: hoisted.len(),
         };
 
         let mut flags = settings::builder();
@@ -115,29 +153,10 @@ impl CompiledModel {
             pending: Vec::new(),
         };
 
-        let unknowns: Vec<Id> = ss.unknowns.iter().map(|u| u.residual).collect();
-        let initial: Vec<Id> = ss.states.iter().map(|s| s.initial).collect();
-        let outputs: Vec<Id> = ss.outputs.iter().map(|o| o.value).collect();
-        let has_z = lens.z > 0;
-        let conditions = ss.conditions();
-        if !conditions.is_empty() {
-            g.function("conditions", &ss, &conditions)?;
-        }
-        g.function("rhs", &ss, &ss.dxdt)?;
-        g.function("dfdx", &ss, &column_major(&parts.dfdx))?;
-        g.function("outputs", &ss, &outputs)?;
-        g.function("initial", &ss, &initial)?;
-        if has_z {
-            g.function("dfdz", &ss, &column_major(&parts.dfdz))?;
-            g.function("drdx", &ss, &column_major(&parts.drdx))?;
-            g.function("drdz", &ss, &column_major(&parts.drdz))?;
-            g.function("residuals", &ss, &unknowns)?;
-        }
-        if opts.sensitivities {
-            g.function("dfdp", &ss, &column_major(&parts.dfdp))?;
-            if has_z {
-                g.function("drdp", &ss, &column_major(&parts.drdp))?;
-            }
+        // The derived values are computed from the parameters alone, without derived values.
+        g.function("derived", &ss, &hoisted, &lower::Derived::default())?;
+        for (name, roots) in &groups {
+            g.function(name, &ss, roots, &derived)?;
         }
         let pending = std::mem::take(&mut g.pending);
         module.finalize_definitions().map_err(|e| err(&e))?;
@@ -160,6 +179,7 @@ impl CompiledModel {
             conditions: made.get("conditions").copied(),
             dfdp: made.get("dfdp").copied(),
             drdp: made.get("drdp").copied(),
+            derived: made["derived"],
         };
         Ok(CompiledModel {
             ss,
@@ -171,6 +191,63 @@ impl CompiledModel {
     pub fn lens(&self) -> Lens {
         self.fns.rhs.lens
     }
+
+    /// The `p` argument of every function for these parameters (`StateSpace::params`
+    /// order): the parameters followed by their derived values.
+    pub fn params(&self, params: &[f64]) -> Vec<f64> {
+        let mut p = params.to_vec();
+        p.resize(params.len() + self.lens().derived, 0.0);
+        self.refresh(&mut p);
+        p
+    }
+
+    /// Recompute the derived values of `p` after its parameters changed.
+    pub fn refresh(&self, p: &mut [f64]) {
+        let l = self.lens();
+        let mut d = vec![0.0; l.derived];
+        let (x, u, z) = (vec![0.0; l.x], vec![0.0; l.u], vec![0.0; l.z]);
+        self.fns.derived.call(0.0, &x, p, &u, &z, &mut d);
+        p[l.p..].copy_from_slice(&d);
+    }
+}
+
+/// The largest sub-expressions of `roots` that depend on parameters and constants only
+/// (not leaves themselves), in id order: they are computed once per parameter set.
+fn parameter_only(dag: &crate::dag::Dag, roots: &[Id]) -> Vec<Id> {
+    use crate::dag::Node;
+    let mut pure = vec![false; dag.len()];
+    for id in 0..dag.len() as Id {
+        pure[id as usize] = match dag.node(id) {
+            Node::Const(..) | Node::Param(_) => true,
+            Node::Time | Node::State(_) | Node::Input(_) | Node::Unknown(_) => false,
+            Node::Un(_, a) => pure[a as usize],
+            Node::Bin(_, a, b) => pure[a as usize] && pure[b as usize],
+            Node::Select(c, a, b) => pure[c as usize] && pure[a as usize] && pure[b as usize],
+        };
+    }
+    let mut seen = vec![false; dag.len()];
+    let mut hoisted = Vec::new();
+    let mut stack: Vec<Id> = roots.to_vec();
+    while let Some(id) = stack.pop() {
+        if std::mem::replace(&mut seen[id as usize], true) {
+            continue;
+        }
+        let node = dag.node(id);
+        if pure[id as usize] {
+            if !matches!(node, Node::Const(..) | Node::Param(_)) {
+                hoisted.push(id);
+            }
+            continue;
+        }
+        match node {
+            Node::Un(_, a) => stack.push(a),
+            Node::Bin(_, a, b) => stack.extend([a, b]),
+            Node::Select(c, a, b) => stack.extend([c, a, b]),
+            _ => {}
+        }
+    }
+    hoisted.sort_unstable();
+    hoisted
 }
 
 /// Declares and defines functions in the module; their ids wait for finalisation.
@@ -187,6 +264,7 @@ impl Gen<'_> {
         name: &'static str,
         ss: &StateSpace,
         roots: &[Id],
+        derived: &lower::Derived,
     ) -> Result<(), CodegenError> {
         let err = |e: &dyn fmt::Display| CodegenError(format!("{name}: {e}"));
         let ptr = self.module.target_config().pointer_type();
@@ -220,7 +298,14 @@ impl Gen<'_> {
             for (sym, id) in ids {
                 by_name.insert(sym, self.module.declare_func_in_func(id, b.func));
             }
-            lower::emit(&mut b, &ss.dag, roots, &args, &lower::Imports { by_name });
+            lower::emit(
+                &mut b,
+                &ss.dag,
+                roots,
+                &args,
+                &lower::Imports { by_name },
+                derived,
+            );
             b.ins().return_(&[]);
             b.finalize(self.module.target_config());
         }

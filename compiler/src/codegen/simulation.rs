@@ -44,8 +44,9 @@ const MAX_NEWTON: usize = 100;
 
 pub struct Simulation<'m> {
     pub model: &'m CompiledModel,
-    /// Parameters, in `StateSpace::params` order.
-    pub p: Vec<f64>,
+    /// Parameters in `StateSpace::params` order, then their derived values: change them
+    /// only through `set`/`set_params`, which keep the two in step.
+    p: Vec<f64>,
     series: Vec<Series>,
     cursor: Vec<usize>,
     u: Vec<f64>,
@@ -83,7 +84,7 @@ impl<'m> Simulation<'m> {
         let (nx, nz) = (ss.states.len(), ss.unknowns.len());
         Ok(Simulation {
             model,
-            p: ss.params.iter().map(|p| p.value).collect(),
+            p: model.params(&ss.params.iter().map(|p| p.value).collect::<Vec<_>>()),
             cursor: vec![0; series.len()],
             u: vec![0.0; series.len()],
             series,
@@ -109,10 +110,29 @@ impl<'m> Simulation<'m> {
         match self.model.ss.param_index(name) {
             Some(i) => {
                 self.p[i] = value;
+                self.model.refresh(&mut self.p);
                 true
             }
             None => false,
         }
+    }
+
+    /// Set every parameter (`StateSpace::params` order).
+    pub fn set_params(&mut self, params: &[f64]) {
+        let np = self.model.lens().p;
+        assert_eq!(params.len(), np, "parameters");
+        self.p[..np].copy_from_slice(params);
+        self.model.refresh(&mut self.p);
+    }
+
+    /// The parameters (`StateSpace::params` order).
+    pub fn params(&self) -> &[f64] {
+        &self.p[..self.model.lens().p]
+    }
+
+    /// The `p` argument of the compiled functions: parameters and derived values.
+    pub fn p_arg(&self) -> &[f64] {
+        &self.p
     }
 
     /// The initial state for the current parameters.
@@ -248,6 +268,18 @@ impl<'m> Simulation<'m> {
                 lu_solve(&wk.w, &wk.piv, &mut wk.step);
                 let next = weighted(&wk.wts, &wk.step);
                 if next.is_finite() && next <= (1.0 - lambda / 2.0) * norm {
+                    // The check already holds the next (chord) correction: if it is below
+                    // the tolerance, take it and stop, without a new ∂r/∂z.
+                    let tiny = wk
+                        .wts
+                        .iter()
+                        .zip(wk.step.iter())
+                        .all(|(w, v)| (w * v).abs() <= 1e-10);
+                    if lambda == 1.0 && tiny {
+                        wk.d.copy_from(&wk.step);
+                        self.shift(bi, 1.0);
+                        return Ok(());
+                    }
                     break;
                 }
                 self.shift(bi, -lambda);
