@@ -1,5 +1,24 @@
 //! Commands, their options and exit codes: 0 success, 1 the model has errors, 2 usage.
 
+/// Standard output that a closed pipe (`shhs equations m.shhs | head`) ends quietly
+/// instead of panicking; other write errors are reported on stderr.
+macro_rules! out {
+    ($($a:tt)*) => { write_stdout(&format!($($a)*)) };
+}
+macro_rules! outln {
+    ($($a:tt)*) => { write_stdout(&format!("{}\n", format!($($a)*))) };
+}
+
+fn write_stdout(text: &str) {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    if let Err(e) = o.write_all(text.as_bytes()).and_then(|()| o.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: cannot write to standard output: {e}");
+        }
+    }
+}
+
 use clap::{Parser, Subcommand};
 use shhs_compiler::{diagnostic, units, Loader, Overrides};
 use std::io::IsTerminal;
@@ -136,8 +155,8 @@ pub fn run() -> i32 {
         Command::Check { file, emit, set } => with_model(&file, &set, |r| {
             let g = &r.graph;
             match emit {
-                Some(Emit::Graph) => print!("{g}"),
-                None => println!(
+                Some(Emit::Graph) => out!("{g}"),
+                None => outln!(
                     "ok: {file} — model {}: {}, {}, {}, {}",
                     g.name,
                     count(g.elements.len() - g.junction_count(), "element"),
@@ -150,7 +169,7 @@ pub fn run() -> i32 {
         }),
         Command::Equations { file, set } => with_model(&file, &set, |r| match derive(r) {
             Ok(ss) => {
-                print!("{ss}");
+                out!("{ss}");
                 0
             }
             Err(code) => code,
@@ -226,11 +245,11 @@ pub fn run() -> i32 {
         Command::Graph { file, set } => with_model(&file, &set, |r| {
             match shhs_compiler::causality::assign(&r.graph) {
                 Ok(c) => {
-                    print!("{}", shhs_compiler::dot::to_dot(&r.graph, Some(&c)));
+                    out!("{}", shhs_compiler::dot::to_dot(&r.graph, Some(&c)));
                     0
                 }
                 Err(diags) => {
-                    print!("{}", shhs_compiler::dot::to_dot(&r.graph, None));
+                    out!("{}", shhs_compiler::dot::to_dot(&r.graph, None));
                     let color = std::io::stderr().is_terminal();
                     eprint!("{}", diagnostic::render(&r.sources, &diags, color, 100));
                     EXIT_MODEL
@@ -260,7 +279,7 @@ fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 
             }
         }
     }
-    print!(
+    out!(
         "{}",
         crate::simulate::summary(&ss, &outcome, req.options.method, req.json)
     );

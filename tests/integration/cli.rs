@@ -282,3 +282,21 @@ fn simulations_are_deterministic() {
     assert!(x.len() > 100_000, "a real run: {} bytes", x.len());
     assert!(x == y, "two runs of one command differ");
 }
+
+/// A reader that closes the pipe early (`shhs equations m.shhs | head -1`) ends the
+/// listing quietly: no panic, exit 0.
+#[test]
+fn a_closed_pipe_is_not_a_panic() {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shhs"))
+        .args(["equations", "models/shhs.shhs"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run shhs");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
