@@ -88,12 +88,146 @@ enum Command {
         #[arg(long, value_name = "NAME|PATH")]
         cycle: Option<String>,
     },
+    /// Optimise the design: projected BFGS with exact gradients (forward sensitivities)
+    /// and/or Nelder–Mead, over the design variables' bounds.
+    Optimize {
+        file: String,
+        #[command(flatten)]
+        study: StudyArgs,
+        /// `bfgs`, `nelder-mead` or `both` (to compare).
+        #[arg(long, default_value = "bfgs")]
+        method: OptMethod,
+        /// The most simulations the optimiser may run.
+        #[arg(long, default_value_t = 60)]
+        max_evals: usize,
+        /// Draw the convergence (Figure 10) and energies before/after (Figure 11) as SVG.
+        #[arg(long, value_name = "SVG")]
+        plot: Option<String>,
+        /// Write the iteration history as CSV.
+        #[arg(long, value_name = "CSV")]
+        history: Option<String>,
+    },
+    /// Simulate every design of the variables' grid on all cores, streaming results to CSV.
+    Sweep {
+        file: String,
+        #[command(flatten)]
+        study: StudyArgs,
+        /// The result file (written when the sweep completes; `OUT.partial` until then).
+        #[arg(short = 'o', long = "output", value_name = "CSV")]
+        output: String,
+        /// Go on with an interrupted sweep (`OUT.partial`).
+        #[arg(long)]
+        resume: bool,
+        /// Take the grid points ≡ K (mod N): one array job of a cluster.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Join the result files of a sharded sweep into the file of one whole run.
+    Merge {
+        /// The shard files.
+        #[arg(required = true)]
+        inputs: Vec<String>,
+        #[arg(short = 'o', long = "output", value_name = "CSV")]
+        output: String,
+    },
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
         file: String,
         #[command(flatten)]
         set: SetArgs,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum OptMethod {
+    Bfgs,
+    NelderMead,
+    Both,
+}
+
+/// The design problem and the simulation settings of `optimize` and `sweep`.
+#[derive(clap::Args)]
+struct StudyArgs {
+    #[command(flatten)]
+    set: SetArgs,
+    /// A design variable `NAME=LO..HI:STEP` (units accepted); default: Table 4's V_a,
+    /// D_mp, D_tm, P0.
+    #[arg(long = "var", value_name = "NAME=LO..HI:STEP")]
+    vars: Vec<String>,
+    /// `eta` (maximise E_out/E_in), `ein` (minimise E_in), `eta-mass` (η minus a
+    /// penalty per kg of accumulator).
+    #[arg(long, default_value = "eta")]
+    objective: String,
+    /// For `eta-mass`: η given up per kg of accumulator.
+    #[arg(long, default_value_t = 1e-4)]
+    mass_penalty: f64,
+    /// A constraint on an output: `max(p_acc) <= 40 MPa`, `min(V_oil_acc) >= 1 mL`.
+    #[arg(long = "limit", value_name = "CONSTRAINT")]
+    limits: Vec<String>,
+    /// Leave out the series hybrid's default limits.
+    #[arg(long)]
+    no_default_limits: bool,
+    /// The largest RMS speed error allowed (default 2 mph).
+    #[arg(long, value_name = "SPEED")]
+    max_miss_rms: Option<String>,
+    /// Accumulator mass per volume carried by the vehicle (default 1.5 kg/L; 0: none).
+    #[arg(long, value_name = "DENSITY")]
+    acc_mass: Option<String>,
+    /// The precharge at most 0.9 × the lowest working pressure (the paper's constraint 2).
+    #[arg(long)]
+    precharge_rule: bool,
+    /// Drive the model's `cycle` input with `udds`, `hwfet`, `us06`, `wltc` or a CSV file.
+    #[arg(long, value_name = "NAME|PATH")]
+    cycle: Option<String>,
+    /// End time (units accepted; default: the end of the cycle).
+    #[arg(long, value_name = "TIME")]
+    t_end: Option<String>,
+    #[arg(long, default_value_t = 1e-6)]
+    rtol: f64,
+    #[arg(long, default_value_t = 1e-10)]
+    atol: f64,
+}
+
+impl StudyArgs {
+    fn common(&self, file: &str) -> Result<crate::study::Common, String> {
+        let t_end = self
+            .t_end
+            .as_ref()
+            .map(|s| {
+                quantity(s, units::Dim::new(0, 0, 1, 0)).map_err(|e| format!("--t-end {s}: {e}"))
+            })
+            .transpose()?;
+        if !(self.rtol > 0.0 && self.atol > 0.0) || t_end.is_some_and(|t| !(t > 0.0)) {
+            return Err("--rtol, --atol and --t-end must be positive".into());
+        }
+        let cycle = self
+            .cycle
+            .as_ref()
+            .map(|c| crate::simulate::cycle_path(file, c))
+            .transpose()?;
+        Ok(crate::study::Common {
+            spec: crate::design::problem::Spec {
+                vars: self.vars.clone(),
+                objective: self.objective.clone(),
+                mass_penalty: self.mass_penalty,
+                limits: self.limits.clone(),
+                no_default_limits: self.no_default_limits,
+                max_miss_rms: self.max_miss_rms.clone(),
+                acc_mass: self.acc_mass.clone(),
+                precharge_rule: self.precharge_rule,
+            },
+            cycle,
+            t_end,
+            options: shhs_runtime::Options {
+                rtol: self.rtol,
+                atol: self.atol,
+                ..Default::default()
+            },
+        })
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -242,6 +376,77 @@ pub fn run() -> i32 {
             };
             with_model(&file, &set, |r| simulate(r, &req))
         }
+        Command::Optimize {
+            file,
+            study,
+            method,
+            max_evals,
+            plot,
+            history,
+        } => {
+            let common = match study.common(&file) {
+                Ok(c) => c,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let req = crate::study::OptimizeRequest {
+                common,
+                method: match method {
+                    OptMethod::Bfgs => crate::study::Method::Bfgs,
+                    OptMethod::NelderMead => crate::study::Method::NelderMead,
+                    OptMethod::Both => crate::study::Method::Both,
+                },
+                max_evaluations: max_evals.max(1),
+                plot,
+                history,
+            };
+            with_model(&file, &study.set, |r| match derive(r) {
+                Ok(ss) => report(crate::study::optimize(&ss, &req)),
+                Err(code) => code,
+            })
+        }
+        Command::Sweep {
+            file,
+            study,
+            output,
+            resume,
+            shard,
+            threads,
+        } => {
+            let parsed = study.common(&file).and_then(|c| {
+                let shard = shard
+                    .as_deref()
+                    .map(crate::design::sweep::Shard::parse)
+                    .transpose()?
+                    .unwrap_or(crate::design::sweep::Shard::WHOLE);
+                if threads == Some(0) {
+                    return Err("--threads must be at least 1".into());
+                }
+                Ok((c, shard))
+            });
+            let (common, shard) = match parsed {
+                Ok(x) => x,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let req = crate::study::SweepRequest {
+                common,
+                out: output,
+                resume,
+                shard,
+                threads,
+                model_path: file.clone(),
+            };
+            with_model(&file, &study.set, |r| match derive(r) {
+                Ok(ss) => report(crate::study::run_sweep(&ss, &req)),
+                Err(code) => code,
+            })
+        }
+        Command::Merge { inputs, output } => report(crate::study::merge(&inputs, &output)),
         Command::Graph { file, set } => with_model(&file, &set, |r| {
             match shhs_compiler::causality::assign(&r.graph) {
                 Ok(c) => {
@@ -256,6 +461,20 @@ pub fn run() -> i32 {
                 }
             }
         }),
+    }
+}
+
+/// Print a study's report, or its error with its exit code.
+fn report(result: Result<String, crate::study::Failed>) -> i32 {
+    match result {
+        Ok(text) => {
+            out!("{text}");
+            0
+        }
+        Err((code, e)) => {
+            eprintln!("error: {e}");
+            code
+        }
     }
 }
 
@@ -307,7 +526,7 @@ fn quantity(text: &str, dim: units::Dim) -> Result<f64, String> {
 }
 
 /// `12.5`, `11cc/rev`, `2 bar`: the SI value and the dimension of its unit, if written.
-fn parse_value(value: &str) -> Result<(f64, Option<units::Dim>), String> {
+pub(crate) fn parse_value(value: &str) -> Result<(f64, Option<units::Dim>), String> {
     let value = value.trim();
     let split = value
         .char_indices()

@@ -2,7 +2,9 @@
 //! compiler reads through. This is the only crate that touches the file system and prints.
 
 pub mod cli;
+pub mod design;
 pub mod plot;
 pub mod simulate;
+pub mod study;
 
 pub use cli::FsLoader;

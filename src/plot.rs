@@ -10,6 +10,15 @@ pub struct Panel<'a> {
     pub values: Vec<f64>,
 }
 
+/// A panel of several series on one scale, each with its legend label.
+pub struct Multi {
+    pub name: String,
+    pub unit: String,
+    pub series: Vec<(String, Vec<f64>)>,
+}
+
+const COLORS: [&str; 4] = ["#1f5fa8", "#c0392b", "#2e8b57", "#8e44ad"];
+
 const W: f64 = 960.0;
 const H: f64 = 120.0;
 const LEFT: f64 = 90.0;
@@ -33,6 +42,19 @@ fn escape(s: &str) -> String {
 }
 
 pub fn svg(title: &str, t: &[f64], panels: &[Panel]) -> String {
+    let multi: Vec<Multi> = panels
+        .iter()
+        .map(|p| Multi {
+            name: p.name.to_string(),
+            unit: p.unit.clone(),
+            series: vec![(String::new(), p.values.clone())],
+        })
+        .collect();
+    chart(title, ("t", "s"), t, &multi)
+}
+
+/// Panels against a common abscissa `t` named `axis` (name, unit).
+pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> String {
     let height = GAP + panels.len() as f64 * (H + GAP) + 20.0;
     let mut s = String::new();
     let _ = writeln!(
@@ -53,7 +75,12 @@ pub fn svg(title: &str, t: &[f64], panels: &[Panel]) -> String {
     let pw = W - LEFT - RIGHT;
     for (k, p) in panels.iter().enumerate() {
         let top = GAP + k as f64 * (H + GAP);
-        let finite: Vec<f64> = p.values.iter().copied().filter(|v| v.is_finite()).collect();
+        let finite: Vec<f64> = p
+            .series
+            .iter()
+            .flat_map(|(_, v)| v.iter().copied())
+            .filter(|v| v.is_finite())
+            .collect();
         let (mut lo, mut hi) = finite
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
@@ -75,7 +102,7 @@ pub fn svg(title: &str, t: &[f64], panels: &[Panel]) -> String {
             s,
             r#"<text x="{LEFT}" y="{}" font-weight="bold">{} [{}]</text>"#,
             top - 5.0,
-            escape(p.name),
+            escape(&p.name),
             escape(&p.unit)
         );
         let _ = writeln!(
@@ -100,23 +127,40 @@ pub fn svg(title: &str, t: &[f64], panels: &[Panel]) -> String {
                 y0 = y(0.0)
             );
         }
-        let mut pts = String::new();
-        for (tt, v) in t.iter().zip(&p.values) {
-            if v.is_finite() {
-                let _ = write!(pts, "{:.1},{:.1} ", x(*tt), y(*v));
+        for (c, (legend, values)) in p.series.iter().enumerate() {
+            let color = COLORS[c % COLORS.len()];
+            let mut pts = String::new();
+            for (tt, v) in t.iter().zip(values) {
+                if v.is_finite() {
+                    let _ = write!(pts, "{:.1},{:.1} ", x(*tt), y(*v));
+                }
+            }
+            let _ = writeln!(
+                s,
+                r##"<polyline fill="none" stroke="{color}" stroke-width="1" points="{}"/>"##,
+                pts.trim_end()
+            );
+            if !legend.is_empty() {
+                let _ = writeln!(
+                    s,
+                    r#"<text x="{}" y="{}" fill="{color}" text-anchor="end">{}</text>"#,
+                    LEFT + pw - 6.0,
+                    top + 14.0 + 13.0 * c as f64,
+                    escape(legend)
+                );
             }
         }
-        let _ = writeln!(
-            s,
-            r##"<polyline fill="none" stroke="#1f5fa8" stroke-width="1" points="{}"/>"##,
-            pts.trim_end()
-        );
     }
     let bottom = GAP + panels.len() as f64 * (H + GAP) - GAP + 14.0;
-    let _ = writeln!(s, r#"<text x="{LEFT}" y="{bottom}">{} s</text>"#, label(t0));
+    let (name, unit) = axis;
     let _ = writeln!(
         s,
-        r#"<text x="{}" y="{bottom}" text-anchor="end">t = {} s</text>"#,
+        r#"<text x="{LEFT}" y="{bottom}">{} {unit}</text>"#,
+        label(t0)
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{bottom}" text-anchor="end">{name} = {} {unit}</text>"#,
         LEFT + pw,
         label(t1)
     );

@@ -271,9 +271,19 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
 /// The failure in words, naming the state and the element it belongs to.
 pub fn describe_failure(ss: &StateSpace, f: &Failure) -> String {
     let mut s = f.to_string();
-    if let Some(i) = f.state {
-        let st = &ss.states[i];
-        let _ = write!(s, "; state `{}` ({})", st.name, st.meaning);
+    let n = ss.states.len().max(1);
+    if let Some((i, st)) = f.state.and_then(|i| Some((i, ss.states.get(i % n)?))) {
+        // Beyond the states: a forward sensitivity of state i mod n (`Sensitivity`).
+        if i < n {
+            let _ = write!(s, "; state `{}` ({})", st.name, st.meaning);
+        } else {
+            let _ = write!(
+                s,
+                "; the sensitivity of state `{}` to design parameter {}",
+                st.name,
+                i / n
+            );
+        }
     }
     s
 }

@@ -28,7 +28,7 @@ const MAX_NEWTON: usize = 100;
 impl Interp {
     pub fn new(ss: &StateSpace) -> Interp {
         let mut ss = ss.clone();
-        let parts = ss.partials();
+        let parts = ss.partials(&[]);
         let mut roots: Vec<Id> = ss.dxdt.clone();
         roots.extend(ss.outputs.iter().map(|o| o.value));
         roots.extend(ss.unknowns.iter().map(|u| u.residual));
@@ -37,8 +37,6 @@ impl Interp {
         roots.extend(parts.dfdx.iter().flatten());
         roots.extend(parts.dfdz.iter().flatten());
         roots.extend(parts.drdx.iter().flatten());
-        roots.extend(parts.dfdp.iter().flatten());
-        roots.extend(parts.drdp.iter().flatten());
         let order = ss.dag.reachable(&roots);
         let n = ss.dag.len();
         let z = vec![0.0; ss.unknowns.len()];

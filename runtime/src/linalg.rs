@@ -49,9 +49,13 @@ pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
 
 /// Solve with a factorisation from `lu_in_place`, overwriting `b` with the solution.
 pub fn lu_solve(a: &DMatrix<f64>, piv: &[usize], b: &mut DVector<f64>) {
+    lu_solve_slice(a, piv, b.as_mut_slice());
+}
+
+/// `lu_solve` on a slice of the matrix's order.
+pub fn lu_solve_slice(a: &DMatrix<f64>, piv: &[usize], b: &mut [f64]) {
     let n = a.nrows();
     let s = a.as_slice();
-    let b = b.as_mut_slice();
     for k in 0..n {
         if piv[k] != k {
             b.swap(k, piv[k]);

@@ -49,6 +49,28 @@ pub trait System {
         Ok(())
     }
 
+    /// The Jacobian has the block structure of forward sensitivities: `b` blocks of
+    /// m = `len() / b` states, block-lower-triangular with one diagonal block J repeated,
+    /// and coupling blocks only in the first column:
+    ///
+    /// ```text
+    /// [ J            ]
+    /// [ L₁  J        ]
+    /// [ L₂      J    ]   jacobian() fills J, then L₁ … L_{b−1}, each m×m column-major.
+    /// ```
+    ///
+    /// An implicit method then factorises one m×m matrix instead of an (mb)×(mb) one.
+    fn jacobian_blocks(&self) -> usize {
+        1
+    }
+
+    /// A factor on the tolerance of each state (`atol + rtol·|x|`), or `None` for 1 on
+    /// all; `f64::INFINITY` leaves a state out of the error control (a quantity nothing
+    /// depends on and nobody reads, e.g. an unused forward sensitivity).
+    fn tolerance_scale(&self) -> Option<&[f64]> {
+        None
+    }
+
     /// Times at which the right-hand side has a kink or a jump (the samples of a table
     /// input): no step is taken across one.
     fn breakpoints(&self) -> &[f64] {

@@ -1,6 +1,7 @@
 //! The one integration-test binary of `shhs`.
 
 mod cli;
+mod design;
 mod equations;
 mod frontend;
 mod library;

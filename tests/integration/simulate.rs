@@ -9,13 +9,10 @@ use shhs_runtime::{integrate, Method, Options, System};
 
 fn compiled(path: &str) -> CompiledModel {
     let ss = state_space(path);
-    CompiledModel::new(
-        &ss,
-        &CompileOptions {
-            sensitivities: true,
-        },
-    )
-    .unwrap_or_else(|e| panic!("{path}: {e}"))
+    // With every parameter's sensitivities, so that their code is compiled and run too.
+    let all = (0..ss.params.len()).collect();
+    CompiledModel::new(&ss, &CompileOptions { sensitivities: all })
+        .unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
 fn rel(a: f64, b: f64) -> f64 {

@@ -21,6 +21,21 @@
 //! `Function` (both live in `CompiledModel`). Generated code never stores a pointer and
 //! never calls back into Rust except the pure math functions here.
 
+/// Owns the JIT module whose code the `Function`s point into, and only owns it: nothing
+/// reads or changes the module after finalisation, it is kept to be dropped last.
+pub(crate) struct CodeOwner(#[allow(dead_code)] cranelift_jit::JITModule);
+
+impl CodeOwner {
+    pub(crate) fn new(module: cranelift_jit::JITModule) -> CodeOwner {
+        CodeOwner(module)
+    }
+}
+
+// SAFETY: a shared `&CodeOwner` gives no access to the module (the field is private and
+// no method reads it), so sharing one between threads shares nothing; the finalised code
+// it keeps alive is immutable and is only executed. `JITModule` itself is `Send`.
+unsafe impl Sync for CodeOwner {}
+
 /// The signature of generated code.
 pub type RawFn =
     unsafe extern "C" fn(f64, *const f64, *const f64, *const f64, *const f64, *mut f64);

@@ -8,9 +8,11 @@
 
 pub mod abi;
 mod lower;
+mod sensitivity;
 mod simulation;
 
 pub use abi::{Function, Lens};
+pub use sensitivity::Sensitivity;
 pub use simulation::{Series, Simulation};
 
 use crate::dag::Id;
@@ -25,8 +27,9 @@ use std::fmt;
 
 #[derive(Clone, Debug, Default)]
 pub struct CompileOptions {
-    /// Also compile ∂f/∂p and ∂r/∂p, for gradients.
-    pub sensitivities: bool,
+    /// Also compile ∂f/∂p, ∂r/∂p and ∂x(0)/∂p for these parameters (indices into
+    /// `StateSpace::params`, columns in this order), for gradients.
+    pub sensitivities: Vec<usize>,
 }
 
 /// Code generation failed (a Cranelift error: a bug, or a model beyond its limits).
@@ -57,9 +60,13 @@ pub struct Functions {
     pub initial: Function,
     /// Zero-crossing functions of the discontinuities (`StateSpace::conditions`).
     pub conditions: Option<Function>,
-    /// ∂f/∂p (nx×np) and ∂r/∂p (nz×np), with `CompileOptions::sensitivities`.
+    /// ∂f/∂p (nx×k), ∂r/∂p (nz×k) and ∂x(0)/∂p (nx×k) for the k parameters of
+    /// `CompileOptions::sensitivities`.
     pub dfdp: Option<Function>,
     pub drdp: Option<Function>,
+    pub dx0dp: Option<Function>,
+    /// `CompileOptions::sensitivities`: the parameters of those columns.
+    pub sensitivities: Vec<usize>,
     /// The parameter-only sub-expressions (`Lens::derived`) from the parameters.
     derived: Function,
 }
@@ -69,7 +76,7 @@ pub struct CompiledModel {
     pub ss: StateSpace,
     pub fns: Functions,
     /// Keeps the code alive; never read.
-    _module: JITModule,
+    _module: abi::CodeOwner,
 }
 
 fn column_major(m: &[Vec<Id>]) -> Vec<Id> {
@@ -88,7 +95,7 @@ impl CompiledModel {
     pub fn new(ss: &StateSpace, opts: &CompileOptions) -> Result<CompiledModel, CodegenError> {
         let err = |e: &dyn fmt::Display| CodegenError(e.to_string());
         let mut ss = ss.clone();
-        let parts = ss.partials();
+        let parts = ss.partials(&opts.sensitivities);
         let unknowns: Vec<Id> = ss.unknowns.iter().map(|u| u.residual).collect();
         let initial: Vec<Id> = ss.states.iter().map(|s| s.initial).collect();
         let outputs: Vec<Id> = ss.outputs.iter().map(|o| o.value).collect();
@@ -108,8 +115,9 @@ impl CompiledModel {
             groups.push(("drdz", column_major(&parts.drdz)));
             groups.push(("residuals", unknowns));
         }
-        if opts.sensitivities {
+        if !opts.sensitivities.is_empty() {
             groups.push(("dfdp", column_major(&parts.dfdp)));
+            groups.push(("dx0dp", column_major(&parts.dx0dp)));
             if has_z {
                 groups.push(("drdp", column_major(&parts.drdp)));
             }
@@ -179,12 +187,14 @@ impl CompiledModel {
             conditions: made.get("conditions").copied(),
             dfdp: made.get("dfdp").copied(),
             drdp: made.get("drdp").copied(),
+            dx0dp: made.get("dx0dp").copied(),
+            sensitivities: opts.sensitivities.clone(),
             derived: made["derived"],
         };
         Ok(CompiledModel {
             ss,
             fns,
-            _module: module,
+            _module: abi::CodeOwner::new(module),
         })
     }
 
@@ -319,5 +329,14 @@ impl Gen<'_> {
         self.module.clear_context(&mut ctx);
         self.pending.push((name, id, roots.len()));
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod thread_safety {
+    fn sync<T: Sync + Send>() {}
+    #[test]
+    fn a_compiled_model_is_shared_between_threads() {
+        sync::<super::CompiledModel>();
     }
 }

@@ -61,6 +61,7 @@ pub struct Simulation<'m> {
     piv: Vec<usize>,
     fz: Vec<f64>,
     rx: Vec<f64>,
+    rp: Vec<f64>,
     col: DVector<f64>,
 }
 
@@ -101,6 +102,7 @@ impl<'m> Simulation<'m> {
             piv: vec![0; nz],
             fz: vec![0.0; nx * nz],
             rx: vec![0.0; nz * nx],
+            rp: vec![0.0; nz * model.fns.sensitivities.len()],
             col: DVector::zeros(nz),
         })
     }
@@ -297,6 +299,107 @@ impl<'m> Simulation<'m> {
         Err(fail(MAX_NEWTON))
     }
 
+    /// The total ∂f/∂x at (t, x) with the unknowns already solved there:
+    /// J = ∂f/∂x − ∂f/∂z (∂r/∂z)⁻¹ ∂r/∂x, leaving ∂r/∂z factorised in `w`.
+    fn total_jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
+        let f = &self.model.fns;
+        f.dfdx.call(t, x, &self.p, &self.u, &self.z, jac);
+        if self.z.is_empty() {
+            return Ok(());
+        }
+        let (nx, nz) = (x.len(), self.z.len());
+        f.dfdz
+            .expect("∂f/∂z")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.fz);
+        f.drdx
+            .expect("∂r/∂x")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.rx);
+        f.drdz
+            .expect("∂r/∂z")
+            .call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
+        for b in 0..nz {
+            for a in 0..nz {
+                self.w[(a, b)] = self.rz[a + nz * b];
+            }
+        }
+        if !lu_in_place(&mut self.w, &mut self.piv) {
+            return Err(RhsError {
+                message: "∂r/∂z is singular: an algebraic loop has no unique solution here".into(),
+            });
+        }
+        for j in 0..nx {
+            for a in 0..nz {
+                self.col[a] = self.rx[a + nz * j];
+            }
+            lu_solve(&self.w, &self.piv, &mut self.col);
+            for i in 0..nx {
+                let mut s = 0.0;
+                for a in 0..nz {
+                    s += self.fz[i + nx * a] * self.col[a];
+                }
+                jac[i + nx * j] -= s;
+            }
+        }
+        Ok(())
+    }
+
+    /// dx/dt, the total ∂f/∂x and the total ∂f/∂p of the compiled sensitivity parameters
+    /// (nx×k, column-major: ∂f/∂p − ∂f/∂z (∂r/∂z)⁻¹ ∂r/∂p) at (t, x), solving the
+    /// unknowns once for all three.
+    pub fn sensitivity_terms(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        dxdt: &mut [f64],
+        jac: &mut [f64],
+        fp: &mut [f64],
+    ) -> Result<(), RhsError> {
+        let f = &self.model.fns;
+        let dfdp = f
+            .dfdp
+            .expect("the model was compiled with CompileOptions::sensitivities");
+        self.inputs_at(t);
+        if !self.z.is_empty() {
+            self.solve(t, x)?;
+        }
+        f.rhs.call(t, x, &self.p, &self.u, &self.z, dxdt);
+        self.total_jacobian(t, x, jac)?;
+        dfdp.call(t, x, &self.p, &self.u, &self.z, fp);
+        if self.z.is_empty() {
+            return Ok(());
+        }
+        let (nx, nz) = (x.len(), self.z.len());
+        let k = dfdp.outputs / nx.max(1);
+        let drdp = self.model.fns.drdp.expect("∂r/∂p");
+        drdp.call(t, x, &self.p, &self.u, &self.z, &mut self.rp);
+        for j in 0..k {
+            for a in 0..nz {
+                self.col[a] = self.rp[a + nz * j];
+            }
+            lu_solve(&self.w, &self.piv, &mut self.col);
+            for i in 0..nx {
+                let mut s = 0.0;
+                for a in 0..nz {
+                    s += self.fz[i + nx * a] * self.col[a];
+                }
+                fp[i + nx * j] -= s;
+            }
+        }
+        Ok(())
+    }
+
+    /// ∂x(0)/∂p of the compiled sensitivity parameters (nx×k, column-major).
+    pub fn initial_sensitivities(&self) -> Vec<f64> {
+        let l = self.model.lens();
+        let Some(f) = self.model.fns.dx0dp else {
+            return Vec::new();
+        };
+        let mut out = vec![0.0; f.outputs];
+        let zeros = (vec![0.0; l.x], vec![0.0; l.u], vec![0.0; l.z]);
+        f.call(0.0, &zeros.0, &self.p, &zeros.1, &zeros.2, &mut out);
+        out
+    }
+
     /// z += λ·d over block `bi`.
     fn shift(&mut self, bi: usize, lambda: f64) {
         let block = &self.model.ss.blocks[bi];
@@ -349,48 +452,10 @@ impl System for Simulation<'_> {
 
     fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {
         self.inputs_at(t);
-        let f = &self.model.fns;
-        if self.z.is_empty() {
-            f.dfdx.call(t, x, &self.p, &self.u, &self.z, jac);
-            return Ok(());
+        if !self.z.is_empty() {
+            self.solve(t, x)?;
         }
-        self.solve(t, x)?;
-        let (nx, nz) = (x.len(), self.z.len());
-        f.dfdx.call(t, x, &self.p, &self.u, &self.z, jac);
-        f.dfdz
-            .expect("∂f/∂z")
-            .call(t, x, &self.p, &self.u, &self.z, &mut self.fz);
-        f.drdx
-            .expect("∂r/∂x")
-            .call(t, x, &self.p, &self.u, &self.z, &mut self.rx);
-        f.drdz
-            .expect("∂r/∂z")
-            .call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
-        // J = ∂f/∂x − ∂f/∂z (∂r/∂z)⁻¹ ∂r/∂x, column by column.
-        for b in 0..nz {
-            for a in 0..nz {
-                self.w[(a, b)] = self.rz[a + nz * b];
-            }
-        }
-        if !lu_in_place(&mut self.w, &mut self.piv) {
-            return Err(RhsError {
-                message: "∂r/∂z is singular: an algebraic loop has no unique solution here".into(),
-            });
-        }
-        for j in 0..nx {
-            for a in 0..nz {
-                self.col[a] = self.rx[a + nz * j];
-            }
-            lu_solve(&self.w, &self.piv, &mut self.col);
-            for i in 0..nx {
-                let mut s = 0.0;
-                for a in 0..nz {
-                    s += self.fz[i + nx * a] * self.col[a];
-                }
-                jac[i + nx * j] -= s;
-            }
-        }
-        Ok(())
+        self.total_jacobian(t, x, jac)
     }
 
     fn breakpoints(&self) -> &[f64] {

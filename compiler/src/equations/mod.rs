@@ -153,8 +153,10 @@ pub struct StateSpace {
 pub struct Partials {
     /// `dfdx[i][j]` = ∂(dx_i/dt)/∂x_j, holding the run-time unknowns fixed.
     pub dfdx: Vec<Vec<Id>>,
-    /// `dfdp[i][k]` = ∂(dx_i/dt)/∂p_k.
+    /// `dfdp[i][k]` = ∂(dx_i/dt)/∂p_k for the k-th parameter asked for.
     pub dfdp: Vec<Vec<Id>>,
+    /// `dx0dp[i][k]` = ∂x_i(0)/∂p_k: where the sensitivities start.
+    pub dx0dp: Vec<Vec<Id>>,
     /// `dfdz[i][m]`, `drdx[m][j]`, `drdz[m][n]`, `drdp[m][k]`: the run-time unknowns'
     /// part, combined by the implicit function theorem: dz/dx = -(∂r/∂z)⁻¹ ∂r/∂x.
     pub dfdz: Vec<Vec<Id>>,
@@ -193,13 +195,26 @@ impl StateSpace {
         self.dag.show(id, &names).to_string()
     }
 
-    /// ∂f/∂x, ∂f/∂p and the unknowns' partials, built in the DAG.
-    pub fn partials(&mut self) -> Partials {
+    /// ∂f/∂x, the unknowns' partials, and ∂f/∂p, ∂r/∂p, ∂x(0)/∂p for the parameters
+    /// `sens` (indices into `params`), built in the DAG.
+    pub fn partials(&mut self, sens: &[usize]) -> Partials {
         let nx = self.states.len();
-        let np = self.params.len();
         let nz = self.unknowns.len();
         let f = self.dxdt.clone();
         let r: Vec<Id> = self.unknowns.iter().map(|u| u.residual).collect();
+        let x0: Vec<Id> = self.states.iter().map(|s| s.initial).collect();
+        let by_param = |roots: &[Id], dag: &mut crate::dag::Dag| {
+            let c: Vec<Vec<Id>> = sens
+                .iter()
+                .map(|&k| dag.derivative(roots, Node::Param(k as u32)))
+                .collect();
+            (0..roots.len())
+                .map(|i| c.iter().map(|col| col[i]).collect())
+                .collect::<Vec<Vec<Id>>>()
+        };
+        let dfdp = by_param(&f, &mut self.dag);
+        let drdp = by_param(&r, &mut self.dag);
+        let dx0dp = by_param(&x0, &mut self.dag);
         let mut by = |roots: &[Id], leaf: Node| self.dag.derivative(roots, leaf);
         let cols = |n: usize,
                     leaf: fn(u32) -> Node,
@@ -213,11 +228,12 @@ impl StateSpace {
         };
         Partials {
             dfdx: cols(nx, Node::State, &f, &mut by),
-            dfdp: cols(np, Node::Param, &f, &mut by),
+            dfdp,
+            dx0dp,
             dfdz: cols(nz, Node::Unknown, &f, &mut by),
             drdx: cols(nx, Node::State, &r, &mut by),
             drdz: cols(nz, Node::Unknown, &r, &mut by),
-            drdp: cols(np, Node::Param, &r, &mut by),
+            drdp,
         }
     }
 

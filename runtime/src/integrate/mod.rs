@@ -122,13 +122,19 @@ impl fmt::Display for Failure {
     }
 }
 
-/// Scaled RMS norm of an error vector.
-fn error_norm(err: &[f64], x0: &[f64], x1: &[f64], o: &Options) -> (f64, usize) {
+/// Scaled RMS norm of an error vector, with the system's factors on the tolerance.
+fn error_norm(
+    err: &[f64],
+    x0: &[f64],
+    x1: &[f64],
+    o: &Options,
+    scale: Option<&[f64]>,
+) -> (f64, usize) {
     let n = err.len().max(1) as f64;
     let mut s = 0.0;
     let mut worst = (0.0, 0);
     for i in 0..err.len() {
-        let sc = o.atol + o.rtol * x0[i].abs().max(x1[i].abs());
+        let sc = (o.atol + o.rtol * x0[i].abs().max(x1[i].abs())) * scale.map_or(1.0, |f| f[i]);
         let e = err[i] / sc;
         if !(e.abs() <= worst.0) {
             worst = (e.abs(), i);
@@ -176,9 +182,11 @@ pub fn integrate(
 ) -> Result<Stats, Failure> {
     let n = x.len();
     let mut stats = Stats::default();
+    // Copied so that `sys` can be borrowed mutably in the loop.
+    let tol: Option<Vec<f64>> = sys.tolerance_scale().map(<[f64]>::to_vec);
     let mut stepper: Box<dyn Stepper> = match o.method {
         Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
-        Method::Rodas4 => Box::new(rodas4::Rodas4::new(n)),
+        Method::Rodas4 => Box::new(rodas4::Rodas4::new(n, sys.jacobian_blocks())),
     };
     let fail = |kind, t, state, stats| {
         Err(Failure {
@@ -242,7 +250,7 @@ pub fn integrate(
             let hs = if last { stop - t } else { h.min(o.h_max) };
             let h_min = 16.0 * f64::EPSILON * t.abs().max(stop.abs()).max(1e-300);
             if hs < h_min && !last {
-                let (_, worst) = error_norm(&err, x, &x1, o);
+                let (_, worst) = error_norm(&err, x, &x1, o, tol.as_deref());
                 return fail(FailureKind::StepSizeUnderflow, t, Some(worst), stats);
             }
             let r = stepper.step(sys, t, hs, x, &mut x1, &mut err, &mut stats);
@@ -251,7 +259,7 @@ pub fn integrate(
                     if o.fixed_step.is_some() {
                         (0.0, 0)
                     } else {
-                        error_norm(&err, x, &x1, o)
+                        error_norm(&err, x, &x1, o, tol.as_deref())
                     }
                 }
                 Ok(()) => (
@@ -301,7 +309,7 @@ pub fn integrate(
                         {
                             return fail(FailureKind::Rhs(why), t, None, stats);
                         }
-                        let (e_lo, _) = error_norm(&em, x, &xm, o);
+                        let (e_lo, _) = error_norm(&em, x, &xm, o, tol.as_deref());
                         if !(e_lo <= 1.0) {
                             stats.rejected += 1;
                             let fac = if e_lo.is_finite() {

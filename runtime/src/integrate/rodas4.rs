@@ -4,7 +4,7 @@
 //! The last stage's increment is the error estimate.
 
 use super::{Stats, Stepper};
-use crate::linalg::{lu_in_place, lu_solve};
+use crate::linalg::{lu_in_place, lu_solve_slice};
 use crate::system::{RhsError, System};
 use nalgebra::{DMatrix, DVector};
 
@@ -57,6 +57,9 @@ const D: [f64; 6] = [0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0];
 
 pub(crate) struct Rodas4 {
     n: usize,
+    /// The order of one Jacobian block (`System::jacobian_blocks`): W is m×m, and
+    /// `jac` holds J then the coupling blocks L₁ … L_{b−1}.
+    m: usize,
     f0: Vec<f64>,
     dfdt: Vec<f64>,
     jac: Vec<f64>,
@@ -72,16 +75,21 @@ pub(crate) struct Rodas4 {
 }
 
 impl Rodas4 {
-    pub fn new(n: usize) -> Self {
+    /// For `n` states whose Jacobian is `blocks` identical diagonal blocks.
+    pub fn new(n: usize, blocks: usize) -> Self {
+        let blocks = blocks.max(1);
+        assert_eq!(n % blocks, 0, "System::jacobian_blocks must divide len");
+        let m = n / blocks;
         Rodas4 {
             n,
+            m,
             f0: vec![0.0; n],
             dfdt: vec![0.0; n],
-            jac: vec![0.0; n * n],
+            jac: vec![0.0; m * m * blocks],
             have_jac: false,
             f0_ok: false,
-            w: DMatrix::zeros(n, n),
-            piv: vec![0; n],
+            w: DMatrix::zeros(m, m),
+            piv: vec![0; m],
             k: std::array::from_fn(|_| DVector::zeros(n)),
             xs: vec![0.0; n],
             fs: vec![0.0; n],
@@ -131,9 +139,10 @@ impl Stepper for Rodas4 {
             }
             self.have_jac = true;
         }
-        for j in 0..n {
-            for i in 0..n {
-                self.w[(i, j)] = -self.jac[i + n * j];
+        let m = self.m;
+        for j in 0..m {
+            for i in 0..m {
+                self.w[(i, j)] = -self.jac[i + m * j];
             }
             self.w[(j, j)] += 1.0 / (GAMMA * h);
         }
@@ -176,7 +185,20 @@ impl Stepper for Rodas4 {
                 }
                 rhs[i] = v;
             }
-            lu_solve(&self.w, &self.piv, rhs);
+            // Block-lower-triangular W: the first block, then W_J kⱼ = rhsⱼ + Lⱼ k₀.
+            let (first, rest) = rhs.as_mut_slice().split_at_mut(m);
+            lu_solve_slice(&self.w, &self.piv, first);
+            for (j, block) in rest.chunks_exact_mut(m).enumerate() {
+                let l = &self.jac[m * m * (j + 1)..m * m * (j + 2)];
+                for (c, &k0) in first.iter().enumerate() {
+                    if k0 != 0.0 {
+                        for (v, a) in block.iter_mut().zip(&l[m * c..m * (c + 1)]) {
+                            *v += a * k0;
+                        }
+                    }
+                }
+                lu_solve_slice(&self.w, &self.piv, block);
+            }
         }
         for i in 0..n {
             x1[i] = self.xs[i] + self.k[5][i];

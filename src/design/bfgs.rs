@@ -1,0 +1,247 @@
+//! Projected BFGS on the box of the design variables, with exact gradients.
+//!
+//! Works in unit coordinates u = (x − lo)/(hi − lo), so every variable has the range
+//! [0, 1] and the first inverse Hessian (the identity) is sensibly scaled. A variable at
+//! a bound whose gradient pushes outward is held there (the active set); the search
+//! direction is −H·g over the free ones; trial points are projected onto the box and
+//! accepted by the Armijo condition on the projected step. The trace miss enters as a
+//! quadratic penalty (its gradient is exact); the other constraints as a barrier: a trial
+//! point that breaks more of them than the current point is rejected by the line search.
+
+use super::evaluate::{Evaluation, Evaluator};
+use nalgebra::{DMatrix, DVector};
+
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub max_evaluations: usize,
+    /// Stop when the projected gradient (unit coordinates) is below this.
+    pub gtol: f64,
+    /// Stop when two iterations in a row improve the objective by less than this
+    /// (relative).
+    pub ftol: f64,
+    /// Weight of the trace-miss penalty: μ·max(0, rms/bound − 1)².
+    pub penalty: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            max_evaluations: 60,
+            gtol: 1e-5,
+            ftol: 1e-7,
+            penalty: 1.0,
+        }
+    }
+}
+
+/// One accepted iterate.
+#[derive(Clone, Debug)]
+pub struct Iterate {
+    pub iteration: usize,
+    /// Evaluations (objective and gradient) used so far.
+    pub evaluations: usize,
+    /// The penalised objective.
+    pub merit: f64,
+    pub eval: Evaluation,
+    pub projected_gradient: f64,
+}
+
+pub struct Outcome {
+    pub history: Vec<Iterate>,
+    pub evaluations: usize,
+    pub reason: String,
+}
+
+impl Outcome {
+    pub fn best(&self) -> &Iterate {
+        self.history.last().expect("the start is always recorded")
+    }
+}
+
+/// The penalised objective and its gradient in unit coordinates.
+pub(crate) fn merit(ev: &Evaluator, e: &Evaluation, penalty: f64) -> (f64, Option<Vec<f64>>) {
+    let mut f = e.objective;
+    let mut g = e.gradient.clone();
+    if let Some(m) = &ev.problem.miss {
+        let over = (e.miss_rms / m.bound - 1.0).max(0.0);
+        f += penalty * over * over;
+        if let (Some(g), Some(gm)) = (g.as_mut(), e.miss_gradient.as_ref()) {
+            for (gi, gmi) in g.iter_mut().zip(gm) {
+                *gi += penalty * 2.0 * over / m.bound * gmi;
+            }
+        }
+    }
+    let g = g.map(|g| {
+        g.iter()
+            .zip(&ev.problem.vars)
+            .map(|(gi, v)| gi * (v.hi - v.lo))
+            .collect()
+    });
+    if !f.is_finite() || e.failure.is_some() {
+        return (f64::INFINITY, g);
+    }
+    (f, g)
+}
+
+/// Constraints other than the trace miss that do not hold (the barrier's count).
+pub(crate) fn hard_violations(e: &Evaluation) -> usize {
+    e.violations
+        .iter()
+        .filter(|v| !v.starts_with("the cycle is not followed"))
+        .count()
+        + e.failure.is_some() as usize
+}
+
+pub fn minimise(
+    ev: &Evaluator,
+    start: &[f64],
+    o: &Options,
+    progress: &mut dyn FnMut(&Iterate),
+) -> Outcome {
+    let vars = &ev.problem.vars;
+    let n = vars.len();
+    let to_x = |u: &DVector<f64>| -> Vec<f64> {
+        vars.iter()
+            .zip(u.iter())
+            .map(|(v, ui)| v.lo + ui.clamp(0.0, 1.0) * (v.hi - v.lo))
+            .collect()
+    };
+    let mut u = DVector::from_iterator(
+        n,
+        vars.iter()
+            .zip(start)
+            .map(|(v, x)| ((x - v.lo) / (v.hi - v.lo)).clamp(0.0, 1.0)),
+    );
+    let mut evaluations = 1;
+    let e0 = ev.evaluate(&to_x(&u), true, false);
+    let (mut f, g0) = merit(ev, &e0, o.penalty);
+    let mut g = DVector::from_vec(g0.unwrap_or_else(|| vec![0.0; n]));
+    let mut hard = hard_violations(&e0);
+    let mut history = vec![Iterate {
+        iteration: 0,
+        evaluations,
+        merit: f,
+        projected_gradient: projected(&u, &g),
+        eval: e0,
+    }];
+    progress(&history[0]);
+    if !f.is_finite() {
+        return Outcome {
+            history,
+            evaluations,
+            reason: "the starting design does not simulate".into(),
+        };
+    }
+    let mut h = DMatrix::<f64>::identity(n, n);
+    let mut updated = false;
+    let mut slow = 0;
+    let reason;
+    loop {
+        let pg = projected(&u, &g);
+        if pg <= o.gtol {
+            reason = format!("converged: projected gradient {pg:.2e} ≤ {:.0e}", o.gtol);
+            break;
+        }
+        let free: Vec<bool> = (0..n)
+            .map(|i| !((u[i] <= 0.0 && g[i] > 0.0) || (u[i] >= 1.0 && g[i] < 0.0)))
+            .collect();
+        let mut d = DVector::zeros(n);
+        for i in (0..n).filter(|&i| free[i]) {
+            d[i] = -(0..n)
+                .filter(|&j| free[j])
+                .map(|j| h[(i, j)] * g[j])
+                .sum::<f64>();
+        }
+        if g.dot(&d) >= 0.0 {
+            h = DMatrix::identity(n, n);
+            updated = false;
+            d = DVector::from_iterator(n, (0..n).map(|i| if free[i] { -g[i] } else { 0.0 }));
+        }
+        // No first move beyond a quarter of the box.
+        let dmax = d.amax();
+        let mut alpha = if updated { 1.0 } else { (0.25 / dmax).min(1.0) };
+        let mut accepted = None;
+        for _ in 0..12 {
+            if evaluations >= o.max_evaluations {
+                break;
+            }
+            let ut = (&u + alpha * &d).map(|v| v.clamp(0.0, 1.0));
+            let s = &ut - &u;
+            if s.amax() <= 1e-12 {
+                break;
+            }
+            evaluations += 1;
+            let et = ev.evaluate(&to_x(&ut), true, false);
+            let (ft, gt) = merit(ev, &et, o.penalty);
+            let ht = hard_violations(&et);
+            if ft.is_finite() && ht <= hard && ft <= f + 1e-4 * g.dot(&s) {
+                accepted = Some((ut, ft, gt, et, ht));
+                break;
+            }
+            alpha *= 0.5;
+        }
+        let Some((ut, ft, gt, et, ht)) = accepted else {
+            reason = if evaluations >= o.max_evaluations {
+                format!("stopped: {} evaluations", o.max_evaluations)
+            } else {
+                "stopped: the line search found no better point (at the resolution of the simulation)".into()
+            };
+            break;
+        };
+        let gt = DVector::from_vec(gt.unwrap_or_else(|| vec![0.0; n]));
+        let s = &ut - &u;
+        let y = &gt - &g;
+        let sy = s.dot(&y);
+        if sy > 1e-12 * s.norm() * y.norm() {
+            if !updated {
+                h = DMatrix::identity(n, n) * (sy / y.dot(&y));
+                updated = true;
+            }
+            let rho = 1.0 / sy;
+            let i = DMatrix::<f64>::identity(n, n);
+            let a = &i - rho * &s * y.transpose();
+            h = &a * &h * a.transpose() + rho * &s * s.transpose();
+        }
+        let gain = (f - ft) / f.abs().max(1e-12);
+        slow = if gain < o.ftol { slow + 1 } else { 0 };
+        u = ut;
+        f = ft;
+        g = gt;
+        hard = ht;
+        history.push(Iterate {
+            iteration: history.len(),
+            evaluations,
+            merit: f,
+            projected_gradient: projected(&u, &g),
+            eval: et,
+        });
+        progress(history.last().expect("just pushed"));
+        if slow >= 2 {
+            reason = format!("converged: two iterations gained less than {:.0e}", o.ftol);
+            break;
+        }
+        if evaluations >= o.max_evaluations {
+            reason = format!("stopped: {} evaluations", o.max_evaluations);
+            break;
+        }
+    }
+    Outcome {
+        history,
+        evaluations,
+        reason,
+    }
+}
+
+/// The largest gradient component that could move: zero for a variable at a bound
+/// whose gradient points out of the box.
+fn projected(u: &DVector<f64>, g: &DVector<f64>) -> f64 {
+    (0..u.len())
+        .map(|i| {
+            if (u[i] <= 0.0 && g[i] > 0.0) || (u[i] >= 1.0 && g[i] < 0.0) {
+                0.0
+            } else {
+                g[i].abs()
+            }
+        })
+        .fold(0.0, f64::max)
+}

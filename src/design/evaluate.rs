@@ -1,0 +1,270 @@
+//! One design → its numbers: simulate the cycle (with forward sensitivities when a
+//! gradient is asked for), then the objective, the trace miss and every constraint.
+
+use super::problem::{Agg, Objective, Problem};
+use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Simulation};
+use shhs_runtime::{integrate, Stats, System};
+
+/// What one design scored. `objective` is minimised (η enters as −η).
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    /// The design variables' values (SI).
+    pub design: Vec<f64>,
+    pub objective: f64,
+    pub eta: f64,
+    pub e_in: f64,
+    pub e_out: f64,
+    /// RMS speed error over the cycle (NaN without a trace-miss constraint).
+    pub miss_rms: f64,
+    /// Each limit's value over the run (`Problem::limits` order).
+    pub limit_values: Vec<f64>,
+    /// P0 / min(p_acc), with the precharge rule.
+    pub precharge_ratio: Option<f64>,
+    /// Each constraint that does not hold, in words.
+    pub violations: Vec<String>,
+    /// The simulation failed: why, when and where.
+    pub failure: Option<String>,
+    /// d objective / d design variable (SI), with `gradient`.
+    pub gradient: Option<Vec<f64>>,
+    /// d miss_rms / d design variable (SI), with `gradient` and a trace-miss constraint.
+    pub miss_gradient: Option<Vec<f64>>,
+    pub stats: Stats,
+    /// (t, E_in, E_out) at every step, with `keep_energies`.
+    pub energies: Vec<(f64, f64, f64)>,
+}
+
+impl Evaluation {
+    pub fn feasible(&self) -> bool {
+        self.failure.is_none() && self.violations.is_empty()
+    }
+}
+
+pub struct Evaluator<'a> {
+    pub problem: &'a Problem,
+    /// Compiled with `CompileOptions::sensitivities = problem.sensitivity_params()`
+    /// when gradients are wanted.
+    pub model: &'a CompiledModel,
+    pub series: &'a [Series],
+}
+
+impl Evaluator<'_> {
+    /// The model's parameters with `design` applied (and the accumulator's mass).
+    pub fn params(&self, design: &[f64]) -> Vec<f64> {
+        let mut p: Vec<f64> = self.model.ss.params.iter().map(|q| q.value).collect();
+        for (v, &x) in self.problem.vars.iter().zip(design) {
+            p[v.param] = x;
+        }
+        if let Some(m) = &self.problem.mass {
+            p[m.mass] = m.base + m.per_volume * p[m.volume];
+        }
+        p
+    }
+
+    pub fn evaluate(&self, design: &[f64], gradient: bool, keep_energies: bool) -> Evaluation {
+        let pr = self.problem;
+        let ss = &self.model.ss;
+        let n = ss.states.len();
+        let mut e = Evaluation {
+            design: design.to_vec(),
+            objective: f64::NAN,
+            eta: f64::NAN,
+            e_in: f64::NAN,
+            e_out: f64::NAN,
+            miss_rms: f64::NAN,
+            limit_values: vec![f64::NAN; pr.limits.len()],
+            precharge_ratio: None,
+            violations: Vec::new(),
+            failure: None,
+            gradient: None,
+            miss_gradient: None,
+            stats: Stats::default(),
+            energies: Vec::new(),
+        };
+        let mut sim = match Simulation::new(self.model, self.series.to_vec()) {
+            Ok(s) => s,
+            Err(why) => {
+                e.failure = Some(why);
+                return e;
+            }
+        };
+        sim.set_params(&self.params(design));
+        let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
+        let mut observe = |t: f64, x: &[f64]| rows.push((t, x[..n].to_vec()));
+        let (result, final_x, dxdp) = if gradient {
+            let cols = pr.sensitivity_params();
+            assert_eq!(
+                self.model.fns.sensitivities, cols,
+                "compile the model with the problem's sensitivity parameters"
+            );
+            let mut watched = vec![pr.e_in, pr.e_out];
+            watched.extend(pr.miss.as_ref().map(|m| m.state));
+            let mut sens = Sensitivity::new(&mut sim, &watched);
+            let mut xa = sens.initial();
+            let r = integrate(&mut sens, 0.0, pr.t_end, &mut xa, &pr.options, &mut observe);
+            // A failed sensitivity is named by its parameter (the describer knows states).
+            if let Err(f) = &r {
+                if let Some(i) = f.state.filter(|&i| i >= n) {
+                    e.failure = Some(format!(
+                        "{f}; in the forward sensitivity {}",
+                        sens.state_name(i)
+                    ));
+                }
+            }
+            // dxdp[j][i] = ∂x_i/∂p_cols[j] at the end.
+            let d: Vec<Vec<f64>> = (0..cols.len())
+                .map(|j| (0..n).map(|i| sens.dxdp(&xa, i, j)).collect())
+                .collect();
+            (r, xa[..n].to_vec(), Some(d))
+        } else {
+            let mut x = sim.initial();
+            let r = integrate(&mut sim, 0.0, pr.t_end, &mut x, &pr.options, &mut observe);
+            (r, x, None)
+        };
+        match result {
+            Ok(s) => e.stats = s,
+            Err(f) => {
+                e.stats = f.stats;
+                if e.failure.is_none() {
+                    e.failure = Some(crate::simulate::describe_failure(ss, &f));
+                }
+            }
+        }
+        let x = &final_x;
+        e.e_in = x[pr.e_in];
+        e.e_out = x[pr.e_out];
+        e.eta = e.e_out / e.e_in;
+        let acc_mass = pr
+            .mass
+            .as_ref()
+            .map_or(0.0, |m| m.per_volume * self.params(design)[m.volume]);
+        e.objective = match pr.objective {
+            Objective::Eta => -e.eta,
+            Objective::Ein => e.e_in / 1e6,
+            Objective::EtaMass { per_kg } => -(e.eta - per_kg * acc_mass),
+        };
+        if let Some(m) = &pr.miss {
+            e.miss_rms = (x[m.state].max(0.0) / pr.t_end).sqrt();
+        }
+        if let Some(d) = dxdp {
+            let (g, gm) = self.gradients(x, &d, e.miss_rms);
+            e.gradient = Some(g);
+            e.miss_gradient = gm;
+        }
+        if keep_energies {
+            e.energies = rows
+                .iter()
+                .map(|(t, x)| (*t, x[pr.e_in], x[pr.e_out]))
+                .collect();
+        }
+        self.constraints(&mut sim, &rows, &mut e);
+        e
+    }
+
+    /// d objective/d var and d miss_rms/d var from the final sensitivities `d`
+    /// (per compiled parameter, then per state).
+    fn gradients(&self, x: &[f64], d: &[Vec<f64>], miss_rms: f64) -> (Vec<f64>, Option<Vec<f64>>) {
+        let pr = self.problem;
+        let (ei, eo) = (x[pr.e_in], x[pr.e_out]);
+        let mass_col = pr.mass.as_ref().map(|_| pr.vars.len());
+        // The total derivative of state i by variable k: its own column, plus the mass's
+        // for V_a (m = base + per_volume·V_a).
+        let total = |i: usize, k: usize| {
+            let mut g = d[k][i];
+            if let (Some(m), Some(c)) = (&pr.mass, mass_col) {
+                if pr.vars[k].param == m.volume {
+                    g += m.per_volume * d[c][i];
+                }
+            }
+            g
+        };
+        let mut g = Vec::with_capacity(pr.vars.len());
+        let mut gm = Vec::with_capacity(pr.vars.len());
+        for (k, v) in pr.vars.iter().enumerate() {
+            let (dei, deo) = (total(pr.e_in, k), total(pr.e_out, k));
+            let deta = (deo * ei - eo * dei) / (ei * ei);
+            g.push(match pr.objective {
+                Objective::Eta => -deta,
+                Objective::Ein => dei / 1e6,
+                Objective::EtaMass { per_kg } => {
+                    let dm = pr
+                        .mass
+                        .as_ref()
+                        .filter(|m| m.volume == v.param)
+                        .map_or(0.0, |m| m.per_volume);
+                    -(deta - per_kg * dm)
+                }
+            });
+            if let Some(m) = &pr.miss {
+                gm.push(if miss_rms > 0.0 {
+                    0.5 / miss_rms * total(m.state, k) / pr.t_end
+                } else {
+                    0.0
+                });
+            }
+        }
+        (g, pr.miss.as_ref().map(|_| gm))
+    }
+
+    /// Every constraint over the recorded trajectory.
+    fn constraints(&self, sim: &mut Simulation, rows: &[(f64, Vec<f64>)], e: &mut Evaluation) {
+        let pr = self.problem;
+        let ss = &self.model.ss;
+        let mut out = vec![0.0; ss.outputs.len()];
+        let mut lo = vec![f64::INFINITY; out.len()];
+        let mut hi = vec![f64::NEG_INFINITY; out.len()];
+        let mut last = vec![f64::NAN; out.len()];
+        for (t, x) in rows {
+            if sim.outputs(*t, x, &mut out).is_err() {
+                out.iter_mut().for_each(|v| *v = f64::NAN);
+            }
+            for k in 0..out.len() {
+                // NaN poisons the extremes, so a bad value cannot pass a limit.
+                lo[k] = if out[k].is_nan() {
+                    f64::NAN
+                } else {
+                    lo[k].min(out[k])
+                };
+                hi[k] = if out[k].is_nan() {
+                    f64::NAN
+                } else {
+                    hi[k].max(out[k])
+                };
+                last[k] = out[k];
+            }
+        }
+        for (l, value) in pr.limits.iter().zip(e.limit_values.iter_mut()) {
+            *value = match l.agg {
+                Agg::Max => hi[l.output],
+                Agg::Min => lo[l.output],
+                Agg::Final => last[l.output],
+            };
+            if !l.holds(*value) {
+                let unit = ss.outputs[l.output].dim;
+                e.violations
+                    .push(format!("{} does not hold: {value:.4e} {unit}", l.text));
+            }
+        }
+        if let Some(m) = &pr.miss {
+            if !(e.miss_rms <= m.bound) {
+                e.violations.push(format!(
+                    "the cycle is not followed: RMS speed error {:.3} m/s > {:.3} m/s",
+                    e.miss_rms, m.bound
+                ));
+            }
+        }
+        if let Some(c) = &pr.precharge {
+            let ratio = sim.params()[c.p0] / lo[c.pressure];
+            e.precharge_ratio = Some(ratio);
+            if !(ratio <= c.ratio) {
+                e.violations.push(format!(
+                    "precharge rule: P0 = {ratio:.3} × the lowest working pressure > {}",
+                    c.ratio
+                ));
+            }
+        }
+        if !e.eta.is_finite() {
+            e.violations
+                .push("η_EE is not finite (no input energy?)".to_string());
+        }
+    }
+}

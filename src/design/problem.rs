@@ -1,0 +1,488 @@
+//! What a design study asks: the design variables (model parameters with bounds and grid
+//! steps), the objective, and the constraints, checked against the model's names.
+
+use crate::cli::parse_value;
+use shhs_compiler::equations::{StateKind, StateSpace};
+use shhs_compiler::units::Dim;
+use shhs_runtime::Options;
+use std::fmt;
+
+/// A design variable: a model parameter between bounds, on a grid of `step`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Var {
+    pub name: String,
+    /// Index in `StateSpace::params`.
+    pub param: usize,
+    pub lo: f64,
+    pub hi: f64,
+    /// The grid step (SI); `None` where only the optimiser uses the variable.
+    pub step: Option<f64>,
+    /// The unit it was written in, for reports: its name and SI factor.
+    pub unit: (String, f64),
+}
+
+impl Var {
+    /// How many grid levels lie in [lo, hi] (both ends included).
+    pub fn levels(&self) -> usize {
+        match self.step {
+            Some(s) => ((self.hi - self.lo) / s + 1e-9).floor() as usize + 1,
+            None => 1,
+        }
+    }
+    /// Grid level `k` (computed from the index, so every shard gets the same number).
+    pub fn level(&self, k: usize) -> f64 {
+        let s = self.step.unwrap_or(0.0);
+        (self.lo + k as f64 * s).min(self.hi)
+    }
+    /// `v` in the unit the variable was given in.
+    pub fn show(&self, v: f64) -> String {
+        let (u, f) = &self.unit;
+        let x = v / f;
+        if u.is_empty() {
+            format!("{x:.6}")
+        } else {
+            format!("{} {u}", trim(x))
+        }
+    }
+}
+
+fn trim(x: f64) -> String {
+    let s = format!("{x:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Objective {
+    /// Maximise η_EE = E_out / E_in (the paper's objective).
+    Eta,
+    /// Minimise E_in: the input energy to drive the fixed cycle.
+    Ein,
+    /// Maximise η_EE − `per_kg`·(accumulator mass).
+    EtaMass { per_kg: f64 },
+}
+
+impl fmt::Display for Objective {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Objective::Eta => write!(f, "maximise η_EE = E_out/E_in"),
+            Objective::Ein => write!(f, "minimise E_in"),
+            Objective::EtaMass { per_kg } => {
+                write!(f, "maximise η_EE − {per_kg}/kg × accumulator mass")
+            }
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Agg {
+    Max,
+    Min,
+    Final,
+}
+
+/// A bound on an output over the run: `max(p_acc) <= 40 MPa`, `min(V_oil_acc) >= 1 mL`,
+/// `miss_rms <= 1 m/s` (its final value).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Limit {
+    pub text: String,
+    pub agg: Agg,
+    /// Index in `StateSpace::outputs`.
+    pub output: usize,
+    /// `<=` (an upper bound) or `>=`.
+    pub upper: bool,
+    pub bound: f64,
+}
+
+impl Limit {
+    pub fn holds(&self, value: f64) -> bool {
+        if self.upper {
+            value <= self.bound
+        } else {
+            value >= self.bound
+        }
+    }
+}
+
+/// The cycle must be followed: the RMS speed error, sqrt(miss_sq / t_end) from the
+/// model's energy `miss_sq` (∫(v_ref − v)² dt / (1 m/s)), at most `bound`. A state, so its
+/// gradient is exact and the optimiser can use it as a penalty.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Miss {
+    pub state: usize,
+    pub bound: f64,
+}
+
+/// The paper's constraint 1: the accumulator's mass grows with its volume and is carried
+/// by the vehicle: m = base + per_volume·V_a.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mass {
+    /// The parameters V_a and m.
+    pub volume: usize,
+    pub mass: usize,
+    /// The vehicle's mass without the accumulator (the model's `m`).
+    pub base: f64,
+    /// kg per m³ of nominal volume.
+    pub per_volume: f64,
+}
+
+/// The paper's constraint 2: the precharge at most `ratio` × the lowest working pressure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Precharge {
+    /// The parameter P0 and the output of the accumulator's pressure.
+    pub p0: usize,
+    pub pressure: usize,
+    pub ratio: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Problem {
+    pub vars: Vec<Var>,
+    pub objective: Objective,
+    pub limits: Vec<Limit>,
+    pub miss: Option<Miss>,
+    pub mass: Option<Mass>,
+    pub precharge: Option<Precharge>,
+    /// The states E_in and E_out (energies).
+    pub e_in: usize,
+    pub e_out: usize,
+    pub t_end: f64,
+    pub options: Options,
+    /// Notes for the user (defaults that did not apply).
+    pub notes: Vec<String>,
+}
+
+/// The command line's words for a problem, before they are checked against a model.
+#[derive(Clone, Debug, Default)]
+pub struct Spec {
+    /// `NAME=LO..HI[:STEP]` with units; empty: Table 4's four.
+    pub vars: Vec<String>,
+    /// `eta`, `ein` or `eta-mass`.
+    pub objective: String,
+    /// η per kg of accumulator for `eta-mass`.
+    pub mass_penalty: f64,
+    /// `max(OUT) <= VALUE`, `min(OUT) >= VALUE`, `OUT <= VALUE`.
+    pub limits: Vec<String>,
+    /// Leave out the hybrid's default limits.
+    pub no_default_limits: bool,
+    /// RMS trace-miss bound with units (default 2 mph).
+    pub max_miss_rms: Option<String>,
+    /// Accumulator mass per volume with units (default 1.5 kg/L); `0` turns it off.
+    pub acc_mass: Option<String>,
+    pub precharge_rule: bool,
+}
+
+/// Table 4 of the paper: the design variables, their bounds and grid steps.
+pub const TABLE4: [&str; 4] = [
+    "V_a=8L..20L:1L",
+    "D_mp=6cc/rev..14cc/rev:1cc/rev",
+    "D_tm=8cc/rev..68cc/rev:0.1cc/rev",
+    "P0=6MPa..15MPa:1MPa",
+];
+
+/// The series hybrid's constraints (used when its outputs exist): the relief valve stays
+/// shut, the accumulator is neither over its rating nor empty (1 mL of oil).
+pub const DEFAULT_LIMITS: [&str; 3] = [
+    "max(p_motor) <= 40 MPa",
+    "max(p_acc) <= 40 MPa",
+    "min(V_oil_acc) >= 1 mL",
+];
+
+impl Problem {
+    pub fn new(
+        ss: &StateSpace,
+        spec: &Spec,
+        t_end: f64,
+        options: Options,
+    ) -> Result<Problem, String> {
+        let mut notes = Vec::new();
+        let texts: Vec<String> = if spec.vars.is_empty() {
+            TABLE4.iter().map(|s| s.to_string()).collect()
+        } else {
+            spec.vars.clone()
+        };
+        let mut vars = Vec::new();
+        for t in &texts {
+            let v = parse_var(ss, t)?;
+            if vars.iter().any(|w: &Var| w.param == v.param) {
+                return Err(format!("--var {t}: `{}` is given twice", v.name));
+            }
+            vars.push(v);
+        }
+        let energy = |name: &str, why: &str| {
+            ss.states
+                .iter()
+                .position(|s| s.name == name && matches!(s.kind, StateKind::Energy { .. }))
+                .ok_or_else(|| format!("{why} needs an `energy {name} = integral(…)` in the model"))
+        };
+        let objective = match spec.objective.as_str() {
+            "" | "eta" => Objective::Eta,
+            "ein" => Objective::Ein,
+            "eta-mass" => {
+                if !(spec.mass_penalty > 0.0) {
+                    return Err("--objective eta-mass needs --mass-penalty > 0 (η per kg)".into());
+                }
+                Objective::EtaMass {
+                    per_kg: spec.mass_penalty,
+                }
+            }
+            o => {
+                return Err(format!(
+                    "--objective {o}: write `eta` (maximise E_out/E_in), `ein` (minimise E_in) or `eta-mass`"
+                ))
+            }
+        };
+        let e_in = energy("E_in", "the objective")?;
+        let e_out = energy("E_out", "the objective")?;
+
+        let mut limits = Vec::new();
+        for t in &spec.limits {
+            limits.push(parse_limit(ss, t)?);
+        }
+        if !spec.no_default_limits {
+            for t in DEFAULT_LIMITS {
+                match parse_limit(ss, t) {
+                    Ok(l) => limits.push(l),
+                    Err(e) => notes.push(format!("default limit `{t}` left out: {e}")),
+                }
+            }
+        }
+        let miss_text = spec.max_miss_rms.as_deref().unwrap_or("2 mph");
+        let miss = match ss.states.iter().position(|s| s.name == "miss_sq") {
+            Some(state) => Some(Miss {
+                state,
+                bound: quantity(miss_text, Dim::new(1, 0, -1, 0), "--max-miss-rms")?,
+            }),
+            None if spec.max_miss_rms.is_some() => {
+                return Err("--max-miss-rms needs an `energy miss_sq = integral((cycle.speed - v)^2 / (1 m/s))` in the model".into())
+            }
+            None => {
+                notes.push("no trace-miss constraint: the model has no energy `miss_sq`".into());
+                None
+            }
+        };
+        let per_volume = match &spec.acc_mass {
+            Some(t) if t.trim() == "0" => 0.0,
+            Some(t) => quantity(t, Dim::new(-3, 1, 0, 0), "--acc-mass")?,
+            None => 1.5e3,
+        };
+        let mass =
+            match (ss.param_index("V_a"), ss.param_index("m")) {
+                (Some(volume), Some(mass)) if per_volume > 0.0 => Some(Mass {
+                    volume,
+                    mass,
+                    base: ss.params[mass].value,
+                    per_volume,
+                }),
+                _ if per_volume > 0.0 && spec.acc_mass.is_some() => return Err(
+                    "--acc-mass needs parameters `V_a` (accumulator volume) and `m` (vehicle mass)"
+                        .into(),
+                ),
+                _ => None,
+            };
+        if let Some(m) = &mass {
+            if vars.iter().any(|v| v.param == m.mass) {
+                return Err("`m` is a design variable and also carries the accumulator's mass: give --acc-mass 0".into());
+            }
+        }
+        let precharge = if spec.precharge_rule {
+            let p0 = ss
+                .param_index("P0")
+                .ok_or("--precharge-rule needs a parameter `P0`")?;
+            let pressure =
+                ss.outputs.iter().position(|o| o.name == "p_acc").ok_or(
+                    "--precharge-rule needs an output `p_acc` (the accumulator's pressure)",
+                )?;
+            Some(Precharge {
+                p0,
+                pressure,
+                ratio: 0.9,
+            })
+        } else {
+            None
+        };
+        Ok(Problem {
+            vars,
+            objective,
+            limits,
+            miss,
+            mass,
+            precharge,
+            e_in,
+            e_out,
+            t_end,
+            options,
+            notes,
+        })
+    }
+
+    /// The parameters whose sensitivities a gradient needs: the variables', then the
+    /// vehicle mass if the accumulator's mass couples to it.
+    pub fn sensitivity_params(&self) -> Vec<usize> {
+        let mut p: Vec<usize> = self.vars.iter().map(|v| v.param).collect();
+        if let Some(m) = &self.mass {
+            p.push(m.mass);
+        }
+        p
+    }
+
+    /// The number of grid points (the product of the variables' levels).
+    pub fn grid_len(&self) -> u64 {
+        self.vars.iter().map(|v| v.levels() as u64).product()
+    }
+
+    /// Grid point `index` (the last variable varies fastest).
+    pub fn grid_point(&self, mut index: u64) -> Vec<f64> {
+        let mut x = vec![0.0; self.vars.len()];
+        for (i, v) in self.vars.iter().enumerate().rev() {
+            let n = v.levels() as u64;
+            x[i] = v.level((index % n) as usize);
+            index /= n;
+        }
+        x
+    }
+
+    /// A line that identifies the study (grid, objective, limits, cycle end), written
+    /// into sweep files so that resume and merge refuse files of another study.
+    pub fn signature(&self, model: &str, cycle: &str) -> String {
+        let vars: Vec<String> = self
+            .vars
+            .iter()
+            .map(|v| {
+                format!(
+                    "{}={:e}..{:e}:{:e}",
+                    v.name,
+                    v.lo,
+                    v.hi,
+                    v.step.unwrap_or(0.0)
+                )
+            })
+            .collect();
+        let limits: Vec<&str> = self.limits.iter().map(|l| l.text.as_str()).collect();
+        format!(
+            "model={model} cycle={cycle} t_end={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
+            self.t_end,
+            self.options.rtol,
+            self.options.atol,
+            self.objective,
+            vars.join(" "),
+            limits.join("; "),
+            self.miss.as_ref().map(|m| m.bound),
+            self.mass.as_ref().map(|m| m.per_volume),
+            self.precharge.is_some()
+        )
+    }
+}
+
+fn quantity(text: &str, dim: Dim, what: &str) -> Result<f64, String> {
+    let (v, d) = parse_value(text).map_err(|e| format!("{what} {text}: {e}"))?;
+    match d {
+        Some(d) if !d.same(dim) => Err(format!(
+            "{what} {text}: expected a quantity in {dim}, got {d}"
+        )),
+        _ => Ok(v),
+    }
+}
+
+/// `NAME=LO..HI[:STEP]`, each with an optional unit of the parameter's dimension.
+fn parse_var(ss: &StateSpace, text: &str) -> Result<Var, String> {
+    let bad = |why: &str| format!("--var {text}: {why}");
+    let (name, range) = text
+        .split_once('=')
+        .ok_or_else(|| bad("write NAME=LO..HI:STEP, e.g. `--var V_a=8L..20L:1L`"))?;
+    let name = name.trim();
+    let param = ss.param_index(name).ok_or_else(|| {
+        let names: Vec<&str> = ss.params.iter().map(|p| p.name.as_str()).collect();
+        match shhs_compiler::diagnostic::did_you_mean(name, names.iter().copied()) {
+            Some(s) => bad(&format!("no parameter `{name}`; did you mean `{s}`?")),
+            None => bad(&format!("no parameter `{name}`")),
+        }
+    })?;
+    let dim = ss.params[param].dim;
+    let (range, step) = match range.split_once(':') {
+        Some((r, s)) => (r, Some(s)),
+        None => (range, None),
+    };
+    let (lo, hi) = range
+        .split_once("..")
+        .ok_or_else(|| bad("write the bounds as LO..HI"))?;
+    let mut unit = (String::new(), 1.0);
+    let mut value = |t: &str| -> Result<f64, String> {
+        let (v, d) = parse_value(t).map_err(|e| bad(&e))?;
+        if let Some(d) = d {
+            if !d.same(dim) {
+                return Err(bad(&format!(
+                    "`{name}` is in {dim}, `{}` is in {d}",
+                    t.trim()
+                )));
+            }
+            let u = t.trim().trim_start_matches(|c: char| {
+                c.is_ascii_digit() || matches!(c, '.' | '-' | '+' | 'e' | 'E')
+            });
+            if let Ok(u2) = shhs_compiler::units::parse_unit_text(u.trim()) {
+                unit = (u.trim().to_string(), u2.factor);
+            }
+        }
+        Ok(v)
+    };
+    let lo = value(lo)?;
+    let hi = value(hi)?;
+    let step = step.map(&mut value).transpose()?;
+    if !(lo < hi) {
+        return Err(bad("the lower bound must be below the upper one"));
+    }
+    if let Some(s) = step {
+        if !(s > 0.0) || s > hi - lo {
+            return Err(bad("the step must be positive and at most HI − LO"));
+        }
+    }
+    Ok(Var {
+        name: name.to_string(),
+        param,
+        lo,
+        hi,
+        step,
+        unit,
+    })
+}
+
+/// `max(OUT) <= VALUE`, `min(OUT) >= VALUE`, `OUT <= VALUE` (its final value).
+fn parse_limit(ss: &StateSpace, text: &str) -> Result<Limit, String> {
+    let bad = |why: &str| format!("--limit {text}: {why}");
+    let (lhs, upper, rhs) = if let Some((a, b)) = text.split_once("<=") {
+        (a, true, b)
+    } else if let Some((a, b)) = text.split_once(">=") {
+        (a, false, b)
+    } else {
+        return Err(bad(
+            "write `max(OUT) <= VALUE`, `min(OUT) >= VALUE` or `OUT <= VALUE`",
+        ));
+    };
+    let lhs = lhs.trim();
+    let (agg, name) = if let Some(n) = lhs.strip_prefix("max(").and_then(|s| s.strip_suffix(')')) {
+        (Agg::Max, n.trim())
+    } else if let Some(n) = lhs.strip_prefix("min(").and_then(|s| s.strip_suffix(')')) {
+        (Agg::Min, n.trim())
+    } else {
+        (Agg::Final, lhs)
+    };
+    let output = ss
+        .outputs
+        .iter()
+        .position(|o| o.name == name)
+        .ok_or_else(|| bad(&format!("the model has no output `{name}`")))?;
+    let (bound, d) = parse_value(rhs).map_err(|e| bad(&e))?;
+    let dim = ss.outputs[output].dim;
+    if let Some(d) = d {
+        if !d.same(dim) {
+            return Err(bad(&format!("`{name}` is in {dim}, the bound in {d}")));
+        }
+    }
+    Ok(Limit {
+        text: text.trim().to_string(),
+        agg,
+        output,
+        upper,
+        bound,
+    })
+}

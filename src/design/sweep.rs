@@ -1,0 +1,412 @@
+//! The exhaustive grid: every design of the variables' steps simulated on all cores,
+//! each result appended to `OUT.partial` as it completes (so an interrupted run resumes
+//! where it stopped), and at the end the rows sorted by grid index into `OUT`. A run
+//! can take one shard of the grid (`K/N`: the indices ≡ K mod N, interleaved so that
+//! shards cost alike), and `merge` joins the shards' files into exactly the file one
+//! run of the whole grid writes.
+
+use super::evaluate::{Evaluation, Evaluator};
+use super::problem::Problem;
+use rayon::prelude::*;
+use std::collections::{BTreeMap, HashSet};
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+const MAGIC: &str = "# shhs sweep v1";
+
+/// One shard of the grid: indices ≡ `k` (mod `n`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub k: u64,
+    pub n: u64,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { k: 0, n: 1 };
+
+    /// `K/N` with 0 ≤ K < N (Slurm's `$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`,
+    /// Kubernetes' `$JOB_COMPLETION_INDEX/<completions>`).
+    pub fn parse(text: &str) -> Result<Shard, String> {
+        let bad = || format!("--shard {text}: write K/N with 0 ≤ K < N, e.g. `--shard 3/16`");
+        let (k, n) = text.split_once('/').ok_or_else(bad)?;
+        let k: u64 = k.trim().parse().map_err(|_| bad())?;
+        let n: u64 = n.trim().parse().map_err(|_| bad())?;
+        if n == 0 || k >= n {
+            return Err(bad());
+        }
+        Ok(Shard { k, n })
+    }
+}
+
+/// The header of a sweep file: what identifies the study, then the column names.
+pub fn header(problem: &Problem, signature: &str, shard: Shard) -> String {
+    let mut h = String::new();
+    let _ = writeln!(h, "{MAGIC}");
+    let _ = writeln!(h, "# study: {signature}");
+    let _ = writeln!(h, "# grid: {} designs", problem.grid_len());
+    let _ = writeln!(h, "# shard: {}/{}", shard.k, shard.n);
+    h.push_str("index");
+    for v in &problem.vars {
+        let _ = write!(h, ",{} [SI]", v.name);
+    }
+    h.push_str(",feasible,objective,eta_EE,E_in [J],E_out [J],miss_rms [m/s]");
+    for l in &problem.limits {
+        let _ = write!(h, ",{}", l.text.replace(',', ";"));
+    }
+    h.push_str(",status\n");
+    h
+}
+
+/// One result row (no newline).
+pub fn row(index: u64, e: &Evaluation) -> String {
+    let mut r = index.to_string();
+    for v in &e.design {
+        let _ = write!(r, ",{v}");
+    }
+    let status = match (&e.failure, e.violations.is_empty()) {
+        (Some(f), _) => format!("failed: {f}"),
+        (None, true) => "ok".to_string(),
+        (None, false) => format!("infeasible: {}", e.violations.join("; ")),
+    };
+    let _ = write!(
+        r,
+        ",{},{},{},{},{},{}",
+        e.feasible() as u8,
+        e.objective,
+        e.eta,
+        e.e_in,
+        e.e_out,
+        e.miss_rms
+    );
+    for v in &e.limit_values {
+        let _ = write!(r, ",{v}");
+    }
+    let status: String = status
+        .chars()
+        .map(|c| {
+            if matches!(c, ',' | '\n' | '\r') {
+                ';'
+            } else {
+                c
+            }
+        })
+        .collect();
+    let _ = write!(r, ",{status}");
+    r
+}
+
+pub struct Options {
+    pub out: String,
+    pub resume: bool,
+    pub shard: Shard,
+    /// Print a progress line at most this often when stderr is not a terminal.
+    pub log_every: Duration,
+}
+
+pub struct Summary {
+    /// Designs simulated in this run, and those found already done.
+    pub simulated: usize,
+    pub resumed: usize,
+    pub wall: f64,
+    /// The best feasible rows: (objective, index, row).
+    pub best: Vec<(f64, u64, String)>,
+    pub feasible: usize,
+    pub total: usize,
+}
+
+fn partial_path(out: &str) -> String {
+    format!("{out}.partial")
+}
+
+/// Run (this shard of) the grid.
+pub fn run(
+    ev: &Evaluator,
+    signature: &str,
+    o: &Options,
+    pool: &rayon::ThreadPool,
+) -> Result<Summary, String> {
+    let problem = ev.problem;
+    let head = header(problem, signature, o.shard);
+    let partial = partial_path(&o.out);
+    let mut done: HashSet<u64> = HashSet::new();
+    if std::path::Path::new(&partial).exists() {
+        if !o.resume {
+            return Err(format!(
+                "`{partial}` holds an interrupted sweep: add --resume to go on with it, or delete it"
+            ));
+        }
+        let text = std::fs::read_to_string(&partial)
+            .map_err(|e| format!("cannot read `{partial}`: {e}"))?;
+        let (h, rows) = split(&text, &partial)?;
+        if h != head {
+            return Err(format!(
+                "`{partial}` is a sweep of another study or shard: its header differs; delete it or pick another -o"
+            ));
+        }
+        // Keep the complete rows only (a run killed mid-write leaves half a line).
+        let mut kept = head.clone();
+        for (i, r) in rows {
+            if done.insert(i) {
+                kept.push_str(&r);
+                kept.push('\n');
+            }
+        }
+        std::fs::write(&partial, kept).map_err(|e| format!("cannot write `{partial}`: {e}"))?;
+    } else {
+        if std::path::Path::new(&o.out).exists() && o.resume {
+            return Err(format!(
+                "`{}` is already complete; nothing to resume",
+                o.out
+            ));
+        }
+        std::fs::write(&partial, &head).map_err(|e| format!("cannot write `{partial}`: {e}"))?;
+    }
+    let total = problem.grid_len();
+    let todo: Vec<u64> = (o.shard.k..total)
+        .step_by(o.shard.n as usize)
+        .filter(|i| !done.contains(i))
+        .collect();
+    let file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&partial)
+        .map_err(|e| format!("cannot open `{partial}`: {e}"))?;
+    let writer = Mutex::new(std::io::BufWriter::new(file));
+    let progress = Progress::new(todo.len() as u64, done.len() as u64, o.log_every);
+    let failed_write: Mutex<Option<String>> = Mutex::new(None);
+    let start = Instant::now();
+    pool.install(|| {
+        todo.par_iter().for_each(|&i| {
+            let e = ev.evaluate(&problem.grid_point(i), false, false);
+            let line = row(i, &e);
+            let mut w = writer.lock().unwrap_or_else(|p| p.into_inner());
+            if let Err(err) = writeln!(w, "{line}").and_then(|()| w.flush()) {
+                *failed_write.lock().unwrap_or_else(|p| p.into_inner()) =
+                    Some(format!("cannot write `{partial}`: {err}"));
+            }
+            drop(w);
+            progress.inc();
+        })
+    });
+    progress.finish();
+    if let Some(e) = failed_write.into_inner().unwrap_or(None) {
+        return Err(e);
+    }
+    drop(writer);
+    let wall = start.elapsed().as_secs_f64();
+    // Sorted by index: the same bytes whatever the number of threads or interruptions.
+    let text =
+        std::fs::read_to_string(&partial).map_err(|e| format!("cannot read `{partial}`: {e}"))?;
+    let (_, rows) = split(&text, &partial)?;
+    let sorted: BTreeMap<u64, String> = rows.into_iter().collect();
+    let mut out = head;
+    for r in sorted.values() {
+        out.push_str(r);
+        out.push('\n');
+    }
+    crate::simulate::write_atomic(&o.out, &out)?;
+    let _ = std::fs::remove_file(&partial);
+    let (best, feasible) = best_rows(&sorted, problem.vars.len(), 5);
+    Ok(Summary {
+        simulated: todo.len(),
+        resumed: done.len(),
+        wall,
+        best,
+        feasible,
+        total: sorted.len(),
+    })
+}
+
+/// The header (through the column names) and the complete rows by index.
+fn split(text: &str, path: &str) -> Result<(String, Vec<(u64, String)>), String> {
+    let mut lines = text.split_inclusive('\n');
+    let mut head = String::new();
+    for _ in 0..5 {
+        let l = lines
+            .next()
+            .ok_or_else(|| format!("`{path}` is not a sweep file (its header is cut short)"))?;
+        head.push_str(l);
+    }
+    if !head.starts_with(MAGIC) {
+        return Err(format!("`{path}` is not a sweep file (no `{MAGIC}` line)"));
+    }
+    let columns = head.lines().last().map_or(0, |l| l.split(',').count());
+    let mut rows = Vec::new();
+    for l in lines {
+        let Some(body) = l.strip_suffix('\n') else {
+            continue; // a half-written last line
+        };
+        if body.split(',').count() != columns {
+            continue;
+        }
+        if let Some(Ok(i)) = body.split(',').next().map(str::parse::<u64>) {
+            rows.push((i, body.to_string()));
+        }
+    }
+    Ok((head, rows))
+}
+
+/// The `keep` best feasible rows (lowest objective) and the number of feasible rows.
+fn best_rows(
+    rows: &BTreeMap<u64, String>,
+    nvars: usize,
+    keep: usize,
+) -> (Vec<(f64, u64, String)>, usize) {
+    let mut feasible: Vec<(f64, u64, String)> = rows
+        .iter()
+        .filter_map(|(i, r)| {
+            let f: Vec<&str> = r.split(',').collect();
+            let ok = f.get(1 + nvars) == Some(&"1");
+            let obj: f64 = f.get(2 + nvars)?.parse().ok()?;
+            (ok && obj.is_finite()).then(|| (obj, *i, r.clone()))
+        })
+        .collect();
+    let n = feasible.len();
+    feasible.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    feasible.truncate(keep);
+    (feasible, n)
+}
+
+/// Join shard files into the file one run of the whole grid writes.
+pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, String)>), String> {
+    let mut study: Option<(String, String)> = None;
+    let mut rows: BTreeMap<u64, String> = BTreeMap::new();
+    let mut total = 0u64;
+    for path in inputs {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("cannot read `{path}`: {e}"))?;
+        let (head, r) = split(&text, path)?;
+        let lines: Vec<&str> = head.lines().collect();
+        let key = (lines[1].to_string(), lines[4].to_string());
+        match &study {
+            None => {
+                total = lines[2]
+                    .trim_start_matches("# grid: ")
+                    .trim_end_matches(" designs")
+                    .parse()
+                    .map_err(|_| format!("`{path}`: a bad `# grid:` line"))?;
+                study = Some(key)
+            }
+            Some(k) if *k != key => {
+                return Err(format!(
+                    "`{path}` is a sweep of another study than `{}`",
+                    inputs[0]
+                ))
+            }
+            _ => {}
+        }
+        for (i, line) in r {
+            if let Some(old) = rows.get(&i) {
+                if *old != line {
+                    return Err(format!(
+                        "design {i} has two different results (in `{path}` and an earlier file)"
+                    ));
+                }
+            }
+            rows.insert(i, line);
+        }
+    }
+    let Some((sig, columns)) = study else {
+        return Err("give the shard files to merge".into());
+    };
+    let missing = total - rows.len() as u64;
+    if missing > 0 {
+        let first: Vec<String> = (0..total)
+            .filter(|i| !rows.contains_key(i))
+            .take(5)
+            .map(|i| i.to_string())
+            .collect();
+        return Err(format!(
+            "{missing} of {total} designs are in none of the files (the first: {}); run or resume the missing shards first",
+            first.join(", ")
+        ));
+    }
+    let mut text = format!("{MAGIC}\n{sig}\n# grid: {total} designs\n# shard: 0/1\n{columns}\n");
+    for r in rows.values() {
+        text.push_str(r);
+        text.push('\n');
+    }
+    crate::simulate::write_atomic(out, &text)?;
+    let nvars = columns.split(',').count().saturating_sub(1);
+    // Columns: index, vars…, feasible, …: find the number of variables from the header.
+    let nvars = columns
+        .split(',')
+        .position(|c| c == "feasible")
+        .map_or(nvars, |p| p - 1);
+    let (best, _) = best_rows(&rows, nvars, 5);
+    Ok((rows.len(), best))
+}
+
+/// A progress bar on a terminal; otherwise a line now and then (cluster logs).
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    done: std::sync::atomic::AtomicU64,
+    len: u64,
+    start: Instant,
+    last: Mutex<Instant>,
+    every: Duration,
+}
+
+impl Progress {
+    fn new(len: u64, resumed: u64, every: Duration) -> Progress {
+        use std::io::IsTerminal;
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(len);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "sweep {bar:40} {pos}/{len} designs, {per_sec}, ETA {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+        if resumed > 0 {
+            eprintln!("sweep: {resumed} designs already done, {len} to go");
+        }
+        Progress {
+            bar,
+            done: Default::default(),
+            len,
+            start: Instant::now(),
+            last: Mutex::new(Instant::now()),
+            every,
+        }
+    }
+
+    fn inc(&self) {
+        let n = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if let Some(b) = &self.bar {
+            b.inc(1);
+            return;
+        }
+        let mut last = self.last.lock().unwrap_or_else(|p| p.into_inner());
+        if last.elapsed() >= self.every || n == self.len {
+            *last = Instant::now();
+            let t = self.start.elapsed().as_secs_f64();
+            let rate = n as f64 / t.max(1e-9);
+            let eta = (self.len - n) as f64 / rate.max(1e-9);
+            eprintln!(
+                "sweep: {n}/{} designs, {rate:.2} designs/s, ETA {}",
+                self.len,
+                duration(eta)
+            );
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// `1h 02m`, `3m 05s`, `12s`.
+pub fn duration(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s}s"),
+        60..3600 => format!("{}m {:02}s", s / 60, s % 60),
+        _ => format!("{}h {:02}m", s / 3600, (s % 3600) / 60),
+    }
+}

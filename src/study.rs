@@ -1,0 +1,336 @@
+//! `shhs optimize`, `shhs sweep` and `shhs merge`: design studies on the command line.
+
+use crate::design::problem::{Problem, Spec};
+use crate::design::{bfgs, report, simplex, sweep, Evaluator};
+use shhs_compiler::codegen::{CompileOptions, CompiledModel};
+use shhs_compiler::equations::StateSpace;
+use std::time::{Duration, Instant};
+
+/// A study's failure: the exit code (2: the request is wrong, 1: it cannot be done) and
+/// the message.
+pub type Failed = (i32, String);
+
+fn usage(e: String) -> Failed {
+    (crate::cli::EXIT_USAGE, e)
+}
+
+fn failed(e: String) -> Failed {
+    (crate::cli::EXIT_MODEL, e)
+}
+
+/// What both studies need: the problem's words and the simulation settings.
+pub struct Common {
+    pub spec: Spec,
+    pub cycle: Option<String>,
+    pub t_end: Option<f64>,
+    pub options: shhs_runtime::Options,
+}
+
+pub enum Method {
+    Bfgs,
+    NelderMead,
+    Both,
+}
+
+pub struct OptimizeRequest {
+    pub common: Common,
+    pub method: Method,
+    pub max_evaluations: usize,
+    pub plot: Option<String>,
+    pub history: Option<String>,
+}
+
+pub struct SweepRequest {
+    pub common: Common,
+    pub out: String,
+    pub resume: bool,
+    pub shard: sweep::Shard,
+    pub threads: Option<usize>,
+    pub model_path: String,
+}
+
+struct Setup {
+    problem: Problem,
+    series: Vec<shhs_compiler::codegen::Series>,
+    cycle: String,
+}
+
+fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, String> {
+    let series = crate::simulate::load_series_with(ss, c.cycle.as_deref())?;
+    let t_end = c.t_end.unwrap_or_else(|| {
+        let last = series
+            .iter()
+            .filter_map(|s| s.times.last().copied())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if last.is_finite() {
+            last
+        } else {
+            10.0
+        }
+    });
+    let problem = Problem::new(ss, &c.spec, t_end, c.options.clone())?;
+    for n in &problem.notes {
+        eprintln!("note: {n}");
+    }
+    let cycle = c
+        .cycle
+        .clone()
+        .or_else(|| ss.inputs.first().map(|u| u.path.clone()))
+        .unwrap_or_default();
+    Ok(Setup {
+        problem,
+        series,
+        cycle,
+    })
+}
+
+/// The model's current values of the design variables (the start).
+fn start(ss: &StateSpace, p: &Problem) -> Vec<f64> {
+    p.vars.iter().map(|v| ss.params[v.param].value).collect()
+}
+
+pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed> {
+    let s = setup(ss, &req.common).map_err(usage)?;
+    let p = &s.problem;
+    let t0 = Instant::now();
+    let model = CompiledModel::new(
+        ss,
+        &CompileOptions {
+            sensitivities: p.sensitivity_params(),
+        },
+    )
+    .map_err(|e| failed(e.to_string()))?;
+    let ev = Evaluator {
+        problem: p,
+        model: &model,
+        series: &s.series,
+    };
+    let x0 = start(ss, p);
+    for v in &p.vars {
+        let x = ss.params[v.param].value;
+        if !(v.lo..=v.hi).contains(&x) {
+            eprintln!(
+                "note: the start {} = {} is outside [{}, {}]; the search starts at the nearest bound",
+                v.name,
+                v.show(x),
+                v.show(v.lo),
+                v.show(v.hi)
+            );
+        }
+    }
+    let mut out = String::new();
+    out.push_str(&format!(
+        "{}: {} over {} s of {}, {} design variables\n",
+        ss.name,
+        p.objective,
+        p.t_end,
+        s.cycle,
+        p.vars.len()
+    ));
+    if let Some(m) = &p.mass {
+        out.push_str(&format!(
+            "  the vehicle carries the accumulator: m = {:.0} kg + {:.2} kg/L × V_a\n",
+            m.base,
+            m.per_volume * 1e-3
+        ));
+    }
+    if let Some(m) = &p.miss {
+        out.push_str(&format!(
+            "  trace miss: RMS speed error ≤ {:.3} m/s\n",
+            m.bound
+        ));
+    }
+    for l in &p.limits {
+        out.push_str(&format!("  limit: {}\n", l.text));
+    }
+    let before = ev.evaluate(&x0, false, true);
+    let mut columns: Vec<(String, crate::design::Evaluation)> = vec![("start".into(), before)];
+    let paper: Option<Vec<f64>> = p
+        .vars
+        .iter()
+        .map(|v| {
+            report::TABLE5
+                .iter()
+                .find(|(n, _)| *n == v.name)
+                .map(|(_, x)| *x)
+        })
+        .collect();
+    if let Some(d) = &paper {
+        columns.push(("paper (Table 5)".into(), ev.evaluate(d, false, false)));
+    }
+    let mut best_hist: Option<Vec<bfgs::Iterate>> = None;
+    let mut timing = String::new();
+    if matches!(req.method, Method::Bfgs | Method::Both) {
+        eprintln!("BFGS (exact gradients from forward sensitivities):");
+        eprintln!("{}", report::history(p, &[]).trim_end());
+        let t = Instant::now();
+        let o = bfgs::Options {
+            max_evaluations: req.max_evaluations,
+            ..Default::default()
+        };
+        let outcome = bfgs::minimise(&ev, &x0, &o, &mut |it| eprintln!("{}", report::line(p, it)));
+        let wall = t.elapsed().as_secs_f64();
+        timing.push_str(&format!(
+            "BFGS: {} after {} evaluations (objective and gradient), {:.1} s\n",
+            outcome.reason, outcome.evaluations, wall
+        ));
+        out.push_str("\nBFGS iterations\n");
+        out.push_str(&report::history(p, &outcome.history));
+        let best = outcome.best().eval.clone();
+        let full = ev.evaluate(&best.design, false, true);
+        columns.push(("BFGS optimum".into(), full));
+        best_hist = Some(outcome.history);
+    }
+    if matches!(req.method, Method::NelderMead | Method::Both) {
+        eprintln!("Nelder–Mead (derivative-free):");
+        let t = Instant::now();
+        let (hist, n) = simplex::minimise(
+            &ev,
+            &x0,
+            req.max_evaluations.max(4 * p.vars.len()),
+            1.0,
+            &mut |it| eprintln!("{}", report::line(p, it)),
+        )
+        .map_err(failed)?;
+        let wall = t.elapsed().as_secs_f64();
+        timing.push_str(&format!(
+            "Nelder–Mead: {n} evaluations (objective only), {wall:.1} s\n"
+        ));
+        out.push_str("\nNelder–Mead improvements\n");
+        out.push_str(&report::history(p, &hist));
+        if let Some(b) = hist.last() {
+            columns.push((
+                "Nelder–Mead".into(),
+                ev.evaluate(&b.eval.design, false, true),
+            ));
+        }
+        if best_hist.is_none() {
+            best_hist = Some(hist);
+        }
+    }
+    out.push('\n');
+    let cols: Vec<(&str, &crate::design::Evaluation)> =
+        columns.iter().map(|(n, e)| (n.as_str(), e)).collect();
+    out.push_str(&report::table(p, &cols));
+    out.push('\n');
+    out.push_str(&timing);
+    out.push_str(&format!("total {:.1} s\n", t0.elapsed().as_secs_f64()));
+    if let (Some(path), Some(hist)) = (&req.plot, &best_hist) {
+        let after = columns.last().map(|c| &c.1).unwrap_or(&columns[0].1);
+        let svg = report::svg(p, hist, &columns[0].1, after);
+        crate::simulate::write_atomic(path, &svg).map_err(failed)?;
+    }
+    if let (Some(path), Some(hist)) = (&req.history, &best_hist) {
+        let mut csv = String::from("iteration,evaluations,merit,eta_EE,miss_rms");
+        for v in &p.vars {
+            csv.push_str(&format!(",{} [SI]", v.name));
+        }
+        csv.push('\n');
+        for it in hist {
+            csv.push_str(&format!(
+                "{},{},{},{},{}",
+                it.iteration, it.evaluations, it.merit, it.eval.eta, it.eval.miss_rms
+            ));
+            for x in &it.eval.design {
+                csv.push_str(&format!(",{x}"));
+            }
+            csv.push('\n');
+        }
+        crate::simulate::write_atomic(path, &csv).map_err(failed)?;
+    }
+    Ok(out)
+}
+
+pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<String, Failed> {
+    let s = setup(ss, &req.common).map_err(usage)?;
+    let p = &s.problem;
+    if let Some(v) = p.vars.iter().find(|v| v.step.is_none()) {
+        return Err(usage(format!(
+            "--var {}: a sweep needs a grid step (`NAME=LO..HI:STEP`)",
+            v.name
+        )));
+    }
+    let model =
+        CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| failed(e.to_string()))?;
+    let ev = Evaluator {
+        problem: p,
+        model: &model,
+        series: &s.series,
+    };
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = req.threads {
+        b = b.num_threads(n);
+    }
+    let pool = b.build().map_err(|e| failed(e.to_string()))?;
+    let signature = p.signature(&req.model_path, &s.cycle);
+    let total = p.grid_len();
+    let mine = (total + req.shard.n - 1 - req.shard.k) / req.shard.n;
+    eprintln!(
+        "sweep: {} designs in the grid, {} in shard {}/{}, on {} threads",
+        total,
+        mine,
+        req.shard.k,
+        req.shard.n,
+        pool.current_num_threads()
+    );
+    let o = sweep::Options {
+        out: req.out.clone(),
+        resume: req.resume,
+        shard: req.shard,
+        log_every: Duration::from_secs(10),
+    };
+    let sum = sweep::run(&ev, &signature, &o, &pool).map_err(failed)?;
+    let mut out = format!(
+        "{}: {} designs simulated in {:.1} s ({:.2} designs/s){}; {} of {} feasible; results in {}\n",
+        ss.name,
+        sum.simulated,
+        sum.wall,
+        sum.simulated as f64 / sum.wall.max(1e-9),
+        if sum.resumed > 0 {
+            format!(", {} resumed", sum.resumed)
+        } else {
+            String::new()
+        },
+        sum.feasible,
+        sum.total,
+        req.out
+    );
+    out.push_str(&best_table(p, &sum.best));
+    Ok(out)
+}
+
+fn best_table(p: &Problem, best: &[(f64, u64, String)]) -> String {
+    if best.is_empty() {
+        return "no feasible design\n".into();
+    }
+    let mut s = String::from("best designs:\n");
+    for (obj, i, r) in best {
+        let f: Vec<&str> = r.split(',').collect();
+        let mut line = format!("  #{i:<8} objective {obj:.6}");
+        for (k, v) in p.vars.iter().enumerate() {
+            if let Some(x) = f.get(1 + k).and_then(|x| x.parse::<f64>().ok()) {
+                line.push_str(&format!("  {} = {}", v.name, v.show(x)));
+            }
+        }
+        if let Some(eta) = f.get(3 + p.vars.len()).and_then(|x| x.parse::<f64>().ok()) {
+            line.push_str(&format!("  η_EE {:.2} %", 100.0 * eta));
+        }
+        s.push_str(&line);
+        s.push('\n');
+    }
+    s
+}
+
+pub fn merge(inputs: &[String], out: &str) -> Result<String, Failed> {
+    let (n, best) = sweep::merge(inputs, out).map_err(failed)?;
+    let mut s = format!("merged {} files: {n} designs into {out}\n", inputs.len());
+    if best.is_empty() {
+        s.push_str("no feasible design\n");
+    } else {
+        s.push_str("best designs (index, objective):\n");
+        for (obj, i, _) in best {
+            s.push_str(&format!("  #{i:<8} {obj:.6}\n"));
+        }
+    }
+    Ok(s)
+}

@@ -1,0 +1,372 @@
+//! Design studies: forward sensitivities against closed forms and differences, the
+//! optimiser, and sweeps that shard, merge and resume into the bytes of one run.
+
+use crate::equations::state_space;
+use shhs::design::problem::{Problem, Spec};
+use shhs::design::Evaluator;
+use shhs_compiler::codegen::{CompileOptions, CompiledModel, Sensitivity, Simulation};
+use shhs_runtime::{integrate, Options};
+use std::process::Command;
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
+}
+
+fn tight() -> Options {
+    Options {
+        rtol: 1e-11,
+        atol: 1e-14,
+        ..Default::default()
+    }
+}
+
+/// q(t) = q0·e^(−t/RC): ∂q/∂R = q·t/(R²C), ∂q/∂C = q·t/(RC²); and the heat
+/// E = (q0² − q²)/(2C), differentiated by hand.
+#[test]
+fn rc_sensitivities_match_the_closed_form() {
+    let ss = state_space("models/examples/rc.shhs");
+    let (r, c) = (ss.param_index("R").unwrap(), ss.param_index("C").unwrap());
+    let model = CompiledModel::new(
+        &ss,
+        &CompileOptions {
+            sensitivities: vec![r, c],
+        },
+    )
+    .unwrap();
+    let mut sim = Simulation::new(&model, vec![]).unwrap();
+    let q_i = ss.states.iter().position(|s| s.name == "cap.q").unwrap();
+    let e_i = ss.states.iter().position(|s| s.name == "E_heat").unwrap();
+    let mut sens = Sensitivity::new(&mut sim, &[e_i]);
+    let mut x = sens.initial();
+    let t = 3.0;
+    integrate(&mut sens, 0.0, t, &mut x, &tight(), &mut |_, _| {}).unwrap();
+    let (rv, cv, q0) = (2.0, 1.0, 1.0);
+    let q = q0 * (-t / (rv * cv)).exp();
+    let dq_dr = q * t / (rv * rv * cv);
+    let dq_dc = q * t / (rv * cv * cv);
+    let de_dr = -q * dq_dr / cv;
+    let de_dc = -(q0 * q0 - q * q) / (2.0 * cv * cv) - q * dq_dc / cv;
+    for (got, want, what) in [
+        (sens.dxdp(&x, q_i, 0), dq_dr, "∂q/∂R"),
+        (sens.dxdp(&x, q_i, 1), dq_dc, "∂q/∂C"),
+        (sens.dxdp(&x, e_i, 0), de_dr, "∂E/∂R"),
+        (sens.dxdp(&x, e_i, 1), de_dc, "∂E/∂C"),
+    ] {
+        assert!(rel(got, want) <= 1e-7, "{what}: {got} vs {want}");
+    }
+}
+
+/// Through a nonlinear algebraic loop (orifice and check valve in series, solved by
+/// Newton in the right-hand side): every parameter's sensitivity of every state against
+/// central differences of tightly integrated runs.
+#[test]
+fn sensitivities_through_an_algebraic_loop_match_differences() {
+    let ss = state_space("tests/models/orifices-in-series.shhs");
+    assert!(!ss.unknowns.is_empty(), "the model must have a loop");
+    let all: Vec<usize> = (0..ss.params.len()).collect();
+    let model = CompiledModel::new(
+        &ss,
+        &CompileOptions {
+            sensitivities: all.clone(),
+        },
+    )
+    .unwrap();
+    let t = 0.5;
+    let p0: Vec<f64> = ss.params.iter().map(|p| p.value).collect();
+    let run = |p: &[f64]| {
+        let mut sim = Simulation::new(&model, vec![]).unwrap();
+        sim.set_params(p);
+        let mut x = sim.initial();
+        integrate(&mut sim, 0.0, t, &mut x, &tight(), &mut |_, _| {}).unwrap();
+        x
+    };
+    let mut sim = Simulation::new(&model, vec![]).unwrap();
+    let watched: Vec<usize> = (0..ss.states.len()).collect();
+    let mut sens = Sensitivity::new(&mut sim, &watched);
+    let mut x = sens.initial();
+    integrate(&mut sens, 0.0, t, &mut x, &tight(), &mut |_, _| {}).unwrap();
+    // Judged as normalised sensitivities p·∂x/∂p against the states' size, which is
+    // what differences resolve (their noise is rtol/h of that).
+    let size = x[..ss.states.len()]
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    let mut worst = (0.0f64, String::new());
+    for &j in &all {
+        let h = 1e-5 * p0[j].abs().max(1e-300);
+        let (mut a, mut b) = (p0.clone(), p0.clone());
+        a[j] += h;
+        b[j] -= h;
+        let (xa, xb) = (run(&a), run(&b));
+        for i in 0..ss.states.len() {
+            let fd = (xa[i] - xb[i]) / (2.0 * h);
+            let got = sens.dxdp(&x, i, j);
+            let e = p0[j].abs() * (got - fd).abs() / size;
+            if e > worst.0 {
+                worst = (
+                    e,
+                    format!(
+                        "∂{}/∂{}: {got} vs {fd}",
+                        ss.states[i].name, ss.params[j].name
+                    ),
+                );
+            }
+        }
+    }
+    assert!(worst.0 <= 1e-5, "{}", worst.1);
+}
+
+/// The series hybrid's η_EE gradient from forward sensitivities against central
+/// differences (over the first 60 s of the UDDS, where both are well resolved).
+#[test]
+fn the_hybrids_gradient_matches_central_differences() {
+    let ss = state_space("models/shhs.shhs");
+    let series = shhs::simulate::load_series(&ss).unwrap();
+    let opts = Options {
+        rtol: 1e-10,
+        atol: 1e-12,
+        ..Default::default()
+    };
+    let p = Problem::new(&ss, &Spec::default(), 60.0, opts).unwrap();
+    let model = CompiledModel::new(
+        &ss,
+        &CompileOptions {
+            sensitivities: p.sensitivity_params(),
+        },
+    )
+    .unwrap();
+    let ev = Evaluator {
+        problem: &p,
+        model: &model,
+        series: &series,
+    };
+    let x0: Vec<f64> = p.vars.iter().map(|v| ss.params[v.param].value).collect();
+    let e = ev.evaluate(&x0, true, false);
+    assert!(e.failure.is_none(), "{:?}", e.failure);
+    let g = e.gradient.unwrap();
+    for k in 0..x0.len() {
+        let h = 1e-4 * x0[k];
+        let (mut a, mut b) = (x0.clone(), x0.clone());
+        a[k] += h;
+        b[k] -= h;
+        let fd = (ev.evaluate(&a, false, false).objective
+            - ev.evaluate(&b, false, false).objective)
+            / (2.0 * h);
+        assert!(
+            rel(g[k], fd) <= 1e-4,
+            "dη/d{}: sensitivities {:e}, differences {fd:e}",
+            p.vars[k].name,
+            g[k]
+        );
+    }
+}
+
+fn shhs(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_shhs"))
+        .args(args)
+        .output()
+        .expect("run shhs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn temp(name: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("shhs-design-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name).to_string_lossy().into_owned()
+}
+
+/// A 3 × 3 grid over the first minute of the UDDS (it idles for 20 s): small enough
+/// for a test, with feasible and infeasible designs.
+const GRID: [&str; 8] = [
+    "--var",
+    "V_a=10L..12L:1L",
+    "--var",
+    "D_tm=8cc/rev..28cc/rev:10cc/rev",
+    "--t-end",
+    "60s",
+    "--max-miss-rms",
+    "0.5 m/s",
+];
+
+fn sweep(out: &str, extra: &[&str]) -> (i32, String, String) {
+    let mut args = vec!["sweep", "models/shhs.shhs", "-o", out];
+    args.extend(GRID);
+    args.extend(extra);
+    shhs(&args)
+}
+
+#[test]
+fn shards_merge_into_the_bytes_of_one_run_whatever_the_threads() {
+    let whole = temp("whole.csv");
+    let (code, out, err) = sweep(&whole, &["--threads", "2"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("9 designs simulated"), "{out}");
+    assert!(out.contains("best designs"), "{out}");
+    let one = temp("one-thread.csv");
+    let (code, _, err) = sweep(&one, &["--threads", "1"]);
+    assert_eq!(code, 0, "{err}");
+    let whole_text = std::fs::read_to_string(&whole).unwrap();
+    assert_eq!(
+        whole_text,
+        std::fs::read_to_string(&one).unwrap(),
+        "thread count changed the result"
+    );
+    assert!(
+        whole_text.contains(",infeasible: "),
+        "the grid has infeasible designs: {whole_text}"
+    );
+    assert!(
+        whole_text.contains(",ok\n"),
+        "and feasible ones: {whole_text}"
+    );
+
+    let mut shards = Vec::new();
+    for k in 0..3 {
+        let path = temp(&format!("shard{k}.csv"));
+        let (code, _, err) = sweep(&path, &["--shard", &format!("{k}/3"), "--threads", "1"]);
+        assert_eq!(code, 0, "{err}");
+        shards.push(path);
+    }
+    let merged = temp("merged.csv");
+    let mut args = vec!["merge", "-o", &merged];
+    args.extend(shards.iter().map(String::as_str));
+    let (code, out, err) = shhs(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("9 designs"), "{out}");
+    assert_eq!(std::fs::read_to_string(&merged).unwrap(), whole_text);
+
+    // Two shards of three are not the whole grid: merge says which designs are missing.
+    let partial = temp("two-of-three.csv");
+    let (code, _, err) = shhs(&["merge", "-o", &partial, &shards[0], &shards[1]]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("3 of 9 designs are in none of the files"),
+        "{err}"
+    );
+    assert!(!std::path::Path::new(&partial).exists());
+}
+
+#[test]
+fn an_interrupted_sweep_resumes_to_the_same_file() {
+    let whole = temp("resume-whole.csv");
+    let (code, _, err) = sweep(&whole, &[]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&whole).unwrap();
+    // What a killed run leaves: the header, some rows out of order, half a row.
+    let lines: Vec<&str> = text.lines().collect();
+    let (head, rows) = lines.split_at(5);
+    let mut partial = head.join("\n") + "\n";
+    let cut = rows[7].char_indices().nth(12).unwrap().0;
+    partial += &format!("{}\n{}\n{}", rows[4], rows[1], &rows[7][..cut]);
+    let out = temp("resumed.csv");
+    std::fs::write(format!("{out}.partial"), &partial).unwrap();
+    let (code, _, err) = sweep(&out, &[]);
+    assert_eq!(code, 1, "an existing partial file needs --resume: {err}");
+    assert!(err.contains("--resume"), "{err}");
+    let (code, stdout, err) = sweep(&out, &["--resume"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        stdout.contains("7 designs simulated") && stdout.contains("2 resumed"),
+        "{stdout}"
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+    assert!(!std::path::Path::new(&format!("{out}.partial")).exists());
+
+    // A partial file of another study is refused, not mixed in.
+    std::fs::write(
+        format!("{out}.partial"),
+        partial.replace("t_end=60", "t_end=30"),
+    )
+    .unwrap();
+    let (code, _, err) = sweep(&out, &["--resume"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("another study"), "{err}");
+}
+
+#[test]
+fn optimize_improves_the_design_and_reports_infeasible_ones() {
+    let plot = temp("opt.svg");
+    let hist = temp("opt.csv");
+    let (code, out, err) = shhs(&[
+        "optimize",
+        "models/shhs.shhs",
+        "--t-end",
+        "60s",
+        "--max-evals",
+        "6",
+        "--plot",
+        &plot,
+        "--history",
+        &hist,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("BFGS optimum"), "{out}");
+    // The paper's Table 5 design cannot follow the cycle: reported, not scored.
+    assert!(
+        out.contains("paper (Table 5): the cycle is not followed"),
+        "{out}"
+    );
+    let eta = |col: usize| -> f64 {
+        let line = out.lines().find(|l| l.starts_with("η_EE")).unwrap();
+        line.split_whitespace()
+            .filter_map(|w| w.parse::<f64>().ok())
+            .nth(col)
+            .unwrap()
+    };
+    assert!(eta(2) > eta(0), "BFGS did not improve η_EE: {out}");
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.contains("Figure 10") && svg.contains("Figure 11"));
+    let csv = std::fs::read_to_string(&hist).unwrap();
+    assert!(
+        csv.starts_with("iteration,evaluations,merit,eta_EE"),
+        "{csv}"
+    );
+    assert!(csv.lines().count() >= 3, "{csv}");
+}
+
+#[test]
+fn bad_design_variables_and_limits_are_usage_errors() {
+    let (code, _, err) = shhs(&["optimize", "models/shhs.shhs", "--var", "V_b=8L..20L"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("no parameter `V_b`; did you mean `V_a`?"),
+        "{err}"
+    );
+    let (code, _, err) = shhs(&["optimize", "models/shhs.shhs", "--var", "V_a=8MPa..20MPa"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("`V_a` is in"), "{err}");
+    let (code, _, err) = shhs(&["optimize", "models/shhs.shhs", "--var", "V_a=20L..8L"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("lower bound must be below"), "{err}");
+    let (code, _, err) = shhs(&[
+        "optimize",
+        "models/shhs.shhs",
+        "--limit",
+        "max(p_nowhere) <= 1 MPa",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("no output `p_nowhere`"), "{err}");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "-o",
+        &temp("x.csv"),
+        "--var",
+        "V_a=8L..20L",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("needs a grid step"), "{err}");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "-o",
+        &temp("y.csv"),
+        "--shard",
+        "3/3",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("0 ≤ K < N"), "{err}");
+}
