@@ -252,6 +252,10 @@ struct SetArgs {
     /// Override a parameter: `--set D_mp=14cc/rev` (units accepted; SI if none).
     #[arg(long = "set", value_name = "NAME=VALUE")]
     set: Vec<String>,
+    /// A parameter set: a file of `NAME = VALUE` lines (`//` comments), applied before
+    /// any `--set`.
+    #[arg(long = "params", value_name = "FILE")]
+    params: Option<String>,
 }
 
 /// Reads models and tables from disk.
@@ -587,7 +591,20 @@ fn with_model(
         eprintln!("error: cannot read `{file}`: {}", io_reason(&e));
         return EXIT_USAGE;
     }
-    let overrides = match parse_overrides(&set.set) {
+    let mut items = Vec::new();
+    if let Some(path) = &set.params {
+        match read_params(path) {
+            Ok(lines) => items = lines,
+            Err(msg) => {
+                eprintln!("error: {msg}");
+                return EXIT_USAGE;
+            }
+        }
+    }
+    // `--set` wins over the file: later entries replace earlier ones.
+    let from_file = items.len();
+    items.extend(set.set.iter().cloned());
+    let overrides = match parse_overrides(&items, from_file) {
         Ok(o) => o,
         Err(msg) => {
             eprintln!("error: {msg}");
@@ -609,19 +626,53 @@ fn with_model(
     }
 }
 
-/// `NAME=VALUE[unit]`, e.g. `V_a=10L`, `mp.D=11cc/rev`, `P0=9e6`.
-fn parse_overrides(items: &[String]) -> Result<Overrides, String> {
-    let mut o = Overrides::default();
-    for item in items {
-        let Some((name, value)) = item.split_once('=') else {
+/// The `NAME = VALUE` lines of a parameter-set file, each tagged with its place.
+fn read_params(path: &str) -> Result<Vec<String>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("--params: cannot read `{path}`: {}", io_reason(&e)))?;
+    let mut out = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let body = line.split("//").next().unwrap_or("").trim();
+        if body.is_empty() {
+            continue;
+        }
+        if !body.contains('=') {
             return Err(format!(
-                "`--set {item}`: write NAME=VALUE, e.g. `--set V_a=10L`"
+                "{path}:{}: write `NAME = VALUE`, e.g. `V_a = 8 L`",
+                k + 1
             ));
+        }
+        out.push(format!("{body}\u{0}{path}:{}", k + 1));
+    }
+    Ok(out)
+}
+
+/// `NAME=VALUE[unit]`, e.g. `V_a=10L`, `mp.D=11cc/rev`, `P0=9e6`. The first `from_file`
+/// items come from a parameter file (tagged `item\0place`); a later item may replace one
+/// of those, not another `--set`.
+fn parse_overrides(items: &[String], from_file: usize) -> Result<Overrides, String> {
+    let mut o = Overrides::default();
+    let mut from_set = std::collections::BTreeSet::new();
+    for (n, tagged) in items.iter().enumerate() {
+        let (item, place) = match tagged.split_once('\u{0}') {
+            Some((i, p)) => (i, Some(p)),
+            None => (tagged.as_str(), None),
+        };
+        let what = match place {
+            Some(p) => format!("{p}: `{item}`"),
+            None => format!("`--set {item}`"),
+        };
+        let Some((name, value)) = item.split_once('=') else {
+            return Err(format!("{what}: write NAME=VALUE, e.g. `--set V_a=10L`"));
         };
         let name = name.trim();
-        let (si, dim) = parse_value(value).map_err(|e| format!("`--set {item}`: {e}"))?;
-        if o.values.insert(name.to_string(), (si, dim)).is_some() {
+        let (si, dim) = parse_value(value).map_err(|e| format!("{what}: {e}"))?;
+        let twice = o.values.insert(name.to_string(), (si, dim)).is_some();
+        if n >= from_file && !from_set.insert(name.to_string()) {
             return Err(format!("`--set {name}` is given twice"));
+        }
+        if twice && n < from_file {
+            return Err(format!("{what}: `{name}` is given twice in the file"));
         }
     }
     Ok(o)

@@ -223,6 +223,30 @@ pub struct InstanceDecl {
 pub struct Expr {
     pub kind: ExprKind,
     pub span: Span,
+    /// The height of the tree below (a leaf is 1): later stages recurse over it, so the
+    /// parser refuses an expression deeper than `MAX_DEPTH`.
+    pub depth: u32,
+}
+
+/// The deepest expression the language takes (a chain `a + b + …` counts one per term).
+pub const MAX_DEPTH: u32 = 400;
+
+impl Expr {
+    pub fn new(kind: ExprKind, span: Span) -> Expr {
+        let d = |e: &Expr| e.depth;
+        let below = match &kind {
+            ExprKind::Number { .. } | ExprKind::Path(_) => 0,
+            ExprKind::Unary(_, a) => d(a),
+            ExprKind::Binary(_, a, b) => d(a).max(d(b)),
+            ExprKind::Call(_, args) => args.iter().map(d).max().unwrap_or(0),
+            ExprKind::If(c, a, b) => d(c).max(d(a)).max(d(b)),
+        };
+        Expr {
+            kind,
+            span,
+            depth: below + 1,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]

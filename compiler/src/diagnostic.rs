@@ -37,6 +37,7 @@ pub enum Code {
     AlgebraicLoop,
     DerivativeCausality,
     BadOverride,
+    BadValue,
 }
 
 impl Code {
@@ -70,6 +71,7 @@ impl Code {
             AlgebraicLoop => "shhs::algebraic-loop",
             DerivativeCausality => "shhs::derivative-causality",
             BadOverride => "shhs::bad-override",
+            BadValue => "shhs::bad-value",
         }
     }
 }

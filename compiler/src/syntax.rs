@@ -9,7 +9,90 @@ use crate::source::{FileId, Span};
 use pest::iterators::Pair;
 use shhs_grammar::{Parser, Rule, ShhsParser};
 
+/// Brackets nested deeper than this are refused before pest sees them: its recursive
+/// descent (and every stage after it) would otherwise overflow the stack.
+pub const MAX_NESTING: usize = 100;
+
+/// The first bracket nested deeper than `MAX_NESTING`, outside comments and strings; a
+/// run of prefix minus signs or a line of `^` counts as nesting too (each is a level of
+/// the parser's recursion).
+fn too_nested(text: &str) -> Option<usize> {
+    let b = text.as_bytes();
+    let (mut depth, mut i) = (0usize, 0);
+    let (mut minus_run, mut pow_run) = (0usize, 0usize);
+    while i < b.len() {
+        match b[i] {
+            b'-' if b.get(i + 1) != Some(&b'>') && b.get(i.wrapping_sub(1)) != Some(&b'<') => {
+                minus_run += 1;
+                if minus_run > MAX_NESTING {
+                    return Some(i);
+                }
+            }
+            b'^' => {
+                pow_run += 1;
+                if pow_run > MAX_NESTING {
+                    return Some(i);
+                }
+            }
+            b' ' | b'\t' | b'\r' => {}
+            b'\n' => {
+                pow_run = 0;
+                minus_run = 0;
+            }
+            _ => minus_run = 0,
+        }
+        match b[i] {
+            b'/' if b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+                continue;
+            }
+            b'"' => {
+                i += 1;
+                while i < b.len() && b[i] != b'"' && b[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'(' | b'{' | b'[' => {
+                depth += 1;
+                if depth > MAX_NESTING {
+                    return Some(i);
+                }
+            }
+            b')' | b'}' | b']' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
+/// An expression deeper than `ast::MAX_DEPTH` is an error, not a stack overflow later.
+fn too_deep(e: Expr) -> Result<Expr, Diagnostic> {
+    if e.depth <= crate::ast::MAX_DEPTH {
+        return Ok(e);
+    }
+    Err(Diagnostic::new(
+        Code::Syntax,
+        format!(
+            "this expression is nested more than {} deep",
+            crate::ast::MAX_DEPTH
+        ),
+    )
+    .label(e.span, "here")
+    .help("split it: give parts of it names with `param` or `signal`"))
+}
+
 pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
+    if let Some(at) = too_nested(text) {
+        return Err(Diagnostic::new(
+            Code::Syntax,
+            format!("nested more than {MAX_NESTING} deep (brackets, prefix minus signs or powers)"),
+        )
+        .label(Span::new(file, at, at + 1), "this level is one too many")
+        .help("split the expression: give parts of it names with `param` or `signal`"));
+    }
     let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|_| {
         // Parse again, asking pest to record the literal tokens it expected (a bracket, a
         // comma), which costs time, so only once there is an error to explain.
@@ -104,6 +187,9 @@ fn syntax_error(e: pest::error::Error<Rule>, file: FileId, text: &str) -> Diagno
                 format!("`{word}`")
             } else if c.is_whitespace() {
                 "a space".to_string()
+            } else if c.is_control() {
+                // A NUL or an escape character would garble the terminal: name it.
+                format!("the control character U+{:04X}", c as u32)
             } else {
                 format!("`{c}`")
             }
@@ -518,22 +604,19 @@ impl Lower<'_> {
         let span = self.span(&p);
         let rule = p.as_rule();
         if rule == Rule::path {
-            return Ok(Expr {
-                kind: ExprKind::Path(self.path(p)),
-                span,
-            });
+            return Ok(Expr::new(ExprKind::Path(self.path(p)), span));
         }
         let mut it = p
             .into_inner()
             .filter(|c| !matches!(c.as_rule(), Rule::kw_if | Rule::kw_then | Rule::kw_else));
-        let mk = |kind| Expr { kind, span };
+        let mk = |kind| too_deep(Expr::new(kind, span));
         match rule {
             Rule::expr => self.expr(child(&mut it)),
             Rule::if_expr => {
                 let c = self.expr(child(&mut it))?;
                 let a = self.expr(child(&mut it))?;
                 let b = self.expr(child(&mut it))?;
-                Ok(mk(ExprKind::If(Box::new(c), Box::new(a), Box::new(b))))
+                mk(ExprKind::If(Box::new(c), Box::new(a), Box::new(b)))
             }
             Rule::or_expr | Rule::and_expr => {
                 let op = if rule == Rule::or_expr {
@@ -548,10 +631,10 @@ impl Lower<'_> {
                     }
                     let rhs = self.expr(c)?;
                     let s = acc.span.to(rhs.span);
-                    acc = Expr {
-                        kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
-                        span: s,
-                    };
+                    acc = too_deep(Expr::new(
+                        ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
+                        s,
+                    ))?;
                 }
                 Ok(acc)
             }
@@ -559,7 +642,7 @@ impl Lower<'_> {
                 let first = child(&mut it);
                 if first.as_rule() == Rule::not_op {
                     let inner = self.expr(child(&mut it))?;
-                    Ok(mk(ExprKind::Unary(UnOp::Not, Box::new(inner))))
+                    mk(ExprKind::Unary(UnOp::Not, Box::new(inner)))
                 } else {
                     self.expr(first)
                 }
@@ -581,10 +664,10 @@ impl Lower<'_> {
                     };
                     let rhs = self.expr(child(&mut it))?;
                     let s = acc.span.to(rhs.span);
-                    acc = Expr {
-                        kind: ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
-                        span: s,
-                    };
+                    acc = too_deep(Expr::new(
+                        ExprKind::Binary(op, Box::new(acc), Box::new(rhs)),
+                        s,
+                    ))?;
                 }
                 Ok(acc)
             }
@@ -592,7 +675,7 @@ impl Lower<'_> {
                 let first = child(&mut it);
                 if first.as_rule() == Rule::neg {
                     let inner = self.expr(child(&mut it))?;
-                    Ok(mk(ExprKind::Unary(UnOp::Neg, Box::new(inner))))
+                    mk(ExprKind::Unary(UnOp::Neg, Box::new(inner)))
                 } else {
                     self.expr(first)
                 }
@@ -602,11 +685,7 @@ impl Lower<'_> {
                 match it.next() {
                     Some(e) => {
                         let e = self.expr(e)?;
-                        Ok(mk(ExprKind::Binary(
-                            BinOp::Pow,
-                            Box::new(base),
-                            Box::new(e),
-                        )))
+                        mk(ExprKind::Binary(BinOp::Pow, Box::new(base), Box::new(e)))
                     }
                     None => Ok(base),
                 }
@@ -630,13 +709,22 @@ impl Lower<'_> {
                         "numbers must lie within ±1.8e308; use a unit prefix or a smaller value",
                     ));
                 }
+                let mantissa = num.as_str().split(['e', 'E']).next().unwrap_or("");
+                if value == 0.0 && mantissa.chars().any(|c| ('1'..='9').contains(&c)) {
+                    return Err(Diagnostic::new(
+                        Code::InvalidNumber,
+                        format!("`{}` is too small: it would be zero", num.as_str()),
+                    )
+                    .label(self.span(&num), "underflows a 64-bit float")
+                    .help("numbers must be 0 or beyond ±4.9e-324; use a unit prefix or a larger value"));
+                }
                 let unit = it.next().map(|u| self.unit(u));
-                Ok(mk(ExprKind::Number { value, unit }))
+                mk(ExprKind::Number { value, unit })
             }
             Rule::call => {
                 let name = self.ident(child(&mut it));
                 let args = it.map(|a| self.expr(a)).collect::<Result<_, _>>()?;
-                Ok(mk(ExprKind::Call(name, args)))
+                mk(ExprKind::Call(name, args))
             }
             r => unreachable!("expression rule {r:?}"),
         }

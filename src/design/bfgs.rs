@@ -5,8 +5,11 @@
 //! a bound whose gradient pushes outward is held there (the active set); the search
 //! direction is −H·g over the free ones; trial points are projected onto the box and
 //! accepted by the Armijo condition on the projected step. The trace miss enters as a
-//! quadratic penalty (its gradient is exact); the other constraints as a barrier: a trial
-//! point that breaks more of them than the current point is rejected by the line search.
+//! quadratic penalty (its gradient is exact). The limits (peak pressure, accumulator
+//! volume) are handled by gradient projection: a limit within 1 % of its bound is active,
+//! the direction loses its component into it (its gradient is the output's sensitivity at
+//! the extreme); a feasible point only moves to feasible points, and an infeasible one
+//! descends the exact penalty f + ρ·Σ violations.
 
 use super::evaluate::{Evaluation, Evaluator};
 use nalgebra::{DMatrix, DVector};
@@ -53,8 +56,14 @@ pub struct Outcome {
 }
 
 impl Outcome {
+    /// The best feasible iterate, else the last (infeasible: the report says so).
     pub fn best(&self) -> &Iterate {
-        self.history.last().expect("the start is always recorded")
+        self.history
+            .iter()
+            .filter(|it| it.eval.feasible())
+            .min_by(|a, b| a.merit.total_cmp(&b.merit))
+            .or(self.history.last())
+            .expect("the start is always recorded")
     }
 }
 
@@ -92,6 +101,52 @@ pub(crate) fn hard_violations(e: &Evaluation) -> usize {
         + e.failure.is_some() as usize
 }
 
+/// The limits as c ≤ 0, relative to their bounds: c > 0 is a violation.
+fn margins(ev: &Evaluator, e: &Evaluation) -> Vec<f64> {
+    ev.problem
+        .limits
+        .iter()
+        .zip(&e.limit_values)
+        .map(|(l, &v)| {
+            let c = (v - l.bound) / l.bound.abs().max(1e-300);
+            let c = if l.upper { c } else { -c };
+            if c.is_nan() {
+                f64::INFINITY
+            } else {
+                c
+            }
+        })
+        .collect()
+}
+
+/// ∇c of each limit in unit coordinates (see `margins`).
+fn margin_gradients(ev: &Evaluator, e: &Evaluation) -> Vec<DVector<f64>> {
+    let vars = &ev.problem.vars;
+    ev.problem
+        .limits
+        .iter()
+        .zip(&e.limit_gradients)
+        .map(|(l, g)| {
+            let sign = if l.upper { 1.0 } else { -1.0 };
+            DVector::from_iterator(
+                vars.len(),
+                g.iter()
+                    .zip(vars)
+                    .map(|(gi, v)| sign * gi * (v.hi - v.lo) / l.bound.abs().max(1e-300)),
+            )
+        })
+        .collect()
+}
+
+fn violation(c: &[f64]) -> f64 {
+    c.iter().map(|v| v.max(0.0)).sum()
+}
+
+/// Limits closer than this (relative) to their bound are treated as active.
+const NEAR: f64 = 0.01;
+/// Weight of the relative violation in the merit an infeasible point descends.
+const RHO: f64 = 10.0;
+
 pub fn minimise(
     ev: &Evaluator,
     start: &[f64],
@@ -116,7 +171,8 @@ pub fn minimise(
     let e0 = ev.evaluate(&to_x(&u), true, false);
     let (mut f, g0) = merit(ev, &e0, o.penalty);
     let mut g = DVector::from_vec(g0.unwrap_or_else(|| vec![0.0; n]));
-    let mut hard = hard_violations(&e0);
+    let mut c = margins(ev, &e0);
+    let mut a = margin_gradients(ev, &e0);
     let mut history = vec![Iterate {
         iteration: 0,
         evaluations,
@@ -138,7 +194,8 @@ pub fn minimise(
     let reason;
     loop {
         let pg = projected(&u, &g);
-        if pg <= o.gtol {
+        let infeasible = violation(&c) > 0.0;
+        if pg <= o.gtol && !infeasible {
             reason = format!("converged: projected gradient {pg:.2e} ≤ {:.0e}", o.gtol);
             break;
         }
@@ -157,9 +214,36 @@ pub fn minimise(
             updated = false;
             d = DVector::from_iterator(n, (0..n).map(|i| if free[i] { -g[i] } else { 0.0 }));
         }
+        // Limits that hold but are near their bound: no motion further into them (the
+        // gradient of a peak is the output's sensitivity at the peak). A violated limit
+        // gets no linearised step back: a pressure capped by the relief valve has a
+        // gradient near zero there, and the step would be wild; the merit below makes
+        // the line search trade objective for feasibility instead.
+        for (cl, al) in c.iter().zip(&a) {
+            let aa = al.dot(al);
+            if *cl <= 0.0 && *cl > -NEAR && aa > 0.0 {
+                let ad = al.dot(&d);
+                if ad > 0.0 {
+                    d -= al * (ad / aa);
+                }
+            }
+        }
+        for i in 0..n {
+            if (u[i] <= 0.0 && d[i] < 0.0) || (u[i] >= 1.0 && d[i] > 0.0) {
+                d[i] = 0.0;
+            }
+        }
         // No first move beyond a quarter of the box.
         let dmax = d.amax();
-        let mut alpha = if updated { 1.0 } else { (0.25 / dmax).min(1.0) };
+        if dmax <= 1e-14 {
+            reason = "stopped: no feasible descent direction".into();
+            break;
+        }
+        let mut alpha = if updated || infeasible {
+            1.0
+        } else {
+            (0.25 / dmax).min(1.0)
+        };
         let mut accepted = None;
         for _ in 0..12 {
             if evaluations >= o.max_evaluations {
@@ -173,14 +257,32 @@ pub fn minimise(
             evaluations += 1;
             let et = ev.evaluate(&to_x(&ut), true, false);
             let (ft, gt) = merit(ev, &et, o.penalty);
-            let ht = hard_violations(&et);
-            if ft.is_finite() && ht <= hard && ft <= f + 1e-4 * g.dot(&s) {
-                accepted = Some((ut, ft, gt, et, ht));
+            let ct = margins(ev, &et);
+            let (v0, vt) = (violation(&c), violation(&ct));
+            // Feasible points stay feasible; infeasible ones must gain feasibility, or
+            // keep it and descend.
+            let ok = ft.is_finite()
+                && et.failure.is_none()
+                && if v0 == 0.0 {
+                    vt == 0.0 && ft <= f + 1e-4 * g.dot(&s)
+                } else {
+                    // The exact (ℓ1) penalty: feasibility first, not at any price.
+                    ft + RHO * vt < f + RHO * v0
+                };
+            if ok {
+                accepted = Some((ut, ft, gt, ct, et));
                 break;
             }
-            alpha *= 0.5;
+            // Back off to where a limit that held is crossed (linearly), else halve.
+            let mut next = 0.5;
+            for (c0, c1) in c.iter().zip(&ct) {
+                if *c0 <= 0.0 && *c1 > 0.0 && c1.is_finite() {
+                    next = f64::min(next, 0.9 * (-c0) / (c1 - c0)).max(0.1);
+                }
+            }
+            alpha *= next;
         }
-        let Some((ut, ft, gt, et, ht)) = accepted else {
+        let Some((ut, ft, gt, ct, et)) = accepted else {
             reason = if evaluations >= o.max_evaluations {
                 format!("stopped: {} evaluations", o.max_evaluations)
             } else {
@@ -199,15 +301,20 @@ pub fn minimise(
             }
             let rho = 1.0 / sy;
             let i = DMatrix::<f64>::identity(n, n);
-            let a = &i - rho * &s * y.transpose();
-            h = &a * &h * a.transpose() + rho * &s * s.transpose();
+            let m = &i - rho * &s * y.transpose();
+            h = &m * &h * m.transpose() + rho * &s * s.transpose();
         }
         let gain = (f - ft) / f.abs().max(1e-12);
-        slow = if gain < o.ftol { slow + 1 } else { 0 };
+        slow = if gain < o.ftol && violation(&ct) == 0.0 {
+            slow + 1
+        } else {
+            0
+        };
+        a = margin_gradients(ev, &et);
         u = ut;
         f = ft;
         g = gt;
-        hard = ht;
+        c = ct;
         history.push(Iterate {
             iteration: history.len(),
             evaluations,

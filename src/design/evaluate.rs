@@ -28,6 +28,10 @@ pub struct Evaluation {
     pub gradient: Option<Vec<f64>>,
     /// d miss_rms / d design variable (SI), with `gradient` and a trace-miss constraint.
     pub miss_gradient: Option<Vec<f64>>,
+    /// d (limit value) / d design variable per limit, with `gradient`: the output's
+    /// sensitivity at the time of its extreme (Danskin: the derivative of a maximum is
+    /// that of its active point).
+    pub limit_gradients: Vec<Vec<f64>>,
     pub stats: Stats,
     /// (t, E_in, E_out) at every step, with `keep_energies`.
     pub energies: Vec<(f64, f64, f64)>,
@@ -77,6 +81,7 @@ impl Evaluator<'_> {
             failure: None,
             gradient: None,
             miss_gradient: None,
+            limit_gradients: Vec::new(),
             stats: Stats::default(),
             energies: Vec::new(),
         };
@@ -89,7 +94,9 @@ impl Evaluator<'_> {
         };
         sim.set_params(&self.params(design));
         let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
-        let mut observe = |t: f64, x: &[f64]| rows.push((t, x[..n].to_vec()));
+        // With sensitivities, the rows keep them, for the limits' gradients.
+        let mut observe = |t: f64, x: &[f64]| rows.push((t, x.to_vec()));
+        let mut scales = Vec::new();
         let (result, final_x, dxdp) = if gradient {
             let cols = pr.sensitivity_params();
             assert_eq!(
@@ -100,6 +107,7 @@ impl Evaluator<'_> {
             watched.extend(pr.miss.as_ref().map(|m| m.state));
             let mut sens = Sensitivity::new(&mut sim, &watched);
             let mut xa = sens.initial();
+            scales = sens.scales().to_vec();
             let r = integrate(&mut sens, 0.0, pr.t_end, &mut xa, &pr.options, &mut observe);
             // A failed sensitivity is named by its parameter (the describer knows states).
             if let Err(f) = &r {
@@ -156,8 +164,61 @@ impl Evaluator<'_> {
                 .map(|(t, x)| (*t, x[pr.e_in], x[pr.e_out]))
                 .collect();
         }
-        self.constraints(&mut sim, &rows, &mut e);
+        let extremes = self.constraints(&mut sim, &rows, &mut e);
+        if gradient {
+            e.limit_gradients = extremes
+                .iter()
+                .map(|&(l, r)| self.limit_gradient(&mut sim, design, &rows[r], &scales, l))
+                .collect();
+        }
         e
+    }
+
+    /// d h_out/d var at one recorded point: a central difference of the output along
+    /// the state's sensitivity and the parameter's direction together.
+    fn limit_gradient(
+        &self,
+        sim: &mut Simulation,
+        design: &[f64],
+        row: &(f64, Vec<f64>),
+        scales: &[f64],
+        limit: usize,
+    ) -> Vec<f64> {
+        let pr = self.problem;
+        let n = self.model.ss.states.len();
+        let out_k = pr.limits[limit].output;
+        let (t, xa) = row;
+        let base = self.params(design);
+        let mut out = vec![0.0; self.model.ss.outputs.len()];
+        let mut g = Vec::with_capacity(pr.vars.len());
+        for (k, v) in pr.vars.iter().enumerate() {
+            let eps = 1e-6 * design[k].abs().max(1e-300);
+            let mut value = [0.0; 2];
+            for (side, sign) in [(0, 1.0), (1, -1.0)] {
+                let mut d = design.to_vec();
+                d[k] += sign * eps;
+                let p = self.params(&d);
+                // x + ε·dx/dv: the variable's own column, plus the mass's for V_a.
+                let x: Vec<f64> = (0..n)
+                    .map(|i| {
+                        let mut dx = xa[n * (1 + k) + i] / scales[k];
+                        if let Some(m) = pr.mass.as_ref().filter(|m| m.volume == v.param) {
+                            let c = pr.vars.len();
+                            dx += m.per_volume * xa[n * (1 + c) + i] / scales[c];
+                        }
+                        xa[i] + sign * eps * dx
+                    })
+                    .collect();
+                sim.set_params(&p);
+                value[side] = match sim.outputs(*t, &x, &mut out) {
+                    Ok(()) => out[out_k],
+                    Err(_) => f64::NAN,
+                };
+            }
+            g.push((value[0] - value[1]) / (2.0 * eps));
+        }
+        sim.set_params(&base);
+        g
     }
 
     /// d objective/d var and d miss_rms/d var from the final sensitivities `d`
@@ -205,39 +266,51 @@ impl Evaluator<'_> {
         (g, pr.miss.as_ref().map(|_| gm))
     }
 
-    /// Every constraint over the recorded trajectory.
-    fn constraints(&self, sim: &mut Simulation, rows: &[(f64, Vec<f64>)], e: &mut Evaluation) {
+    /// Every constraint over the recorded trajectory; for each limit, the row of its
+    /// extreme: (limit, row).
+    fn constraints(
+        &self,
+        sim: &mut Simulation,
+        rows: &[(f64, Vec<f64>)],
+        e: &mut Evaluation,
+    ) -> Vec<(usize, usize)> {
         let pr = self.problem;
         let ss = &self.model.ss;
+        let n = ss.states.len();
         let mut out = vec![0.0; ss.outputs.len()];
-        let mut lo = vec![f64::INFINITY; out.len()];
-        let mut hi = vec![f64::NEG_INFINITY; out.len()];
+        let mut lo = vec![(f64::INFINITY, 0); out.len()];
+        let mut hi = vec![(f64::NEG_INFINITY, 0); out.len()];
         let mut last = vec![f64::NAN; out.len()];
-        for (t, x) in rows {
-            if sim.outputs(*t, x, &mut out).is_err() {
+        for (r, (t, x)) in rows.iter().enumerate() {
+            if sim.outputs(*t, &x[..n], &mut out).is_err() {
                 out.iter_mut().for_each(|v| *v = f64::NAN);
             }
             for k in 0..out.len() {
                 // NaN poisons the extremes, so a bad value cannot pass a limit.
-                lo[k] = if out[k].is_nan() {
-                    f64::NAN
-                } else {
-                    lo[k].min(out[k])
-                };
-                hi[k] = if out[k].is_nan() {
-                    f64::NAN
-                } else {
-                    hi[k].max(out[k])
-                };
+                if out[k].is_nan() {
+                    lo[k].0 = f64::NAN;
+                    hi[k].0 = f64::NAN;
+                }
+                if out[k] < lo[k].0 {
+                    lo[k] = (out[k], r);
+                }
+                if out[k] > hi[k].0 {
+                    hi[k] = (out[k], r);
+                }
                 last[k] = out[k];
             }
         }
-        for (l, value) in pr.limits.iter().zip(e.limit_values.iter_mut()) {
-            *value = match l.agg {
+        let mut extremes = Vec::new();
+        for (li, (l, value)) in pr.limits.iter().zip(e.limit_values.iter_mut()).enumerate() {
+            let (v, r) = match l.agg {
                 Agg::Max => hi[l.output],
                 Agg::Min => lo[l.output],
-                Agg::Final => last[l.output],
+                Agg::Final => (last[l.output], rows.len().saturating_sub(1)),
             };
+            *value = v;
+            if !rows.is_empty() {
+                extremes.push((li, r));
+            }
             if !l.holds(*value) {
                 let unit = ss.outputs[l.output].dim;
                 e.violations
@@ -253,7 +326,7 @@ impl Evaluator<'_> {
             }
         }
         if let Some(c) = &pr.precharge {
-            let ratio = sim.params()[c.p0] / lo[c.pressure];
+            let ratio = sim.params()[c.p0] / lo[c.pressure].0;
             e.precharge_ratio = Some(ratio);
             if !(ratio <= c.ratio) {
                 e.violations.push(format!(
@@ -266,5 +339,6 @@ impl Evaluator<'_> {
             e.violations
                 .push("η_EE is not finite (no input energy?)".to_string());
         }
+        extremes
     }
 }

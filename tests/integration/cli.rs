@@ -300,3 +300,45 @@ fn a_closed_pipe_is_not_a_panic() {
     assert_eq!(out.status.code(), Some(0), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// A parameter-set file is the same as its `--set`s, and a `--set` overrides it.
+#[test]
+fn a_parameter_file_is_its_sets() {
+    let (a, b) = (temp("params-file.csv"), temp("params-set.csv"));
+    let common = ["simulate", "models/shhs.shhs", "--t-end", "30s"];
+    let mut args = common.to_vec();
+    args.extend([
+        "--params",
+        "models/shhs-table5.params",
+        "--set",
+        "P0=10MPa",
+        "-o",
+        &a,
+    ]);
+    let (code, _, err) = shhs(&args);
+    assert_eq!(code, 0, "{err}");
+    let mut args = common.to_vec();
+    args.extend([
+        "--set",
+        "V_a=8L",
+        "--set",
+        "D_mp=14cc/rev",
+        "--set",
+        "D_tm=8cc/rev",
+        "--set",
+        "P0=10MPa",
+        "-o",
+        &b,
+    ]);
+    let (code, _, err) = shhs(&args);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        std::fs::read_to_string(&a).unwrap(),
+        std::fs::read_to_string(&b).unwrap()
+    );
+    let bad = temp("bad.params");
+    std::fs::write(&bad, "// a comment\nV_a 8 L\n").unwrap();
+    let (code, _, err) = shhs(&["check", "models/shhs.shhs", "--params", &bad]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("bad.params:2: write `NAME = VALUE`"), "{err}");
+}

@@ -157,3 +157,61 @@ fn overrides_replace_parameter_values() {
         .expect("unknown name rejected");
     assert!(f.diagnostics.iter().any(|d| d.message.contains("pump.Dx")));
 }
+
+/// Inputs built to exhaust the stack or the patience: each ends as one clear diagnostic.
+#[test]
+fn hostile_sizes_and_shapes_are_diagnosed() {
+    use shhs_compiler::MemoryLoader;
+    let first = |text: &str| -> String {
+        let loader = MemoryLoader::default().with("m.shhs", text);
+        match check("m.shhs", &loader, &Overrides::default()) {
+            Ok(_) => panic!("should not check"),
+            Err(f) => {
+                let d = &f.diagnostics[0];
+                let line = text[..d.labels[0].span.start as usize].lines().count();
+                format!("{} (line {line})", d.message)
+            }
+        }
+    };
+    // A 1 MB file: 20,000 lines of a valid model, then one mistake on its last line.
+    let mut big = String::from("model Big {\n");
+    while big.len() < 1_000_000 {
+        let k = big.len();
+        big.push_str(&format!(
+            "    param p{k} = {k} Pa   // a parameter among thousands\n"
+        ));
+    }
+    big.push_str("    param last = 1 furlong\n}\n");
+    let lines = big.lines().count();
+    assert_eq!(
+        first(&big),
+        format!("unknown unit `furlong` (line {})", lines - 1)
+    );
+    // A sum of 200,000 terms (1.4 MB): refused before any stage recurses through it.
+    let chain = format!(
+        "model C {{\n    param x = 1 Pa{}\n}}\n",
+        " + 1 Pa".repeat(200_000)
+    );
+    assert!(first(&chain).contains("nested more than 400 deep"));
+    // 100,000 prefix minus signs, powers, brackets.
+    for deep in [
+        format!(
+            "model D {{\n    param x = {}1 Pa\n}}\n",
+            "-".repeat(100_000)
+        ),
+        format!("model D {{\n    param x = 2{}\n}}\n", "^1".repeat(100_000)),
+        format!(
+            "model D {{\n    param x = {}1 Pa{}\n}}\n",
+            "(".repeat(50_000),
+            ")".repeat(50_000)
+        ),
+    ] {
+        assert!(
+            first(&deep).contains("nested more than 100 deep"),
+            "{}",
+            first(&deep)
+        );
+    }
+    // A NUL byte is named, not printed.
+    assert!(first("model N {\n    param R = 1\0 ohm\n}\n").contains("U+0000"));
+}

@@ -113,6 +113,11 @@ impl<'s, 'm> Sensitivity<'s, 'm> {
         x
     }
 
+    /// The factors cⱼ of the scaled sensitivities sⱼ = cⱼ·∂x/∂pⱼ.
+    pub fn scales(&self) -> &[f64] {
+        &self.scale
+    }
+
     /// ∂x_i/∂p_j from an augmented state.
     pub fn dxdp(&self, x: &[f64], i: usize, j: usize) -> f64 {
         x[self.n * (1 + j) + i] / self.scale[j]

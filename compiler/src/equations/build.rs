@@ -17,6 +17,10 @@ pub fn derive(g: &BondGraph) -> Result<StateSpace, Vec<Diagnostic>> {
 pub fn derive_with(g: &BondGraph, opts: &DeriveOptions) -> Result<StateSpace, Vec<Diagnostic>> {
     let c = causality::assign(g)?;
     let mut b = Builder::new(g, c, opts.audit);
+    b.check_values();
+    if !b.diags.is_empty() {
+        return Err(b.diags);
+    }
     b.build();
     if !b.diags.is_empty() {
         return Err(b.diags);

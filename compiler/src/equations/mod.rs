@@ -10,6 +10,7 @@
 
 mod build;
 mod solve;
+mod values;
 
 pub use build::{derive, derive_with};
 

@@ -86,6 +86,17 @@ impl<'a> Resolver<'a> {
                     );
                     return (Expr::Num(0.0, dim), Ty::Unknown);
                 }
+                if v == 0.0 && *value != 0.0 {
+                    self.error(
+                        Diagnostic::new(
+                            Code::InvalidNumber,
+                            "this quantity underflows to zero when converted to SI",
+                        )
+                        .label(e.span, format!("{value} × {factor:e} is below 4.9e-324"))
+                        .help("write it in a larger unit or check the exponent"),
+                    );
+                    return (Expr::Num(0.0, dim), Ty::Unknown);
+                }
                 let ty = match dim {
                     Some(d) => Ty::Dim(d),
                     None if v == 0.0 => Ty::Zero,

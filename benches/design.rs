@@ -1,0 +1,100 @@
+//! Design throughput on this machine, as ratios and projections from one run:
+//! designs simulated per second over the full UDDS on one core and on all cores, the
+//! cost of a gradient (forward sensitivities) relative to a plain run, and what those
+//! make of the paper's 703,170-design grid and of a 60-evaluation BFGS.
+//! Goals (issue #6): the whole grid in ≤ 15 min on 2 cores; BFGS in ≤ 60 evaluations, ≤ 1 s.
+//!
+//! `cargo bench --bench design` (a plain harness: each sample is a whole drive cycle).
+
+use rayon::prelude::*;
+use shhs::design::problem::{Problem, Spec};
+use shhs::design::Evaluator;
+use shhs::FsLoader;
+use shhs_compiler::codegen::{CompileOptions, CompiledModel};
+use shhs_compiler::{check, equations::derive, Overrides};
+use std::time::Instant;
+
+fn main() {
+    // `cargo bench` passes `--bench`; nothing else to parse.
+    let r = check("models/shhs.shhs", &FsLoader, &Overrides::default()).expect("checks");
+    let ss = derive(&r.graph).unwrap_or_else(|_| panic!("derives"));
+    let series = shhs::simulate::load_series(&ss).expect("cycle");
+    let opts = shhs_runtime::Options {
+        rtol: 1e-6,
+        atol: 1e-10,
+        ..Default::default()
+    };
+    let p = Problem::new(&ss, &Spec::default(), 1369.0, opts).expect("problem");
+    let plain = CompiledModel::new(&ss, &CompileOptions::default()).expect("compiles");
+    let sens = CompiledModel::new(
+        &ss,
+        &CompileOptions {
+            sensitivities: p.sensitivity_params(),
+        },
+    )
+    .expect("compiles");
+    let ev = Evaluator {
+        problem: &p,
+        model: &plain,
+        series: &series,
+    };
+    let evs = Evaluator {
+        problem: &p,
+        model: &sens,
+        series: &series,
+    };
+    // Eight designs spread over Table 4's grid.
+    let n = p.grid_len();
+    let designs: Vec<Vec<f64>> = (0..8).map(|k| p.grid_point(k * (n / 8) + n / 16)).collect();
+
+    let t = Instant::now();
+    let mut steps = 0;
+    for d in &designs {
+        steps += ev.evaluate(d, false, false).stats.steps;
+    }
+    let one = t.elapsed().as_secs_f64() / designs.len() as f64;
+    let threads = rayon::current_num_threads();
+    let t = Instant::now();
+    let _: Vec<_> = designs
+        .par_iter()
+        .map(|d| ev.evaluate(d, false, false).objective)
+        .collect();
+    let all = t.elapsed().as_secs_f64() / designs.len() as f64;
+    let x0: Vec<f64> = p.vars.iter().map(|v| ss.params[v.param].value).collect();
+    let t = Instant::now();
+    let g = evs.evaluate(&x0, true, false);
+    let grad = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let _ = ev.evaluate(&x0, false, false);
+    let base = t.elapsed().as_secs_f64();
+
+    println!(
+        "full UDDS (1,369 s) of models/shhs.shhs at rtol 1e-6, {} designs:",
+        designs.len()
+    );
+    println!(
+        "  one core: {:.2} designs/s ({:.0} steps per design); {threads} threads: {:.2} designs/s ({:.2}× one core)",
+        1.0 / one,
+        steps as f64 / designs.len() as f64,
+        1.0 / all,
+        one / all
+    );
+    let grid_s = n as f64 * all;
+    println!(
+        "  the {n}-design grid would take {:.1} h here: {:.0}× the 15-minute goal; on N cores of a cluster ≈ {:.0} core-hours / N (`--shard K/N`)",
+        grid_s / 3600.0,
+        grid_s / 900.0,
+        n as f64 * one / 3600.0
+    );
+    println!(
+        "  a gradient (4 forward sensitivities + the accumulator's mass) costs {:.1}× a plain run ({} vs {} steps)",
+        grad / base,
+        g.stats.steps,
+        ev.evaluate(&x0, false, false).stats.steps
+    );
+    println!(
+        "  60 BFGS evaluations would take {:.0} s: {:.0}× the 1-second goal",
+        60.0 * grad,
+        60.0 * grad
+    );
+}

@@ -1,0 +1,111 @@
+//! Physical sanity of the constants, before any equation is built: every parameter is a
+//! finite number, a linear C's or I's coefficient is positive, a linear R's is not
+//! negative, a constant TF/GY ratio is finite and not zero. A zero bulk modulus or a
+//! negative mass would otherwise surface as a blow-up in the middle of a simulation.
+
+use super::build::Builder;
+use crate::diagnostic::{Code, Diagnostic};
+use crate::expr::{eval_bin, eval_func, Expr, Ref};
+use crate::graph::{fmt_num, BondGraph, Kind, Law};
+
+impl Builder<'_> {
+    pub(super) fn check_values(&mut self) {
+        let g = self.g;
+        for p in &g.params {
+            if let Some(v) = value(g, &p.value) {
+                if !v.is_finite() {
+                    self.diags.push(
+                        Diagnostic::new(
+                            Code::BadValue,
+                            format!("parameter `{}` is {}, not a number a model can use", p.name, fmt_num(v)),
+                        )
+                        .label(p.span, "its value")
+                        .help("look for a division by zero or an overflow in its expression (or in its `--set`)"),
+                    );
+                }
+            }
+        }
+        for el in &g.elements {
+            let (what, need) = match (el.kind, &el.law) {
+                (Kind::C, Law::Linear(_)) => ("the compliance `c`", Need::Positive),
+                (Kind::I, Law::Linear(_)) => ("the inertance `i`", Need::Positive),
+                (Kind::R, Law::Linear(_)) => ("the resistance `r`", Need::NotNegative),
+                (Kind::TF | Kind::GY, Law::Ratio(_)) => ("the ratio", Need::NonZero),
+                _ => continue,
+            };
+            let (Law::Linear(x) | Law::Ratio(x)) = &el.law else {
+                continue;
+            };
+            let Some(v) = value(g, x) else {
+                continue;
+            };
+            let ok = v.is_finite()
+                && match need {
+                    Need::Positive => v > 0.0,
+                    Need::NotNegative => v >= 0.0,
+                    Need::NonZero => v != 0.0,
+                };
+            if ok {
+                continue;
+            }
+            let (must, help) = match need {
+                Need::Positive => (
+                    "must be positive and finite",
+                    "a storage's volume, bulk modulus, mass or inertia must be positive",
+                ),
+                Need::NotNegative => (
+                    "must be zero or positive and finite",
+                    "a negative resistance would create energy; a zero conductance is an infinite resistance: leave the element out instead",
+                ),
+                Need::NonZero => (
+                    "must be finite and not zero",
+                    "a displacement or a gear ratio of zero (or one divided by zero) disconnects the ports",
+                ),
+            };
+            self.diags.push(
+                Diagnostic::new(
+                    Code::BadValue,
+                    format!(
+                        "{what} of {} `{}` is {} (SI): it {must}",
+                        el.kind.name(),
+                        el.name,
+                        fmt_num(v)
+                    ),
+                )
+                .label(el.span, "this element")
+                .help(help),
+            );
+        }
+    }
+}
+
+/// The value of an expression of literals and parameters (`None` if it reads anything
+/// else). Parameters refer to earlier ones without cycles (resolution checked that).
+fn value(g: &BondGraph, e: &Expr) -> Option<f64> {
+    Some(match e {
+        Expr::Num(v, _) => *v,
+        Expr::Ref(Ref::Param(i)) => value(g, &g.params[*i as usize].value)?,
+        Expr::Ref(_) => return None,
+        Expr::Neg(a) => -value(g, a)?,
+        Expr::Not(a) => (value(g, a)? == 0.0) as u8 as f64,
+        Expr::Bin(op, a, b) => eval_bin(*op, value(g, a)?, value(g, b)?),
+        Expr::Call(f, args) => {
+            let v: Option<Vec<f64>> = args.iter().map(|a| value(g, a)).collect();
+            eval_func(*f, &v?)
+        }
+        Expr::If(c, a, b) => {
+            if value(g, c)? != 0.0 {
+                value(g, a)?
+            } else {
+                value(g, b)?
+            }
+        }
+    })
+}
+
+#[derive(Clone, Copy)]
+enum Need {
+    Positive,
+    NotNegative,
+    NonZero,
+}
