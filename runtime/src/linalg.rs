@@ -4,18 +4,16 @@
 use nalgebra::{DMatrix, DVector};
 
 /// Factorise `a` in place (L below the diagonal, unit diagonal implied; U on and above).
-/// Returns false if a pivot is zero or not finite. Works on the column-major storage
-/// directly, column by column, so the inner loops are contiguous and unchecked by index.
+/// Returns false if a pivot is zero or not finite.
 pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
     let n = a.nrows();
-    let s = a.as_mut_slice();
     for k in 0..n {
-        let col = &s[n * k..n * (k + 1)];
         let mut p = k;
-        let mut best = col[k].abs();
-        for (i, v) in col.iter().enumerate().skip(k + 1) {
-            if v.abs() > best {
-                best = v.abs();
+        let mut best = a[(k, k)].abs();
+        for i in k + 1..n {
+            let v = a[(i, k)].abs();
+            if v > best {
+                best = v;
                 p = i;
             }
         }
@@ -24,22 +22,18 @@ pub fn lu_in_place(a: &mut DMatrix<f64>, piv: &mut [usize]) -> bool {
             return false;
         }
         if p != k {
-            for j in 0..n {
-                s.swap(p + n * j, k + n * j);
-            }
+            a.swap_rows(p, k);
         }
-        let (left, right) = s.split_at_mut(n * (k + 1));
-        let colk = &mut left[n * k..];
-        let d = colk[k];
-        for v in &mut colk[k + 1..] {
-            *v /= d;
+        let d = a[(k, k)];
+        for i in k + 1..n {
+            a[(i, k)] /= d;
         }
-        let lk = &colk[k + 1..];
-        for colj in right.chunks_exact_mut(n) {
-            let akj = colj[k];
+        for j in k + 1..n {
+            let akj = a[(k, j)];
             if akj != 0.0 {
-                for (v, l) in colj[k + 1..].iter_mut().zip(lk) {
-                    *v -= l * akj;
+                for i in k + 1..n {
+                    let l = a[(i, k)];
+                    a[(i, j)] -= l * akj;
                 }
             }
         }
@@ -55,31 +49,24 @@ pub fn lu_solve(a: &DMatrix<f64>, piv: &[usize], b: &mut DVector<f64>) {
 /// `lu_solve` on a slice of the matrix's order.
 pub fn lu_solve_slice(a: &DMatrix<f64>, piv: &[usize], b: &mut [f64]) {
     let n = a.nrows();
-    let s = a.as_slice();
     for k in 0..n {
         if piv[k] != k {
             b.swap(k, piv[k]);
         }
     }
-    // L y = b by columns (unit diagonal), then U x = y by columns, backwards.
-    for j in 0..n {
-        let bj = b[j];
-        if bj != 0.0 {
-            let col = &s[n * j + j + 1..n * (j + 1)];
-            for (v, l) in b[j + 1..].iter_mut().zip(col) {
-                *v -= l * bj;
-            }
+    for i in 0..n {
+        let mut s = b[i];
+        for j in 0..i {
+            s -= a[(i, j)] * b[j];
         }
+        b[i] = s;
     }
-    for j in (0..n).rev() {
-        let col = &s[n * j..n * j + j + 1];
-        b[j] /= col[j];
-        let bj = b[j];
-        if bj != 0.0 {
-            for (v, u) in b[..j].iter_mut().zip(col) {
-                *v -= u * bj;
-            }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for j in i + 1..n {
+            s -= a[(i, j)] * b[j];
         }
+        b[i] = s / a[(i, i)];
     }
 }
 
