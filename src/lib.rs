@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod design;
+pub mod generate;
 pub mod plot;
 pub mod simulate;
 pub mod study;

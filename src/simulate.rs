@@ -213,7 +213,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         rows.push((t, x.to_vec()))
     });
     let wall = start.elapsed().as_secs_f64();
-    let (stats, failure) = match result {
+    let (stats, mut failure) = match result {
         Ok(s) => (s, None),
         Err(f) => (f.stats, Some(f)),
     };
@@ -221,7 +221,33 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     csv.push('\n');
     let mut out = vec![0.0; ss.outputs.len()];
     let mut series: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); ss.outputs.len()];
-    for (t, x) in &rows {
+    // An output that stops being a number (an over-filled accumulator's pressure, a law
+    // outside its domain) ends the results there, as a failure: the states alone may
+    // not show it when nothing reads that value back.
+    let was_finite = |o: &[f64]| o.iter().all(|v| v.is_finite());
+    let mut finite_so_far = true;
+    let mut cut = rows.len();
+    for (r, (t, x)) in rows.iter().enumerate() {
+        let ok = sim.outputs(*t, x, &mut out).is_ok();
+        if r == 0 {
+            finite_so_far = ok && was_finite(&out);
+        } else if finite_so_far && !(ok && was_finite(&out)) {
+            let k = out.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            let what = match ss.outputs.get(k) {
+                Some(o) if ok => format!("output `{}` became {}", o.name, out[k]),
+                _ => "the outputs could not be evaluated".to_string(),
+            };
+            failure = Some(Failure {
+                kind: shhs_runtime::FailureKind::Invalid(what),
+                t: *t,
+                state: None,
+                stats,
+            });
+            cut = r + 1;
+            break;
+        }
+    }
+    for (t, x) in &rows[..cut] {
         let _ = write!(csv, "{t}");
         for v in x {
             let _ = write!(csv, ",{v}");
@@ -238,7 +264,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));
     }
     let plot = req.plot.as_ref().map(|_| {
-        let t: Vec<f64> = rows.iter().map(|(t, _)| *t).collect();
+        let t: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
         // The model's own outputs (its components' are in the CSV); all if it has none.
         let top = ss.outputs.iter().any(|o| !o.name.contains('.'));
         let panels: Vec<crate::plot::Panel> = ss
@@ -261,7 +287,12 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
             wall,
             compile,
             t_end,
-            final_x: x,
+            // The summary's energies are the last valid row's.
+            final_x: if cut < rows.len() {
+                rows[cut - 1].1.clone()
+            } else {
+                x
+            },
         },
         csv,
         plot,
@@ -271,6 +302,13 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
 /// The failure in words, naming the state and the element it belongs to.
 pub fn describe_failure(ss: &StateSpace, f: &Failure) -> String {
     let mut s = f.to_string();
+    if let shhs_runtime::FailureKind::Chattering(k) = f.kind {
+        // Which switch: its zero-crossing function, in the model's names.
+        let mut ss = ss.clone();
+        if let Some(&g) = ss.conditions().get(k) {
+            let _ = write!(s, "; the switch is where `{}` crosses 0", ss.show(g));
+        }
+    }
     let n = ss.states.len().max(1);
     if let Some((i, st)) = f.state.and_then(|i| Some((i, ss.states.get(i % n)?))) {
         // Beyond the states: a forward sensitivity of state i mod n (`Sensitivity`).

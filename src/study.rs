@@ -145,18 +145,20 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
     }
     let before = ev.evaluate(&x0, false, true);
     let mut columns: Vec<(String, crate::design::Evaluation)> = vec![("start".into(), before)];
-    let paper: Option<Vec<f64>> = p
-        .vars
-        .iter()
-        .map(|v| {
-            report::TABLE5
-                .iter()
-                .find(|(n, _)| *n == v.name)
-                .map(|(_, x)| *x)
-        })
-        .collect();
-    if let Some(d) = &paper {
-        columns.push(("paper (Table 5)".into(), ev.evaluate(d, false, false)));
+    // The paper's designs, where the variables are the paper's (Table 3's design
+    // variables on the sound set, and its optimum).
+    for (title, table) in [
+        ("paper (Table 3)", &report::TABLE3),
+        ("paper (Table 5)", &report::TABLE5),
+    ] {
+        let design: Option<Vec<f64>> = p
+            .vars
+            .iter()
+            .map(|v| table.iter().find(|(n, _)| *n == v.name).map(|(_, x)| *x))
+            .collect();
+        if let Some(d) = design {
+            columns.push((title.into(), ev.evaluate(&d, false, false)));
+        }
     }
     let mut best_hist: Option<Vec<bfgs::Iterate>> = None;
     let mut timing = String::new();
@@ -171,7 +173,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
         let outcome = bfgs::minimise(&ev, &x0, &o, &mut |it| eprintln!("{}", report::line(p, it)));
         let wall = t.elapsed().as_secs_f64();
         timing.push_str(&format!(
-            "BFGS: {} after {} evaluations (objective and gradient), {:.1} s\n",
+            "BFGS: {}; {} evaluations (objective and gradient), {:.1} s\n",
             outcome.reason, outcome.evaluations, wall
         ));
         out.push_str("\nBFGS iterations\n");

@@ -284,7 +284,10 @@ pub fn minimise(
         }
         let Some((ut, ft, gt, ct, et)) = accepted else {
             reason = if evaluations >= o.max_evaluations {
-                format!("stopped: {} evaluations", o.max_evaluations)
+                format!(
+                    "stopped: the budget of {} evaluations is spent",
+                    o.max_evaluations
+                )
             } else {
                 "stopped: the line search found no better point (at the resolution of the simulation)".into()
             };
@@ -328,7 +331,10 @@ pub fn minimise(
             break;
         }
         if evaluations >= o.max_evaluations {
-            reason = format!("stopped: {} evaluations", o.max_evaluations);
+            reason = format!(
+                "stopped: the budget of {} evaluations is spent",
+                o.max_evaluations
+            );
             break;
         }
     }

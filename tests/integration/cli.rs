@@ -342,3 +342,29 @@ fn a_parameter_file_is_its_sets() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("bad.params:2: write `NAME = VALUE`"), "{err}");
 }
+
+/// Every model of `tests/failures/` checks but fails numerically: exit 3, a message that
+/// says when and where (snapshotted), and a CSV that keeps the rows before the failure and
+/// ends marked incomplete.
+#[test]
+fn numerical_failures_say_when_and_where_and_keep_the_results() {
+    let files = crate::shhs_files("tests/failures");
+    assert!(files.len() >= 4, "{files:?}");
+    for path in files {
+        let csv = temp(&format!("{}.csv", crate::stem(&path)));
+        let (code, _, err) = shhs(&["simulate", &path, "-o", &csv]);
+        assert_eq!(code, 3, "{path}: {err}");
+        assert!(err.contains(" at t = "), "{path}: {err}");
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let last = text.trim_end().lines().last().unwrap();
+        assert!(last.starts_with("# incomplete:"), "{path}: {last}");
+        assert!(
+            text.lines().count() >= 3,
+            "{path}: the rows before the failure are kept"
+        );
+        let message = err.replace(&csv, "OUT.csv");
+        insta::with_settings!({ snapshot_path => "snapshots/failures", prepend_module_to_snapshot => false, omit_expression => true, description => path.clone() }, {
+            insta::assert_snapshot!(crate::stem(&path), message);
+        });
+    }
+}

@@ -143,17 +143,23 @@ fn the_hybrids_gradient_matches_central_differences() {
     let e = ev.evaluate(&x0, true, false);
     assert!(e.failure.is_none(), "{:?}", e.failure);
     let g = e.gradient.unwrap();
+    // Differences have errors of their own: truncation (D_tm's η curves sharply) at large
+    // steps, the integrator's noise at small ones. Judge each variable at the better of
+    // two steps.
     for k in 0..x0.len() {
-        let h = 1e-4 * x0[k];
-        let (mut a, mut b) = (x0.clone(), x0.clone());
-        a[k] += h;
-        b[k] -= h;
-        let fd = (ev.evaluate(&a, false, false).objective
-            - ev.evaluate(&b, false, false).objective)
-            / (2.0 * h);
+        let fd = |step: f64| {
+            let h = step * x0[k];
+            let (mut a, mut b) = (x0.clone(), x0.clone());
+            a[k] += h;
+            b[k] -= h;
+            (ev.evaluate(&a, false, false).objective - ev.evaluate(&b, false, false).objective)
+                / (2.0 * h)
+        };
+        let (f3, f4) = (fd(1e-3), fd(1e-4));
+        let err = rel(g[k], f3).min(rel(g[k], f4));
         assert!(
-            rel(g[k], fd) <= 1e-4,
-            "dη/d{}: sensitivities {:e}, differences {fd:e}",
+            err <= 1e-4,
+            "dη/d{}: sensitivities {:e}, differences {f3:e} (h 1e-3), {f4:e} (h 1e-4)",
             p.vars[k].name,
             g[k]
         );
@@ -316,7 +322,8 @@ fn optimize_improves_the_design_and_reports_infeasible_ones() {
             .nth(col)
             .unwrap()
     };
-    assert!(eta(2) > eta(0), "BFGS did not improve η_EE: {out}");
+    // Columns: start, Table 3, Table 5, the BFGS optimum.
+    assert!(eta(3) > eta(0), "BFGS did not improve η_EE: {out}");
     let svg = std::fs::read_to_string(&plot).unwrap();
     assert!(svg.contains("Figure 10") && svg.contains("Figure 11"));
     let csv = std::fs::read_to_string(&hist).unwrap();

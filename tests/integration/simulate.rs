@@ -252,3 +252,43 @@ fn a_lossless_spring_keeps_its_energy_over_100_periods() {
         );
     }
 }
+
+/// Scale: a ladder of 1,000 capacitors (1,000 states, a dense 1,000 × 1,000 Jacobian)
+/// compiles, agrees with the interpreter, and simulates.
+#[test]
+fn the_jit_handles_a_thousand_states() {
+    use shhs_compiler::{check, MemoryLoader, Overrides};
+    let text = shhs::generate::ladder(2000);
+    let loader = MemoryLoader::default().with("ladder.shhs", &text);
+    let r = check("ladder.shhs", &loader, &Overrides::default()).expect("the ladder checks");
+    let ss = shhs_compiler::equations::derive(&r.graph).unwrap_or_else(|_| panic!("derives"));
+    assert_eq!(ss.states.len(), 1000);
+    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+    let mut interp = Interp::new(&ss);
+    let p: Vec<f64> = ss.params.iter().map(|q| q.value).collect();
+    let mut rng = Rng::new(3);
+    let x: Vec<f64> = (0..1000).map(|_| rng.range(-1e-3, 1e-3)).collect();
+    let (mut a, mut b) = (vec![0.0; 1000], vec![0.0; 1000]);
+    interp.rhs(0.5, &x, &p, &[], &mut a).unwrap();
+    model
+        .fns
+        .rhs
+        .call(0.5, &x, &model.params(&p), &[], &[], &mut b);
+    for i in 0..1000 {
+        assert!(rel(a[i], b[i]) <= 1e-12, "state {i}: {} vs {}", a[i], b[i]);
+    }
+    let mut sim = Simulation::new(&model, vec![]).unwrap();
+    let mut x0 = sim.initial();
+    let stats = integrate(
+        &mut sim,
+        0.0,
+        0.01,
+        &mut x0,
+        &Options::default(),
+        &mut |_, _| {},
+    )
+    .expect("simulates");
+    assert!(stats.steps > 0);
+    // The source charges the first capacitor first.
+    assert!(x0[0] > 0.0, "{:?}", &x0[..3]);
+}

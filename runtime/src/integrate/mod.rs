@@ -86,6 +86,8 @@ pub enum FailureKind {
     /// Condition `k` switches back and forth at one time (a sliding mode): the model's
     /// switch needs hysteresis or a smooth transition.
     Chattering(usize),
+    /// A value computed from the solution (an output) is not a number: what it is.
+    Invalid(String),
 }
 
 /// Why an integration stopped early: when, and which state is to blame.
@@ -113,6 +115,7 @@ impl fmt::Display for Failure {
                 "more than the allowed number of steps by t = {} s",
                 self.t
             ),
+            FailureKind::Invalid(what) => write!(f, "{what} at t = {} s", self.t),
             FailureKind::Chattering(k) => write!(
                 f,
                 "condition {k} switches back and forth at t = {} s (chattering); give the switch hysteresis or a smooth_step",
