@@ -4,6 +4,7 @@ mod cli;
 mod design;
 mod equations;
 mod frontend;
+mod fuzz;
 mod library;
 mod mutate;
 mod simulate;

@@ -69,7 +69,7 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
 
 /// Run the pipeline on one text: how far it got (0 check failed … 4 simulated); `Err`
 /// only for a panic.
-fn pipeline(path: &str, text: &str, libs: &MemoryLoader) -> Result<usize, String> {
+pub(crate) fn pipeline(path: &str, text: &str, libs: &MemoryLoader) -> Result<usize, String> {
     let mut loader = MemoryLoader {
         files: libs.files.clone(),
     };

@@ -185,6 +185,9 @@ impl Stepper for Rodas4 {
                 }
                 rhs[i] = v;
             }
+            if m == 0 {
+                continue; // no states: nothing to solve
+            }
             // Block-lower-triangular W: the first block, then W_J kⱼ = rhsⱼ + Lⱼ k₀.
             let (first, rest) = rhs.as_mut_slice().split_at_mut(m);
             lu_solve_slice(&self.w, &self.piv, first);

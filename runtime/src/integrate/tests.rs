@@ -333,3 +333,18 @@ fn a_sliding_mode_is_reported_not_chattered_through() {
         assert!(f.stats.steps < 1000, "{method:?}: {:?}", f.stats);
     }
 }
+
+/// A model with no states (only parameters) integrates to its end with either method:
+/// found by the fuzzer, when an empty block panicked in Rodas4.
+#[test]
+fn a_system_without_states_integrates() {
+    for method in [Method::Rodas4, Method::Dopri5] {
+        let mut sys = ode(0, |_, _, _| {});
+        let o = Options {
+            method,
+            ..Options::default()
+        };
+        let mut x: Vec<f64> = Vec::new();
+        integrate(&mut sys, 0.0, 1.0, &mut x, &o, &mut |_, _| {}).expect("no states, no trouble");
+    }
+}

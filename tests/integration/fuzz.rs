@@ -1,0 +1,174 @@
+//! A structure-aware fuzzer (proptest): models put together from the language's pieces —
+//! elements of every kind with linear and expression laws, junctions, bonds between any
+//! names, parameters at the edges of floating point, controllers, outputs — run through
+//! check, equations, compilation and a short simulation. None may panic, and none under
+//! 4 KB may take a second. proptest shrinks a failing model to a small one and keeps it
+//! in `proptest-regressions/`, so every crash found is replayed from then on.
+
+use crate::mutate::pipeline;
+use proptest::prelude::*;
+use shhs_compiler::MemoryLoader;
+use std::time::{Duration, Instant};
+
+/// Names the random statements declare and refer to; `cap`, `res` and `n0` are the
+/// circuit's, so some statements reach into it (and some collide with it).
+const NAMES: [&str; 8] = ["a", "b", "cap", "res", "n0", "j1", "p", "x"];
+const VALUES: [&str; 12] = [
+    "0", "1", "-1", "2.5", "1e308", "1e-300", "1e-9", "1e12", "0.5", "100", "-1e-3", "3",
+];
+const UNITS: [&str; 10] = [
+    "",
+    " Pa",
+    " m^3/Pa",
+    " kg",
+    " ohm",
+    " F",
+    " N*s/m",
+    " cc/rev",
+    " Pa*s/m^3",
+    " rad/s",
+];
+const KINDS: [&str; 12] = [
+    "Se", "Sf", "MSe", "MSf", "R", "C", "I", "TF", "GY", "MTF", "MR", "MGY",
+];
+const DOMAINS: [&str; 5] = [
+    "",
+    "hydraulic, ",
+    "rotational, ",
+    "electrical, ",
+    "translational, ",
+];
+
+fn pick<T: Clone + std::fmt::Debug + 'static>(xs: &'static [T]) -> impl Strategy<Value = T> {
+    prop::sample::select(xs.to_vec())
+}
+
+fn quantity() -> impl Strategy<Value = String> {
+    (pick(&VALUES), pick(&UNITS)).prop_map(|(v, u)| format!("{v}{u}"))
+}
+
+fn expression() -> impl Strategy<Value = String> {
+    let leaf = prop_oneof![
+        quantity(),
+        pick(&NAMES).prop_map(|n| n.to_string()),
+        pick(&NAMES).prop_map(|n| format!("{n}.e")),
+        pick(&NAMES).prop_map(|n| format!("{n}.q")),
+        Just("t".to_string()),
+    ];
+    leaf.prop_recursive(3, 12, 3, |inner| {
+        prop_oneof![
+            (
+                inner.clone(),
+                pick(&["+", "-", "*", "/", "^"]),
+                inner.clone()
+            )
+                .prop_map(|(a, op, b)| format!("({a} {op} {b})")),
+            (pick(&["sqrt", "exp", "ln", "abs", "tanh"]), inner.clone())
+                .prop_map(|(f, a)| format!("{f}({a})")),
+            (inner.clone(), inner.clone(), inner)
+                .prop_map(|(c, a, b)| format!("if {c} > 0 then {a} else {b}")),
+        ]
+    })
+}
+
+fn element() -> impl Strategy<Value = String> {
+    (
+        pick(&NAMES),
+        pick(&KINDS),
+        pick(&DOMAINS),
+        0..4usize,
+        quantity(),
+        expression(),
+    )
+        .prop_map(|(name, kind, domain, law, q, e)| {
+            let args = match (kind, law) {
+                ("R" | "MR", 0) => format!("{domain}r = {q}"),
+                ("C", 0) => format!("{domain}c = {q}"),
+                ("I", 0) => format!("{domain}i = {q}"),
+                ("TF" | "GY" | "MTF" | "MGY", _) => format!("{domain}ratio = {q}"),
+                ("Se" | "MSe", _) => format!("{domain}effort = {e}"),
+                ("Sf" | "MSf", _) => format!("{domain}flow = {e}"),
+                (_, 1) => format!("{domain}through, r = {q}"),
+                _ => domain.trim_end_matches(", ").to_string(),
+            };
+            let body = match (kind, law) {
+                ("R" | "MR", 2) => format!(" {{ flow = {e} }}"),
+                ("C", 2 | 3) => format!(" {{ effort = {e} }}"),
+                ("I", 2 | 3) => format!(" {{ flow = {e} }}"),
+                _ => String::new(),
+            };
+            format!("    element {name}: {kind}({args}){body}\n")
+        })
+}
+
+fn statement() -> impl Strategy<Value = String> {
+    prop_oneof![
+        4 => element(),
+        2 => (pick(&NAMES), pick(&["0", "1"])).prop_map(|(n, k)| format!("    junction {n}: {k}\n")),
+        4 => (pick(&NAMES), pick(&["->", "<-"]), pick(&NAMES))
+            .prop_map(|(a, d, b)| format!("    bond {a} {d} {b}\n")),
+        2 => (pick(&NAMES), quantity()).prop_map(|(n, q)| format!("    param {n} = {q}\n")),
+        1 => (pick(&NAMES), expression()).prop_map(|(n, e)| format!("    output {n} = {e}\n")),
+        1 => (pick(&NAMES), expression()).prop_map(|(n, e)| format!("    energy {n} = integral({e})\n")),
+        1 => (pick(&NAMES), quantity()).prop_map(|(n, q)| format!("    initial {n}.q = {q}\n")),
+        1 => expression().prop_map(|e| format!(
+            "    controller k {{\n        state s = 0\n        der(s) = {e}\n        signal u = s\n    }}\n"
+        )),
+    ]
+}
+
+/// A well-formed electrical circuit (source, C, R, I on two junctions) whose laws and
+/// values are random, at the edges of floating point included, so that most cases reach
+/// the equations, the JIT and the integrator.
+fn circuit() -> impl Strategy<Value = String> {
+    (
+        pick(&["Se", "Sf", "MSe", "MSf"]),
+        (pick(&VALUES), pick(&VALUES), pick(&VALUES), pick(&VALUES), pick(&VALUES)),
+        0..3usize,
+        pick(&["0", "1"]),
+        pick(&["sin", "tanh", "exp", "sqrt", "abs"]),
+    )
+        .prop_map(|(src, (v, c, r, i, w), law, k, f)| {
+            let (var, unit) = if src.ends_with("Se") { ("effort", "V") } else { ("flow", "A") };
+            let cap = match law {
+                0 => format!("C(c = {c} F)"),
+                1 => format!("C {{ effort = {w} V * tanh(q / ({c} C)) }}"),
+                _ => format!("C {{ effort = {w} V * {f}(q / ({c} C)) }}"),
+            };
+            let other = if k == "0" { "1" } else { "0" };
+            format!(
+                "    element src: {src}(electrical, {var} = {v} {unit} * {f}(t / (1 s)))\n    element cap: {cap}\n    element res: R(r = {r} ohm)\n    element ind: I(i = {i} H)\n    junction n0: {k}\n    junction n1: {other}\n    bond src -> n0\n    bond n0 -> cap\n    bond n0 -> n1\n    bond n1 -> res\n    bond n1 -> ind\n    output v = cap.e\n    energy E = integral(res.e * res.f)\n"
+            )
+        })
+}
+
+/// A circuit alone, a circuit with a few random statements, or random statements alone.
+fn model() -> impl Strategy<Value = String> {
+    let wrap = |body: String| format!("model Fuzz {{\n{body}}}\n");
+    prop_oneof![
+        2 => circuit().prop_map(wrap),
+        1 => (circuit(), prop::collection::vec(statement(), 1..3))
+            .prop_map(move |(c, s)| wrap(c + &s.concat())),
+        1 => prop::collection::vec(statement(), 1..12).prop_map(move |s| wrap(s.concat())),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
+    #[test]
+    fn generated_models_never_panic_or_hang(text in model()) {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let start = Instant::now();
+        let result = pipeline("fuzz.shhs", &text, &MemoryLoader::default());
+        let took = start.elapsed();
+        std::panic::set_hook(previous);
+        if std::env::var("SHHS_FUZZ_STAGES").is_ok() {
+            eprintln!("stage {:?}", result);
+        }
+        prop_assert!(result.is_ok(), "panic: {:?}\n--- input ---\n{}", result, text);
+        if text.len() < 4096 {
+            prop_assert!(took < Duration::from_secs(1), "took {:?}\n--- input ---\n{}", took, text);
+        }
+    }
+}
