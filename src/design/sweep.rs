@@ -328,12 +328,11 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
         text.push('\n');
     }
     crate::simulate::write_atomic(out, &text)?;
-    let nvars = columns.split(',').count().saturating_sub(1);
-    // Columns: index, vars…, feasible, …: find the number of variables from the header.
+    // Columns: index, the variables, `feasible`, …
     let nvars = columns
         .split(',')
         .position(|c| c == "feasible")
-        .map_or(nvars, |p| p - 1);
+        .map_or(0, |p| p - 1);
     let (best, _) = best_rows(&rows, nvars, 5);
     Ok((rows.len(), best))
 }
