@@ -181,6 +181,9 @@ fn header(ss: &StateSpace) -> String {
 }
 
 pub struct Outcome {
+    /// The trace miss, RMS and largest |v_ref − v| over the recorded points, where the
+    /// model has outputs `v_ref` and `v` (a vehicle following a cycle).
+    pub trace: Option<(f64, f64)>,
     pub stats: Stats,
     pub failure: Option<Failure>,
     pub wall: f64,
@@ -263,6 +266,21 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     if let Some(f) = &failure {
         let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));
     }
+    let output = |name: &str| ss.outputs.iter().position(|o| o.name == name);
+    let trace = match (output("v_ref"), output("v")) {
+        (Some(r), Some(v)) if cut > 1 => {
+            let e: Vec<f64> = (0..cut).map(|k| series[r][k] - series[v][k]).collect();
+            let (mut sq, mut worst) = (0.0, 0.0f64);
+            for k in 1..cut {
+                let dt = rows[k].0 - rows[k - 1].0;
+                sq += 0.5 * dt * (e[k] * e[k] + e[k - 1] * e[k - 1]);
+                worst = worst.max(e[k].abs());
+            }
+            let span = (rows[cut - 1].0 - rows[0].0).max(1e-300);
+            Some(((sq / span).sqrt(), worst))
+        }
+        _ => None,
+    };
     let plot = req.plot.as_ref().map(|_| {
         let t: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
         // The model's own outputs (its components' are in the CSV); all if it has none.
@@ -282,6 +300,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     });
     Ok((
         Outcome {
+            trace,
             stats,
             failure,
             wall,
@@ -346,10 +365,26 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
         .filter(|(s, _)| matches!(s.kind, StateKind::Energy { .. }))
         .map(|(s, v)| (s.name.clone(), *v, unit_of(s)))
         .collect();
+    // Figure 9's ratios, where the model has its energies.
+    let energy = |name: &str| energies.iter().find(|(n, _, _)| n == name).map(|e| e.1);
+    let mut ratios: Vec<(&str, f64)> = Vec::new();
+    if let (Some(i), Some(o)) = (energy("E_in"), energy("E_out")) {
+        ratios.push(("eta_EE = E_out/E_in", o / i));
+    }
+    if let (Some(r), Some(b)) = (energy("R_E"), energy("B_E")) {
+        ratios.push(("eta_RE = R_E/B_E", r / b));
+    }
     if json {
         let mut e = serde_json::Map::new();
         for (n, v, _) in &energies {
             e.insert(n.clone(), serde_json::json!(v));
+        }
+        let mut r = serde_json::Map::new();
+        for (n, v) in &ratios {
+            r.insert(
+                n.split(' ').next().unwrap_or(n).to_string(),
+                serde_json::json!(v),
+            );
         }
         let v = serde_json::json!({
             "model": ss.name,
@@ -365,6 +400,8 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
             "compile_seconds": o.compile,
             "wall_seconds": o.wall,
             "final_integrals_SI": e,
+            "ratios": r,
+            "trace_miss_m_per_s": o.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
             "audit": audit.as_ref().map(|a| serde_json::json!({
                 "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
                 "delivered_J": a.delivered,
@@ -412,8 +449,18 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
         o.compile * 1e3,
         o.wall * 1e3
     );
-    for (n, v, unit) in energies {
+    for (n, v, unit) in &energies {
         let _ = writeln!(s, "  {n} = {v:.6e} {unit}");
+    }
+    for (n, v) in &ratios {
+        let _ = writeln!(s, "  {n} = {:.2} %", 100.0 * v);
+    }
+    if let Some((rms, max)) = o.trace {
+        // EPA's tolerance for following a cycle is ±2 mph (0.894 m/s).
+        let _ = writeln!(
+            s,
+            "  trace miss: RMS {rms:.3} m/s, largest {max:.3} m/s (EPA's tolerance ±0.894 m/s)"
+        );
     }
     if let Some(a) = audit {
         let _ = writeln!(

@@ -194,6 +194,19 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
         (car - road).abs() <= 0.01 * car,
         "car {car} J vs road + brake {road} J (the rest is kinetic)"
     );
+    // Figure 9's ratios and the trace miss are in the summary, consistent with the
+    // energies and with the model's own RMS output.
+    let eta = v["ratios"]["eta_EE"].as_f64().unwrap();
+    let e_out = v["final_integrals_SI"]["E_out"].as_f64().unwrap();
+    assert!((eta - e_out / e_in).abs() <= 1e-12, "{eta}");
+    let rms = v["trace_miss_m_per_s"]["rms"].as_f64().unwrap();
+    let miss_sq = v["final_integrals_SI"]["miss_sq"].as_f64().unwrap();
+    let exact = (miss_sq / 1369.0).sqrt();
+    assert!(
+        (rms - exact).abs() <= 0.02 * exact,
+        "sampled {rms} vs integrated {exact}"
+    );
+    assert!(v["trace_miss_m_per_s"]["max"].as_f64().unwrap() >= rms);
 }
 
 #[test]
