@@ -180,6 +180,19 @@ fn header(ss: &StateSpace) -> String {
     h
 }
 
+/// The end of a run when none is asked for: the end of the input tables, else 10 s.
+pub fn default_t_end(series: &[Series]) -> f64 {
+    let last = series
+        .iter()
+        .filter_map(|s| s.times.last().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    if last.is_finite() {
+        last
+    } else {
+        10.0
+    }
+}
+
 pub struct Outcome {
     /// The trace miss, RMS and largest |v_ref − v| over the recorded points, where the
     /// model has outputs `v_ref` and `v` (a vehicle following a cycle).
@@ -197,17 +210,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     let model = CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
     let compile = t0.elapsed().as_secs_f64();
     let series = load_series_with(ss, req.cycle.as_deref())?;
-    let t_end = req.t_end.unwrap_or_else(|| {
-        let last = series
-            .iter()
-            .filter_map(|s| s.times.last().copied())
-            .fold(f64::NEG_INFINITY, f64::max);
-        if last.is_finite() {
-            last
-        } else {
-            10.0
-        }
-    });
+    let t_end = req.t_end.unwrap_or_else(|| default_t_end(&series));
     let mut sim = Simulation::new(&model, series)?;
     let mut x = sim.initial();
     let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();

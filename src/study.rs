@@ -57,17 +57,9 @@ struct Setup {
 
 fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, String> {
     let series = crate::simulate::load_series_with(ss, c.cycle.as_deref())?;
-    let t_end = c.t_end.unwrap_or_else(|| {
-        let last = series
-            .iter()
-            .filter_map(|s| s.times.last().copied())
-            .fold(f64::NEG_INFINITY, f64::max);
-        if last.is_finite() {
-            last
-        } else {
-            10.0
-        }
-    });
+    let t_end = c
+        .t_end
+        .unwrap_or_else(|| crate::simulate::default_t_end(&series));
     let problem = Problem::new(ss, &c.spec, t_end, c.options.clone())?;
     for n in &problem.notes {
         eprintln!("note: {n}");

@@ -283,6 +283,13 @@ pub fn minimise(
             alpha *= next;
         }
         let Some((ut, ft, gt, ct, et)) = accepted else {
+            // The quasi-Newton direction led nowhere: once more along the (projected)
+            // gradient before giving up.
+            if updated && evaluations < o.max_evaluations {
+                h = DMatrix::identity(n, n);
+                updated = false;
+                continue;
+            }
             reason = if evaluations >= o.max_evaluations {
                 format!(
                     "stopped: the budget of {} evaluations is spent",

@@ -1,18 +1,7 @@
 //! The command line: summaries, DOT, exit codes.
 
+use crate::{shhs, temp};
 use std::process::Command;
-
-fn shhs(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_shhs"))
-        .args(args)
-        .output()
-        .expect("run shhs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn check_prints_a_one_line_summary() {
@@ -54,12 +43,6 @@ fn graph_prints_dot_with_half_arrows() {
     assert!(out.contains("arrowhead=lhalf"));
     assert!(out.contains("label=\"C: cap\""));
     assert!(out.contains("e0 -> e2"), "{out}");
-}
-
-fn temp(name: &str) -> String {
-    let dir = std::env::temp_dir().join(format!("shhs-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name).to_string_lossy().into_owned()
 }
 
 #[test]

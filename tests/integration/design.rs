@@ -2,11 +2,11 @@
 //! optimiser, and sweeps that shard, merge and resume into the bytes of one run.
 
 use crate::equations::state_space;
+use crate::{shhs, temp};
 use shhs::design::problem::{Problem, Spec};
 use shhs::design::Evaluator;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Sensitivity, Simulation};
 use shhs_runtime::{integrate, Options};
-use std::process::Command;
 
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
@@ -164,24 +164,6 @@ fn the_hybrids_gradient_matches_central_differences() {
             g[k]
         );
     }
-}
-
-fn shhs(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_shhs"))
-        .args(args)
-        .output()
-        .expect("run shhs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn temp(name: &str) -> String {
-    let dir = std::env::temp_dir().join(format!("shhs-design-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name).to_string_lossy().into_owned()
 }
 
 /// A 3 × 3 grid over the first minute of the UDDS (it idles for 20 s): small enough

@@ -30,3 +30,23 @@ pub fn stem(path: &str) -> String {
         .to_string_lossy()
         .into_owned()
 }
+
+/// Run the `shhs` binary: exit code, stdout, stderr.
+pub fn shhs(args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shhs"))
+        .args(args)
+        .output()
+        .expect("run shhs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A path for `name` in this test run's own temporary directory.
+pub fn temp(name: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("shhs-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name).to_string_lossy().into_owned()
+}

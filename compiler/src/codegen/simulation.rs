@@ -327,19 +327,15 @@ impl<'m> Simulation<'m> {
                 message: "∂r/∂z is singular: an algebraic loop has no unique solution here".into(),
             });
         }
-        for j in 0..nx {
-            for a in 0..nz {
-                self.col[a] = self.rx[a + nz * j];
-            }
-            lu_solve(&self.w, &self.piv, &mut self.col);
-            for i in 0..nx {
-                let mut s = 0.0;
-                for a in 0..nz {
-                    s += self.fz[i + nx * a] * self.col[a];
-                }
-                jac[i + nx * j] -= s;
-            }
-        }
+        eliminate(
+            &self.w,
+            &self.piv,
+            &self.fz,
+            &mut self.col,
+            &self.rx,
+            jac,
+            nx,
+        );
         Ok(())
     }
 
@@ -368,23 +364,17 @@ impl<'m> Simulation<'m> {
         if self.z.is_empty() {
             return Ok(());
         }
-        let (nx, nz) = (x.len(), self.z.len());
-        let k = dfdp.outputs / nx.max(1);
         let drdp = self.model.fns.drdp.expect("∂r/∂p");
         drdp.call(t, x, &self.p, &self.u, &self.z, &mut self.rp);
-        for j in 0..k {
-            for a in 0..nz {
-                self.col[a] = self.rp[a + nz * j];
-            }
-            lu_solve(&self.w, &self.piv, &mut self.col);
-            for i in 0..nx {
-                let mut s = 0.0;
-                for a in 0..nz {
-                    s += self.fz[i + nx * a] * self.col[a];
-                }
-                fp[i + nx * j] -= s;
-            }
-        }
+        eliminate(
+            &self.w,
+            &self.piv,
+            &self.fz,
+            &mut self.col,
+            &self.rp,
+            fp,
+            x.len(),
+        );
         Ok(())
     }
 
@@ -406,6 +396,29 @@ impl<'m> Simulation<'m> {
         let d = &self.work[bi].d;
         for (a, &k) in block.unknowns.iter().enumerate() {
             self.z[k as usize] += lambda * d[a];
+        }
+    }
+}
+
+/// The unknowns eliminated by the implicit function theorem: for each column j of `src`
+/// (nz×k, ∂r/∂x or ∂r/∂p), out[:, j] −= ∂f/∂z · (∂r/∂z)⁻¹ · src[:, j], with `w` holding
+/// ∂r/∂z factorised and `fz` ∂f/∂z (nx×nz).
+fn eliminate(
+    w: &DMatrix<f64>,
+    piv: &[usize],
+    fz: &[f64],
+    col: &mut DVector<f64>,
+    src: &[f64],
+    out: &mut [f64],
+    nx: usize,
+) {
+    let nz = col.len();
+    for (j, s) in src.chunks_exact(nz.max(1)).enumerate() {
+        col.as_mut_slice().copy_from_slice(s);
+        lu_solve(w, piv, col);
+        for i in 0..nx {
+            let v: f64 = (0..nz).map(|a| fz[i + nx * a] * col[a]).sum();
+            out[i + nx * j] -= v;
         }
     }
 }
