@@ -407,7 +407,15 @@ pub fn run() -> i32 {
                 history,
             };
             with_model(&file, &study.set, |r| match derive(r) {
-                Ok(ss) => report(crate::study::optimize(&ss, &req)),
+                Ok(ss) => {
+                    let tables: Vec<String> = ss.inputs.iter().map(|u| u.path.clone()).collect();
+                    let outs = [req.plot.as_deref(), req.history.as_deref()];
+                    if let Err(e) = refuse_sources(r, &tables, &outs) {
+                        eprintln!("error: {e}");
+                        return EXIT_USAGE;
+                    }
+                    report(crate::study::optimize(&ss, &req))
+                }
                 Err(code) => code,
             })
         }
@@ -446,7 +454,14 @@ pub fn run() -> i32 {
                 model_path: file.clone(),
             };
             with_model(&file, &study.set, |r| match derive(r) {
-                Ok(ss) => report(crate::study::run_sweep(&ss, &req)),
+                Ok(ss) => {
+                    let tables: Vec<String> = ss.inputs.iter().map(|u| u.path.clone()).collect();
+                    if let Err(e) = refuse_sources(r, &tables, &[Some(&req.out)]) {
+                        eprintln!("error: {e}");
+                        return EXIT_USAGE;
+                    }
+                    report(crate::study::run_sweep(&ss, &req))
+                }
                 Err(code) => code,
             })
         }
@@ -468,6 +483,34 @@ pub fn run() -> i32 {
     }
 }
 
+/// An output path that names a file the run reads (the model, an import, a table) is
+/// refused before anything is written: results never overwrite their sources.
+fn refuse_sources(
+    r: &shhs_compiler::Resolved,
+    tables: &[String],
+    outputs: &[Option<&str>],
+) -> Result<(), String> {
+    let same = |a: &str, b: &str| match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    };
+    for out in outputs.iter().flatten() {
+        let sources = r
+            .sources
+            .paths()
+            .map(str::to_string)
+            .chain(tables.iter().cloned());
+        for src in sources {
+            if same(out, &src) {
+                return Err(format!(
+                    "`{out}` is a file this run reads (`{src}`): write the results to another file"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Print a study's report, or its error with its exit code.
 fn report(result: Result<String, crate::study::Failed>) -> i32 {
     match result {
@@ -487,6 +530,12 @@ fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 
         Ok(ss) => ss,
         Err(code) => return code,
     };
+    let mut tables: Vec<String> = ss.inputs.iter().map(|u| u.path.clone()).collect();
+    tables.extend(req.cycle.iter().cloned());
+    if let Err(e) = refuse_sources(r, &tables, &[req.csv.as_deref(), req.plot.as_deref()]) {
+        eprintln!("error: {e}");
+        return EXIT_USAGE;
+    }
     let (outcome, csv, svg) = match crate::simulate::run(&ss, req) {
         Ok(x) => x,
         Err(e) => {

@@ -63,6 +63,11 @@ impl SourceMap {
         });
         FileId(self.files.len() as u32 - 1)
     }
+    /// The paths of every file loaded, the root first.
+    pub fn paths(&self) -> impl Iterator<Item = &str> {
+        self.files.iter().map(|f| f.path.as_str())
+    }
+
     pub fn get(&self, id: FileId) -> &SourceFile {
         &self.files[id.0 as usize]
     }

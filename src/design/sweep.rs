@@ -270,6 +270,13 @@ fn best_rows(
 
 /// Join shard files into the file one run of the whole grid writes.
 pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, String)>), String> {
+    if let Some(same) = inputs.iter().find(|i| {
+        matches!((std::fs::canonicalize(i), std::fs::canonicalize(out)), (Ok(a), Ok(b)) if a == b)
+    }) {
+        return Err(format!(
+            "`{out}` is the input `{same}`: write the merged file elsewhere"
+        ));
+    }
     let mut study: Option<(String, String)> = None;
     let mut rows: BTreeMap<u64, String> = BTreeMap::new();
     let mut total = 0u64;

@@ -364,3 +364,37 @@ fn numerical_failures_say_when_and_where_and_keep_the_results() {
         });
     }
 }
+
+/// Results never overwrite what the run reads: the model, its imports, its tables.
+#[test]
+fn outputs_never_overwrite_the_model_or_its_inputs() {
+    let model = temp("own.shhs");
+    let text = std::fs::read_to_string("models/examples/rc.shhs").unwrap();
+    std::fs::write(&model, &text).unwrap();
+    for args in [
+        vec!["simulate", model.as_str(), "-o", model.as_str()],
+        vec!["simulate", model.as_str(), "--plot", model.as_str()],
+    ] {
+        let (code, _, err) = shhs(&args);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("a file this run reads"), "{err}");
+        assert_eq!(std::fs::read_to_string(&model).unwrap(), text);
+    }
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/shhs.shhs",
+        "--t-end",
+        "1s",
+        "-o",
+        "models/cycles/udds.csv",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    let (code, _, err) = shhs(&[
+        "merge",
+        "-o",
+        "models/cycles/udds.csv",
+        "models/cycles/udds.csv",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("write the merged file elsewhere"), "{err}");
+}
