@@ -94,7 +94,7 @@ pub struct Block {
 }
 
 /// How a zero-order causal loop was solved.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LoopSolution {
     /// Linear, solved symbolically when the equations were derived.
     Symbolic,
@@ -109,7 +109,11 @@ pub struct LoopInfo {
     pub torn: Vec<String>,
     /// The elements around it.
     pub elements: Vec<String>,
+    /// How the run-time part is solved (symbolic only if all of it is).
     pub solution: LoopSolution,
+    /// Torn variables solved explicitly from the others (`solve::peel`): they leave
+    /// the Newton iteration.
+    pub explicit: usize,
 }
 
 /// A storage in derivative causality, eliminated: it has no state of its own.
@@ -331,9 +335,15 @@ impl fmt::Display for StateSpace {
                     "nonlinear, Newton iteration in the right-hand side".to_string()
                 }
             };
+            let explicit = match (l.solution, l.explicit) {
+                (LoopSolution::Newton { .. }, n) if n > 0 => {
+                    format!(" for {} of them, the other {n} explicit", l.torn.len() - n)
+                }
+                _ => String::new(),
+            };
             writeln!(
                 f,
-                "  loop {k}: {}; torn: {}; {how}",
+                "  loop {k}: {}; torn: {}; {how}{explicit}",
                 l.elements.join(", "),
                 l.torn.join(", ")
             )?;

@@ -64,6 +64,13 @@ impl Builder<'_> {
                     }
                 }
                 None => {
+                    let block = self.peel(block, &mut current, &mut subst, &mut solution);
+                    let res: Vec<Id> = block.iter().map(|&u| current[u as usize]).collect();
+                    let in_block = |n: Node| matches!(n, Node::Unknown(u) if block.contains(&u));
+                    let linear = block.iter().all(|&u| {
+                        let d = self.dag.derivative(&res, Node::Unknown(u));
+                        d.iter().all(|&j| !self.dag.depends(j, in_block))
+                    });
                     for &u in &block {
                         solution[u as usize] = Some(LoopSolution::Newton { linear });
                     }
@@ -156,6 +163,13 @@ impl Builder<'_> {
                 block_of[u as usize] = bi;
             }
         }
+        // A block is Newton's if any of its unknowns is left to the iteration.
+        let mut newton_block = vec![false; n.max(1)];
+        for (u, s) in solution.iter().enumerate() {
+            if matches!(s, Some(LoopSolution::Newton { .. })) {
+                newton_block[block_of[u]] = true;
+            }
+        }
         let mut seen: Vec<usize> = Vec::new();
         for (u, x) in self.unknowns.iter().enumerate() {
             let elements: Vec<String> = match x.origin {
@@ -164,8 +178,14 @@ impl Builder<'_> {
                 UnkOrigin::Derivative(_) => continue,
             };
             let solution = solution[u].clone().expect("every unknown is solved");
+            // Peeled out of a Newton block: explicit, but the loop is still Newton's.
+            let peeled = solution == LoopSolution::Symbolic && newton_block[block_of[u]];
             match seen.iter().position(|&b| b == block_of[u]) {
                 Some(i) => {
+                    if solution != LoopSolution::Symbolic {
+                        loops[i].solution = solution;
+                    }
+                    loops[i].explicit += peeled as usize;
                     loops[i].torn.push(x.name.clone());
                     loops[i].elements.extend(elements);
                     loops[i].elements.sort();
@@ -179,6 +199,7 @@ impl Builder<'_> {
                         torn: vec![x.name.clone()],
                         elements,
                         solution,
+                        explicit: peeled as usize,
                     });
                 }
             }
@@ -198,6 +219,63 @@ impl Builder<'_> {
             outputs,
             loops,
             eliminated,
+        }
+    }
+}
+
+impl Builder<'_> {
+    /// Tear a block that Newton must solve down to what it must: an unknown whose own
+    /// residual is `c·z + h` with c a non-zero constant and h free of z (a torn variable
+    /// that another simply equals, a flow that a valve law gives outright) is solved for
+    /// and substituted into the rest, repeatedly. The four-way junction of the series
+    /// hybrid goes from five Newton unknowns to three. Returns the unknowns left.
+    fn peel(
+        &mut self,
+        mut block: Vec<u32>,
+        current: &mut [Id],
+        subst: &mut HashMap<Node, Id>,
+        solution: &mut [Option<LoopSolution>],
+    ) -> Vec<u32> {
+        loop {
+            let found = block.iter().position(|&u| {
+                let r = current[u as usize];
+                let d = self.dag.derivative(&[r], Node::Unknown(u))[0];
+                self.dag
+                    .constant(d)
+                    .is_some_and(|c| c != 0.0 && c.is_finite())
+            });
+            let Some(i) = found else {
+                return block;
+            };
+            if block.len() == 1 {
+                return block; // a single equation is solved as well by Newton's first step
+            }
+            let u = block.remove(i);
+            let r = current[u as usize];
+            let d = self.dag.derivative(&[r], Node::Unknown(u))[0];
+            let c = self.dag.constant(d).unwrap_or(1.0);
+            // z = −(r with z = 0)/c.
+            let zero: HashMap<Node, Id> = [(Node::Unknown(u), self.dag.num(0.0))]
+                .into_iter()
+                .collect();
+            let h = self.dag.substitute(&[r], &zero)[&r];
+            let k = self.dag.num(-1.0 / c);
+            let z = self.dag.mul(k, h);
+            let one: HashMap<Node, Id> = [(Node::Unknown(u), z)].into_iter().collect();
+            let rest: Vec<Id> = block.iter().map(|&v| current[v as usize]).collect();
+            let m = self.dag.substitute(&rest, &one);
+            for (&v, r) in block.iter().zip(&rest) {
+                current[v as usize] = m[r];
+            }
+            // Earlier substitutions may mention u: close them over its solution.
+            let keys: Vec<Node> = subst.keys().copied().collect();
+            let vals: Vec<Id> = keys.iter().map(|k| subst[k]).collect();
+            let mv = self.dag.substitute(&vals, &one);
+            for (k, v) in keys.iter().zip(&vals) {
+                subst.insert(*k, mv[v]);
+            }
+            subst.insert(Node::Unknown(u), z);
+            solution[u as usize] = Some(LoopSolution::Symbolic);
         }
     }
 }
