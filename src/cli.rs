@@ -408,13 +408,12 @@ pub fn run() -> i32 {
             };
             with_model(&file, &study.set, |r| match derive(r) {
                 Ok(ss) => {
-                    let tables: Vec<String> = ss.inputs.iter().map(|u| u.path.clone()).collect();
                     let outs = [req.plot.as_deref(), req.history.as_deref()];
-                    if let Err(e) = refuse_sources(r, &tables, &outs) {
-                        eprintln!("error: {e}");
-                        return EXIT_USAGE;
+                    let cycle = req.common.cycle.as_deref();
+                    match refuse_sources(r, &ss, cycle, &outs) {
+                        Ok(()) => report(crate::study::optimize(&ss, &req)),
+                        Err(code) => code,
                     }
-                    report(crate::study::optimize(&ss, &req))
                 }
                 Err(code) => code,
             })
@@ -455,12 +454,11 @@ pub fn run() -> i32 {
             };
             with_model(&file, &study.set, |r| match derive(r) {
                 Ok(ss) => {
-                    let tables: Vec<String> = ss.inputs.iter().map(|u| u.path.clone()).collect();
-                    if let Err(e) = refuse_sources(r, &tables, &[Some(&req.out)]) {
-                        eprintln!("error: {e}");
-                        return EXIT_USAGE;
+                    let cycle = req.common.cycle.as_deref();
+                    match refuse_sources(r, &ss, cycle, &[Some(&req.out)]) {
+                        Ok(()) => report(crate::study::run_sweep(&ss, &req)),
+                        Err(code) => code,
                     }
-                    report(crate::study::run_sweep(&ss, &req))
                 }
                 Err(code) => code,
             })
@@ -483,29 +481,31 @@ pub fn run() -> i32 {
     }
 }
 
-/// An output path that names a file the run reads (the model, an import, a table) is
-/// refused before anything is written: results never overwrite their sources.
+/// An output path that names a file the run reads (the model, an import, a table, the
+/// `--cycle` file) is refused before anything is written: results never overwrite their
+/// sources. `Err` holds the exit code, the message printed.
 fn refuse_sources(
     r: &shhs_compiler::Resolved,
-    tables: &[String],
+    ss: &shhs_compiler::equations::StateSpace,
+    cycle: Option<&str>,
     outputs: &[Option<&str>],
-) -> Result<(), String> {
+) -> Result<(), i32> {
     let same = |a: &str, b: &str| match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
     };
+    let sources: Vec<&str> = r
+        .sources
+        .paths()
+        .chain(ss.inputs.iter().map(|u| u.path.as_str()))
+        .chain(cycle)
+        .collect();
     for out in outputs.iter().flatten() {
-        let sources = r
-            .sources
-            .paths()
-            .map(str::to_string)
-            .chain(tables.iter().cloned());
-        for src in sources {
-            if same(out, &src) {
-                return Err(format!(
-                    "`{out}` is a file this run reads (`{src}`): write the results to another file"
-                ));
-            }
+        if let Some(src) = sources.iter().find(|src| same(out, src)) {
+            eprintln!(
+                "error: `{out}` is a file this run reads (`{src}`): write the results to another file"
+            );
+            return Err(EXIT_USAGE);
         }
     }
     Ok(())
@@ -530,11 +530,9 @@ fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 
         Ok(ss) => ss,
         Err(code) => return code,
     };
-    let mut tables: Vec<String> = ss.inputs.iter().map(|u| u.path.clone()).collect();
-    tables.extend(req.cycle.iter().cloned());
-    if let Err(e) = refuse_sources(r, &tables, &[req.csv.as_deref(), req.plot.as_deref()]) {
-        eprintln!("error: {e}");
-        return EXIT_USAGE;
+    let outs = [req.csv.as_deref(), req.plot.as_deref()];
+    if let Err(code) = refuse_sources(r, &ss, req.cycle.as_deref(), &outs) {
+        return code;
     }
     let (outcome, csv, svg) = match crate::simulate::run(&ss, req) {
         Ok(x) => x,
