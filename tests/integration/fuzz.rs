@@ -163,6 +163,8 @@ proptest! {
         let result = pipeline("fuzz.shhs", &text, &MemoryLoader::default());
         let took = start.elapsed();
         std::panic::set_hook(previous);
+        // `SHHS_FUZZ_STAGES=1 cargo test fuzz -- --nocapture` shows how far each model
+        // got (0 check … 4 simulated): the generator should keep reaching the integrator.
         if std::env::var("SHHS_FUZZ_STAGES").is_ok() {
             eprintln!("stage {:?}", result);
         }
