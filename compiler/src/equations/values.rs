@@ -1,6 +1,7 @@
 //! Physical sanity of the constants, before any equation is built: every parameter is a
 //! finite number, a linear C's or I's coefficient is positive, a linear R's is not
-//! negative, a constant TF/GY ratio is finite and not zero. A zero bulk modulus or a
+//! negative, a constant TF/GY ratio is finite and not zero, and no law, signal or output
+//! divides by a constant that is zero. A zero bulk modulus or a
 //! negative mass would otherwise surface as a blow-up in the middle of a simulation.
 
 use super::build::Builder;
@@ -23,6 +24,32 @@ impl Builder<'_> {
                         .help("look for a division by zero or an overflow in its expression (or in its `--set`)"),
                     );
                 }
+            }
+        }
+        // Divisions by a constant zero, wherever an expression is evaluated in time.
+        let mut places: Vec<(&Expr, crate::source::Span, String)> = Vec::new();
+        for el in &g.elements {
+            if let Law::Effort(x) | Law::Flow(x) = &el.law {
+                places.push((
+                    x,
+                    el.span,
+                    format!("the law of {} `{}`", el.kind.name(), el.name),
+                ));
+            }
+        }
+        for sg in &g.signals {
+            places.push((&sg.value, sg.span, format!("signal `{}`", sg.name)));
+        }
+        for o in g.outputs.iter().chain(&g.energies) {
+            places.push((&o.value, o.span, format!("`{}`", o.name)));
+        }
+        for (x, span, what) in places {
+            if let Some(d) = zero_divisor(g, x) {
+                self.diags.push(
+                    Diagnostic::new(Code::BadValue, format!("{what} divides by zero"))
+                        .label(span, "here")
+                        .help(format!("{d} is 0 for these parameter values")),
+                );
             }
         }
         for el in &g.elements {
@@ -76,6 +103,37 @@ impl Builder<'_> {
                 .help(help),
             );
         }
+    }
+}
+
+/// A divisor in `e` that depends on literals and parameters only and is zero, shown as
+/// a short description of the expression.
+fn zero_divisor(g: &BondGraph, e: &Expr) -> Option<String> {
+    let mut stack = vec![e];
+    while let Some(e) = stack.pop() {
+        match e {
+            Expr::Bin(crate::ast::BinOp::Div, a, b) => {
+                if value(g, b) == Some(0.0) {
+                    return Some(describe(g, b));
+                }
+                stack.extend([a.as_ref(), b.as_ref()]);
+            }
+            Expr::Bin(_, a, b) => stack.extend([a.as_ref(), b.as_ref()]),
+            Expr::Neg(a) | Expr::Not(a) => stack.push(a),
+            Expr::Call(_, args) => stack.extend(args),
+            Expr::If(c, a, b) => stack.extend([c.as_ref(), a.as_ref(), b.as_ref()]),
+            Expr::Num(..) | Expr::Ref(_) => {}
+        }
+    }
+    None
+}
+
+/// A divisor in words: a parameter by name, else what it is made of.
+fn describe(g: &BondGraph, e: &Expr) -> String {
+    match e {
+        Expr::Ref(Ref::Param(i)) => format!("its divisor `{}`", g.params[*i as usize].name),
+        Expr::Num(..) => "its divisor, a literal,".to_string(),
+        _ => "a divisor made of parameters and numbers".to_string(),
     }
 }
 
