@@ -201,21 +201,27 @@ impl Expr {
 
     /// The value, if the expression holds numbers only.
     pub fn constant(&self) -> Option<f64> {
+        self.value_with(&|_| None)
+    }
+
+    /// The value, with `leaf` giving each reference's (`None` where it has none).
+    pub fn value_with(&self, leaf: &dyn Fn(Ref) -> Option<f64>) -> Option<f64> {
+        let v = |e: &Expr| e.value_with(leaf);
         Some(match self {
             Expr::Num(v, _) => *v,
-            Expr::Ref(_) => return None,
-            Expr::Neg(a) => -a.constant()?,
-            Expr::Not(a) => f64::from(a.constant()? == 0.0),
-            Expr::Bin(op, a, b) => eval_bin(*op, a.constant()?, b.constant()?),
+            Expr::Ref(r) => leaf(*r)?,
+            Expr::Neg(a) => -v(a)?,
+            Expr::Not(a) => f64::from(v(a)? == 0.0),
+            Expr::Bin(op, a, b) => eval_bin(*op, v(a)?, v(b)?),
             Expr::Call(f, args) => {
-                let v: Option<Vec<f64>> = args.iter().map(|a| a.constant()).collect();
-                eval_func(*f, &v?)
+                let x: Option<Vec<f64>> = args.iter().map(v).collect();
+                eval_func(*f, &x?)
             }
             Expr::If(c, a, b) => {
-                if c.constant()? != 0.0 {
-                    a.constant()?
+                if v(c)? != 0.0 {
+                    v(a)?
                 } else {
-                    b.constant()?
+                    v(b)?
                 }
             }
         })

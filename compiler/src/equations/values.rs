@@ -6,7 +6,7 @@
 
 use super::build::Builder;
 use crate::diagnostic::{Code, Diagnostic};
-use crate::expr::{eval_bin, eval_func, Expr, Ref};
+use crate::expr::{Expr, Ref};
 use crate::graph::{fmt_num, BondGraph, Kind, Law};
 
 impl Builder<'_> {
@@ -140,24 +140,9 @@ fn describe(g: &BondGraph, e: &Expr) -> String {
 /// The value of an expression of literals and parameters (`None` if it reads anything
 /// else). Parameters refer to earlier ones without cycles (resolution checked that).
 fn value(g: &BondGraph, e: &Expr) -> Option<f64> {
-    Some(match e {
-        Expr::Num(v, _) => *v,
-        Expr::Ref(Ref::Param(i)) => value(g, &g.params[*i as usize].value)?,
-        Expr::Ref(_) => return None,
-        Expr::Neg(a) => -value(g, a)?,
-        Expr::Not(a) => (value(g, a)? == 0.0) as u8 as f64,
-        Expr::Bin(op, a, b) => eval_bin(*op, value(g, a)?, value(g, b)?),
-        Expr::Call(f, args) => {
-            let v: Option<Vec<f64>> = args.iter().map(|a| value(g, a)).collect();
-            eval_func(*f, &v?)
-        }
-        Expr::If(c, a, b) => {
-            if value(g, c)? != 0.0 {
-                value(g, a)?
-            } else {
-                value(g, b)?
-            }
-        }
+    e.value_with(&|r| match r {
+        Ref::Param(i) => value(g, &g.params[i as usize].value),
+        _ => None,
     })
 }
 
