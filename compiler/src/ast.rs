@@ -69,6 +69,7 @@ pub enum Stmt {
     Element(ElementDecl),
     Bond(BondDecl),
     Input(InputDecl),
+    Map(MapDecl),
     Controller(ControllerDecl),
     Initial(InitialDecl),
     Output(OutputDecl),
@@ -142,6 +143,15 @@ pub struct InputDecl {
 pub enum InputSource {
     Table(TableDecl),
     Expr(Expr),
+}
+
+/// `map bsfc = table("bsfc.csv", speed = rpm [rev/min], …, bsfc = g_kWh [g/(kW*h)])`: the
+/// last column is the value, the ones before it the axes.
+#[derive(Clone, Debug)]
+pub struct MapDecl {
+    pub name: Ident,
+    pub table: TableDecl,
+    pub span: Span,
 }
 
 /// `table("cycles/udds.csv", time = cycSecs [s], speed = cycMps [m/s])`

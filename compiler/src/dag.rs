@@ -8,7 +8,9 @@
 
 use crate::units::Dim;
 use rustc_hash::FxHashMap as HashMap;
+pub use shhs_runtime::map::Part;
 use std::fmt;
+use std::sync::Arc;
 
 pub type Id = u32;
 
@@ -44,6 +46,33 @@ pub enum Bin {
     Ne,
     And,
     Or,
+    /// Map `0` (`Dag::maps`) or one of its partial derivatives at `(a, b)`; `b` is zero
+    /// for a map of one variable.
+    Map(u32, Part),
+}
+
+/// A map the DAG's `Bin::Map` nodes read: its data (shared with the generated code,
+/// which is handed the address) and the dimensions of its value and axes.
+#[derive(Clone, Debug)]
+pub struct DagMap {
+    pub name: String,
+    pub data: Arc<shhs_runtime::map::Map>,
+    pub value: Dim,
+    pub x: Dim,
+    /// `None` for a map of one variable.
+    pub y: Option<Dim>,
+}
+
+impl DagMap {
+    fn dim(&self, part: Part) -> Dim {
+        let y = self.y.unwrap_or(Dim::NONE);
+        match part {
+            Part::Value => self.value,
+            Part::Dx => self.value.div(self.x),
+            Part::Dy => self.value.div(y),
+            Part::Dxy => self.value.div(self.x).div(y),
+        }
+    }
 }
 
 /// A leaf or an operation. Constants are stored by their bits so nodes can be hashed, and
@@ -71,6 +100,7 @@ pub struct Dag {
     nodes: Vec<Node>,
     dims: Vec<Option<Dim>>,
     index: HashMap<Node, Id>,
+    pub maps: Vec<DagMap>,
 }
 
 fn canon(v: f64) -> u64 {
@@ -167,7 +197,32 @@ impl Dag {
         self.intern(Node::Un(op, a), dim)
     }
 
+    /// Map `m`'s `part` at `(x, y)` (`y` zero for a map of one variable).
+    pub fn map(&mut self, m: u32, part: Part, x: Id, y: Id) -> Id {
+        let map = &self.maps[m as usize];
+        if map.y.is_none() && matches!(part, Part::Dy | Part::Dxy) {
+            return self.num(0.0);
+        }
+        let dim = map.dim(part);
+        if let (Some(a), Some(b)) = (self.constant(x), self.constant(y)) {
+            let v = map.data.eval(part, a, b);
+            return self.num_dim(v, dim);
+        }
+        self.intern(Node::Bin(Bin::Map(m, part), x, y), Some(dim))
+    }
+
+    /// The value of `a op b`, maps included.
+    pub fn apply(&self, op: Bin, a: f64, b: f64) -> f64 {
+        match op {
+            Bin::Map(m, part) => self.maps[m as usize].data.eval(part, a, b),
+            _ => eval_bin(op, a, b),
+        }
+    }
+
     pub fn bin(&mut self, op: Bin, a: Id, b: Id) -> Id {
+        if let Bin::Map(m, part) = op {
+            return self.map(m, part, a, b);
+        }
         if let (Some(x), Some(y)) = (self.constant(a), self.constant(b)) {
             let dim = self.bin_dim(op, a, b).unwrap_or(Dim::NONE);
             return self.num_dim(eval_bin(op, x, y), dim);
@@ -494,6 +549,24 @@ impl Dag {
                         self.select(c, da, db)
                     }
                     Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne | Bin::And | Bin::Or => zero,
+                    // The bilinear interpolant's partials are closed under ∂ (∂²/∂x² = 0).
+                    Bin::Map(m, part) => {
+                        let (along_x, along_y) = match part {
+                            Part::Value => (Some(Part::Dx), Some(Part::Dy)),
+                            Part::Dx => (None, Some(Part::Dxy)),
+                            Part::Dy => (Some(Part::Dxy), None),
+                            Part::Dxy => (None, None),
+                        };
+                        let mut sum = zero;
+                        for (p, dv) in [(along_x, da), (along_y, db)] {
+                            if let (Some(p), false) = (p, dv == zero) {
+                                let g = self.map(m, p, a, b);
+                                let t = self.mul(g, dv);
+                                sum = self.add(sum, t);
+                            }
+                        }
+                        sum
+                    }
                 }
             }
             Node::Select(c, a, b) => {
@@ -581,6 +654,8 @@ pub fn eval_bin(op: Bin, a: f64, b: f64) -> f64 {
         Bin::Ne => e(BinOp::Ne, a, b),
         Bin::And => e(BinOp::And, a, b),
         Bin::Or => e(BinOp::Or, a, b),
+        // Maps need their data: `Dag::apply`. Never reached, as no caller folds a map here.
+        Bin::Map(..) => f64::NAN,
     }
 }
 
@@ -662,6 +737,22 @@ impl fmt::Display for Show<'_> {
                     }
                 }
             }
+            Node::Bin(Bin::Map(m, part), a, b) => {
+                let map = &self.dag.maps[m as usize];
+                let suffix = match part {
+                    Part::Value => "",
+                    Part::Dx => ".dx",
+                    Part::Dy => ".dy",
+                    Part::Dxy => ".dxy",
+                };
+                write!(f, "{}{suffix}(", map.name)?;
+                self.sub(a, 0, f)?;
+                if map.y.is_some() {
+                    write!(f, ", ")?;
+                    self.sub(b, 0, f)?;
+                }
+                write!(f, ")")
+            }
             Node::Bin(op @ (Bin::Min | Bin::Max), a, b) => {
                 write!(f, "{}(", if op == Bin::Min { "min" } else { "max" })?;
                 self.sub(a, 0, f)?;
@@ -680,7 +771,9 @@ impl fmt::Display for Show<'_> {
                     Bin::Ne => ("!=", 4),
                     Bin::And => ("and", 2),
                     Bin::Or => ("or", 1),
-                    Bin::Add | Bin::Min | Bin::Max => unreachable!("printed above"),
+                    Bin::Add | Bin::Min | Bin::Max | Bin::Map(..) => {
+                        unreachable!("printed above")
+                    }
                 };
                 let (lmin, rmin) = if op == Bin::Pow {
                     (p + 1, p)

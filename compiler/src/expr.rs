@@ -14,6 +14,8 @@ pub enum Expr {
     Not(Box<Expr>),
     Bin(BinOp, Box<Expr>, Box<Expr>),
     Call(Func, Vec<Expr>),
+    /// Map `0` of the graph (`BondGraph::maps`) at its axes' values.
+    Map(u32, Vec<Expr>),
     If(Box<Expr>, Box<Expr>, Box<Expr>),
 }
 
@@ -171,7 +173,7 @@ impl Expr {
                 a.refs(out);
                 b.refs(out);
             }
-            Expr::Call(_, args) => args.iter().for_each(|a| a.refs(out)),
+            Expr::Call(_, args) | Expr::Map(_, args) => args.iter().for_each(|a| a.refs(out)),
             Expr::If(c, a, b) => {
                 c.refs(out);
                 a.refs(out);
@@ -190,7 +192,7 @@ impl Expr {
                 a.map_refs(f);
                 b.map_refs(f);
             }
-            Expr::Call(_, args) => args.iter_mut().for_each(|a| a.map_refs(f)),
+            Expr::Call(_, args) | Expr::Map(_, args) => args.iter_mut().for_each(|a| a.map_refs(f)),
             Expr::If(c, a, b) => {
                 c.map_refs(f);
                 a.map_refs(f);
@@ -217,6 +219,8 @@ impl Expr {
                 let x: Option<Vec<f64>> = args.iter().map(v).collect();
                 eval_func(*f, &x?)
             }
+            // A map's data is the graph's; the equations stage folds constant calls.
+            Expr::Map(..) => return None,
             Expr::If(c, a, b) => {
                 if v(c)? != 0.0 {
                     v(a)?

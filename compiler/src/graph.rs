@@ -212,6 +212,20 @@ pub struct Input {
     pub span: Span,
 }
 
+/// A quantity tabulated over one or two axes (`map bsfc = table(…)`), called in
+/// expressions as `bsfc(w, T)`.
+#[derive(Clone, Debug)]
+pub struct Map {
+    pub name: String,
+    pub path: String,
+    /// The axes in the order the calls give them; `name` is the mapping's name.
+    pub axes: Vec<Column>,
+    pub value: Column,
+    /// In SI.
+    pub data: std::sync::Arc<shhs_runtime::map::Map>,
+    pub span: Span,
+}
+
 /// A named expression of a controller.
 #[derive(Clone, Debug)]
 pub struct Signal {
@@ -246,6 +260,7 @@ pub struct BondGraph {
     pub name: String,
     pub params: Vec<Param>,
     pub inputs: Vec<Input>,
+    pub maps: Vec<Map>,
     pub elements: Vec<Element>,
     pub bonds: Vec<Bond>,
     pub signals: Vec<Signal>,
@@ -363,6 +378,16 @@ impl fmt::Display for Show<'_> {
                 write!(f, " {} ", op.symbol())?;
                 sub(b, rmin, f)
             }
+            Expr::Map(m, args) => {
+                write!(f, "{}(", self.g.maps[*m as usize].name)?;
+                for (i, a) in args.iter().enumerate() {
+                    if i > 0 {
+                        write!(f, ", ")?;
+                    }
+                    sub(a, 0, f)?;
+                }
+                write!(f, ")")
+            }
             Expr::Call(func, args) => {
                 write!(f, "{}(", func.name())?;
                 for (i, a) in args.iter().enumerate() {
@@ -441,6 +466,33 @@ impl fmt::Display for BondGraph {
                         writeln!(f, "  {} = {} [{}]", i.name, self.show(e), d)?
                     }
                 }
+            }
+        }
+        if !self.maps.is_empty() {
+            writeln!(f, "maps")?;
+            for m in &self.maps {
+                let shape: Vec<String> = [m.data.x.len(), m.data.y.len()][..m.axes.len()]
+                    .iter()
+                    .map(|n| n.to_string())
+                    .collect();
+                write!(
+                    f,
+                    "  {}[{}] = table(\"{}\"",
+                    m.name,
+                    shape.join("×"),
+                    m.path
+                )?;
+                for c in m.axes.iter().chain([&m.value]) {
+                    write!(
+                        f,
+                        ", {} = {} [×{} → {}]",
+                        c.name,
+                        c.column,
+                        fmt_num(c.factor),
+                        c.dim
+                    )?;
+                }
+                writeln!(f, ")")?;
             }
         }
         writeln!(f, "elements")?;

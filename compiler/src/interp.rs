@@ -2,7 +2,7 @@
 //! solves the run-time unknowns by Newton's method with the symbolic Jacobian. It is
 //! the yardstick the generated code is tested against, so it favours plainness.
 
-use crate::dag::{eval_bin, eval_un, Id, Node};
+use crate::dag::{eval_un, Id, Node};
 use crate::equations::{Block, Partials, StateSpace};
 use nalgebra::{DMatrix, DVector};
 
@@ -69,7 +69,11 @@ impl Interp {
                 Node::Input(i) => u[i as usize],
                 Node::Unknown(i) => self.z[i as usize],
                 Node::Un(op, a) => eval_un(op, self.vals[a as usize]),
-                Node::Bin(op, a, b) => eval_bin(op, self.vals[a as usize], self.vals[b as usize]),
+                Node::Bin(op, a, b) => {
+                    self.ss
+                        .dag
+                        .apply(op, self.vals[a as usize], self.vals[b as usize])
+                }
                 Node::Select(c, a, b) => {
                     if self.vals[c as usize] != 0.0 {
                         self.vals[a as usize]

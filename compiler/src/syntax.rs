@@ -225,6 +225,7 @@ fn is_keyword(r: Rule) -> bool {
             | kw_bond
             | kw_input
             | kw_table
+            | kw_map
             | kw_controller
             | kw_state
             | kw_der
@@ -247,9 +248,9 @@ fn describe(r: Rule) -> String {
     use Rule::*;
     match r {
         param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
-        | controller | initial_decl | output_decl | energy_decl | instance_decl | kw_param
-        | kw_port | kw_junction | kw_element | kw_bond | kw_input | kw_controller | kw_initial
-        | kw_output | kw_energy => "a statement".into(),
+        | map_decl | kw_map | controller | initial_decl | output_decl | energy_decl
+        | instance_decl | kw_param | kw_port | kw_junction | kw_element | kw_bond | kw_input
+        | kw_controller | kw_initial | kw_output | kw_energy => "a statement".into(),
         _ => r.describe().into(),
     }
 }
@@ -451,6 +452,11 @@ impl Lower<'_> {
                     _ => InputSource::Expr(self.expr(src)?),
                 };
                 Stmt::Input(InputDecl { name, source, span })
+            }
+            Rule::map_decl => {
+                let name = self.ident(child(&mut it));
+                let table = self.table(child(&mut it));
+                Stmt::Map(MapDecl { name, table, span })
             }
             Rule::controller => {
                 let name = self.ident(child(&mut it));

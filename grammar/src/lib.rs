@@ -41,6 +41,7 @@ impl Rule {
             endpoint => "a bond end (an element, junction or `instance.port`)",
             input_decl | kw_input => "`input`",
             table_call | kw_table => "`table(\"file.csv\", …)`",
+            map_decl | kw_map => "`map`",
             column_map => "a column mapping `name = column [unit]`",
             controller | kw_controller => "`controller`",
             ctrl_stmt => "`state`, `der(…)`, `signal` or `param`",

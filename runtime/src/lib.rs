@@ -5,6 +5,7 @@
 
 pub mod integrate;
 pub mod linalg;
+pub mod map;
 pub mod system;
 pub mod table;
 

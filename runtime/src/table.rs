@@ -30,6 +30,8 @@ pub struct Table {
     pub headers: Vec<String>,
     /// Column-major: `columns[c][row]`.
     pub columns: Vec<Vec<f64>>,
+    /// The file's line of each row, for messages about a row.
+    pub lines: Vec<usize>,
 }
 
 fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
@@ -55,7 +57,9 @@ impl Table {
     pub fn parse(text: &str) -> Result<Table, TableError> {
         let headers = header(text)?;
         let mut columns = vec![Vec::new(); headers.len()];
+        let mut rows = Vec::new();
         for (line, l) in lines(text).skip(1) {
+            rows.push(line);
             let cells: Vec<&str> = l.split(',').map(str::trim).collect();
             if cells.len() != headers.len() {
                 return Err(TableError {
@@ -81,7 +85,11 @@ impl Table {
                 columns[c].push(v);
             }
         }
-        Ok(Table { headers, columns })
+        Ok(Table {
+            headers,
+            columns,
+            lines: rows,
+        })
     }
 
     pub fn column(&self, name: &str) -> Option<&[f64]> {

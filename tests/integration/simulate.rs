@@ -151,6 +151,20 @@ fn rc_decays_as_the_exponential() {
     }
 }
 
+/// Maps: a 1-D flow map (linear, so the tank's pressure decays as the exponential) and a
+/// 2-D map integrated in an energy (bilinear, so E(t) = 7t + 5t² exactly).
+#[test]
+fn maps_follow_their_closed_forms() {
+    for m in METHODS {
+        let (model, x) = run("models/examples/maps.shhs", 4.0, m, 1e-8);
+        let q = x[state(&model, "tank.q")];
+        let exact = 1e6 * 2e-9 * (-4.0f64 / 2.0).exp();
+        assert!(rel(q, exact) <= 1e-6, "{m:?}: q(4) = {q}, exact {exact}");
+        let e = x[state(&model, "E")];
+        assert!(rel(e, 7.0 * 4.0 + 5.0 * 16.0) <= 1e-9, "{m:?}: E(4) = {e}");
+    }
+}
+
 #[test]
 fn mass_spring_damper_step_response() {
     let (m, k, b, f0, ts) = (2.0f64, 200.0f64, 4.0, 10.0, 0.1);

@@ -19,7 +19,10 @@
 //! exactly as many values to `out` as the function has results. [`Function::call`] checks
 //! those lengths before it calls, and the `JITModule` that owns the code outlives every
 //! `Function` (both live in `CompiledModel`). Generated code never stores a pointer and
-//! never calls back into Rust except the pure math functions here.
+//! never calls back into Rust except the pure math functions here and the map lookups, which
+//! read a map the `CompiledModel` owns through the address baked into the code.
+
+use shhs_runtime::map::{Map, Part};
 
 /// Owns the JIT module whose code the `Function`s point into, and only owns it: nothing
 /// reads or changes the module after finalisation, it is kept to be dropped last.
@@ -114,6 +117,40 @@ unary! {
 
 extern "C" fn shhs_pow(a: f64, b: f64) -> f64 {
     a.powf(b)
+}
+
+macro_rules! map_part {
+    ($($name:ident => $part:expr),* $(,)?) => {
+        $(
+            /// # Safety
+            /// `map` is the address of a map the `CompiledModel` holds (its `StateSpace`'s
+            /// `Dag::maps`), baked into the code, so it is valid while the code is.
+            extern "C" fn $name(map: *const Map, x: f64, y: f64) -> f64 {
+                // SAFETY: see above; maps are never changed after the model is built.
+                unsafe { (*map).eval($part, x, y) }
+            }
+        )*
+    };
+}
+
+map_part! {
+    shhs_map_value => Part::Value,
+    shhs_map_dx => Part::Dx,
+    shhs_map_dy => Part::Dy,
+    shhs_map_dxy => Part::Dxy,
+}
+
+/// Map lookups, `f(map: *const Map, x, y) -> f64`: symbol name, address, what it gives.
+pub const MAP_SYMBOLS: [(&str, *const u8, Part); 4] = [
+    ("shhs_map_value", shhs_map_value as *const u8, Part::Value),
+    ("shhs_map_dx", shhs_map_dx as *const u8, Part::Dx),
+    ("shhs_map_dy", shhs_map_dy as *const u8, Part::Dy),
+    ("shhs_map_dxy", shhs_map_dxy as *const u8, Part::Dxy),
+];
+
+/// The address generated code passes to a map lookup.
+pub fn map_address(map: &std::sync::Arc<Map>) -> i64 {
+    std::sync::Arc::as_ptr(map) as i64
 }
 
 /// Imported math: symbol name, address, arity.

@@ -10,6 +10,7 @@ use std::collections::HashMap;
 /// The imported math functions, declared in the function being built.
 pub struct Imports {
     pub by_name: HashMap<&'static str, FuncRef>,
+    pub maps: HashMap<crate::dag::Part, FuncRef>,
 }
 
 /// Parameter-only sub-expressions that are read from `p[np + k]` instead of computed.
@@ -108,6 +109,12 @@ pub fn emit(
                     }
                     Bin::Pow => {
                         let call = b.ins().call(imports.by_name["shhs_pow"], &[a, c]);
+                        b.inst_results(call)[0]
+                    }
+                    Bin::Map(m, part) => {
+                        let addr = super::abi::map_address(&dag.maps[m as usize].data);
+                        let ptr = b.ins().iconst(types::I64, addr);
+                        let call = b.ins().call(imports.maps[&part], &[ptr, a, c]);
                         b.inst_results(call)[0]
                     }
                     Bin::Lt => flag(b, FloatCC::LessThan, a, c),

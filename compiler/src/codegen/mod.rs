@@ -154,6 +154,9 @@ impl CompiledModel {
         for (name, addr, _) in abi::SYMBOLS {
             jb.symbol(name, addr);
         }
+        for (name, addr, _) in abi::MAP_SYMBOLS {
+            jb.symbol(name, addr);
+        }
         let mut module = JITModule::new(jb);
         let mut g = Gen {
             module: &mut module,
@@ -297,6 +300,19 @@ impl Gen<'_> {
                 .map_err(|e| err(&e))?;
             ids.push((sym, id));
         }
+        let mut lookup = self.module.make_signature();
+        lookup.params.push(AbiParam::new(ptr));
+        lookup.params.push(AbiParam::new(types::F64));
+        lookup.params.push(AbiParam::new(types::F64));
+        lookup.returns.push(AbiParam::new(types::F64));
+        let mut map_ids = Vec::new();
+        for (sym, _, part) in abi::MAP_SYMBOLS {
+            let id = self
+                .module
+                .declare_function(sym, Linkage::Import, &lookup)
+                .map_err(|e| err(&e))?;
+            map_ids.push((part, id));
+        }
         {
             let mut b = FunctionBuilder::new(&mut ctx.func, &mut self.ctx);
             let block = b.create_block();
@@ -308,12 +324,16 @@ impl Gen<'_> {
             for (sym, id) in ids {
                 by_name.insert(sym, self.module.declare_func_in_func(id, b.func));
             }
+            let mut maps = HashMap::new();
+            for (part, id) in map_ids {
+                maps.insert(part, self.module.declare_func_in_func(id, b.func));
+            }
             lower::emit(
                 &mut b,
                 &ss.dag,
                 roots,
                 &args,
-                &lower::Imports { by_name },
+                &lower::Imports { by_name, maps },
                 derived,
             );
             b.ins().return_(&[]);

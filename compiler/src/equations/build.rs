@@ -103,10 +103,23 @@ fn quantity(d: Domain, v: Var) -> &'static str {
 impl<'g> Builder<'g> {
     fn new(g: &'g BondGraph, c: Causality, audit: bool) -> Self {
         let nb = g.bonds.len();
+        let mut dag = Dag::default();
+        // In the graph's order, so `Expr::Map(m, …)` is `Bin::Map(m, …)`.
+        dag.maps = g
+            .maps
+            .iter()
+            .map(|m| crate::dag::DagMap {
+                name: m.name.clone(),
+                data: m.data.clone(),
+                value: m.value.dim,
+                x: m.axes[0].dim,
+                y: m.axes.get(1).map(|c| c.dim),
+            })
+            .collect();
         let mut b = Builder {
             g,
             c,
-            dag: Dag::default(),
+            dag,
             params: Vec::new(),
             param_id: vec![None; g.params.len()],
             inputs: Vec::new(),
@@ -911,6 +924,14 @@ impl<'g> Builder<'g> {
                     BinOp::And => d.bin(Bin::And, a, b),
                     BinOp::Or => d.bin(Bin::Or, a, b),
                 }
+            }
+            Expr::Map(m, args) => {
+                let a: Vec<Id> = args.iter().map(|x| self.conv(x, local)).collect();
+                let y = match a.get(1) {
+                    Some(&y) => y,
+                    None => self.dag.num(0.0),
+                };
+                self.dag.map(*m, crate::dag::Part::Value, a[0], y)
             }
             Expr::Call(f, args) => {
                 let a: Vec<Id> = args.iter().map(|x| self.conv(x, local)).collect();

@@ -120,7 +120,7 @@ fn zero_divisor(g: &BondGraph, e: &Expr) -> Option<String> {
             }
             Expr::Bin(_, a, b) => stack.extend([a.as_ref(), b.as_ref()]),
             Expr::Neg(a) | Expr::Not(a) => stack.push(a),
-            Expr::Call(_, args) => stack.extend(args),
+            Expr::Call(_, args) | Expr::Map(_, args) => stack.extend(args),
             Expr::If(c, a, b) => stack.extend([c.as_ref(), a.as_ref(), b.as_ref()]),
             Expr::Num(..) | Expr::Ref(_) => {}
         }

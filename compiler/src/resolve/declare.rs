@@ -282,6 +282,15 @@ impl<'a> Resolver<'a> {
                 });
                 self.declare(scope, &i.name, Entity::Input(id));
             }
+            Stmt::Map(m) => {
+                let id = self.maps.len() as u32;
+                self.maps.push(MapSlot {
+                    name: self.scopes[scope].flat(&m.name.name),
+                    decl: m,
+                    value: Lazy::Todo,
+                });
+                self.declare(scope, &m.name, Entity::Map(id));
+            }
             Stmt::Controller(c) => self.declare_controller(c, scope),
             Stmt::Output(o) => {
                 let id = self.outputs.len() as u32;

@@ -151,6 +151,9 @@ impl<'a> Resolver<'a> {
         span: Span,
         ctx: Ctx,
     ) -> (Expr, Ty) {
+        if let Some((Entity::Map(m), _)) = self.lookup(ctx.scope, &name.name) {
+            return self.map_call(m, name, args, span, ctx);
+        }
         let Some(f) = Func::from_name(&name.name) else {
             let names = Func::ALL.map(|f| f.name());
             let mut d = Diagnostic::new(
@@ -229,6 +232,53 @@ impl<'a> Resolver<'a> {
         (
             Expr::Call(f, resolved.into_iter().map(|r| r.0).collect()),
             ty,
+        )
+    }
+
+    /// `bsfc(w, T)`: one argument per axis, each in the axis's dimension.
+    fn map_call(
+        &mut self,
+        m: u32,
+        name: &ast::Ident,
+        args: &'a [ast::Expr],
+        span: Span,
+        ctx: Ctx,
+    ) -> (Expr, Ty) {
+        let resolved: Vec<(Expr, Ty)> = args.iter().map(|a| self.expr(a, ctx)).collect();
+        let Some(map) = self.map(m) else {
+            return (Expr::Num(f64::NAN, None), Ty::Unknown);
+        };
+        let axes: Vec<(String, Dim)> = map.axes.iter().map(|c| (c.name.clone(), c.dim)).collect();
+        let value = map.value.dim;
+        if args.len() != axes.len() {
+            let list: Vec<&str> = axes.iter().map(|a| a.0.as_str()).collect();
+            self.error(
+                Diagnostic::new(
+                    Code::BadArgument,
+                    format!(
+                        "the map `{}` takes {} argument{}, not {}",
+                        name.name,
+                        axes.len(),
+                        if axes.len() == 1 { "" } else { "s" },
+                        args.len()
+                    ),
+                )
+                .label(span, "here")
+                .help(format!(
+                    "`{}({})`, its axes in the order of its `table(…)`",
+                    name.name,
+                    list.join(", ")
+                )),
+            );
+            return (Expr::Num(f64::NAN, None), Ty::Unknown);
+        }
+        for ((axis, dim), (a, (_, t))) in axes.iter().zip(args.iter().zip(&resolved)) {
+            let what = format!("the axis `{axis}` of the map `{}`", name.name);
+            self.expect(*t, *dim, a.span, &what);
+        }
+        (
+            Expr::Map(m, resolved.into_iter().map(|r| r.0).collect()),
+            Ty::Dim(value),
         )
     }
 
@@ -508,6 +558,20 @@ impl<'a> Resolver<'a> {
             let next = p.parts.get(i);
             match ent {
                 Entity::Poisoned => return None,
+                Entity::Map(m) => {
+                    let args = self.map(m).map_or("x".to_string(), |m| {
+                        let names: Vec<&str> = m.axes.iter().map(|c| c.name.as_str()).collect();
+                        names.join(", ")
+                    });
+                    self.error(
+                        Diagnostic::new(
+                            Code::BadArgument,
+                            format!("`{}` is a map; call it with its axes", here.name),
+                        )
+                        .label(p.span, format!("e.g. `{}({args})`", here.name)),
+                    );
+                    return None;
+                }
                 Entity::Instance(s) | Entity::Controller(s) => {
                     let Some(n) = next else {
                         self.error(
@@ -591,7 +655,7 @@ impl<'a> Resolver<'a> {
                     };
                     Some((Ref::Bond(b, v), ty))
                 }
-                Entity::Instance(_) | Entity::Controller(_) | Entity::Poisoned => {
+                Entity::Instance(_) | Entity::Controller(_) | Entity::Map(_) | Entity::Poisoned => {
                     unreachable!("handled above")
                 }
             };

@@ -61,9 +61,12 @@ impl<'a> Resolver<'a> {
         for k in 0..self.initials.len() {
             self.initial(k);
         }
-        // Inputs nobody reads are still checked.
+        // Inputs and maps nobody reads are still checked.
         for i in 0..self.inputs.len() {
             self.input_tys(i as u32);
+        }
+        for m in 0..self.maps.len() {
+            self.map(m as u32);
         }
     }
 
@@ -379,6 +382,15 @@ impl<'a> Resolver<'a> {
                 _ => None,
             })
             .collect();
+        let maps = self
+            .maps
+            .iter()
+            .filter_map(|m| match &m.value {
+                // A map that failed was reported, and the graph is then not handed out.
+                Lazy::Done(Some(def)) => Some(def.clone()),
+                _ => None,
+            })
+            .collect();
         let elements = self
             .elements
             .iter()
@@ -437,6 +449,7 @@ impl<'a> Resolver<'a> {
             name: self.model_name.clone(),
             params,
             inputs,
+            maps,
             elements,
             bonds: self.bonds.clone(),
             signals,

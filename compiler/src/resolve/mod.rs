@@ -10,6 +10,7 @@ mod declare;
 mod exprs;
 mod laws;
 mod load;
+mod maps;
 
 use crate::ast;
 use crate::diagnostic::{Code, Diagnostic, Failure};
@@ -78,6 +79,7 @@ pub(crate) enum Entity {
     Port(u32),
     Instance(ScopeId),
     Input(u32),
+    Map(u32),
     Controller(ScopeId),
     Signal(u32),
     State(u32),
@@ -96,6 +98,7 @@ impl Entity {
             Entity::Port(_) => "a port",
             Entity::Instance(_) => "a component instance",
             Entity::Input(_) => "an input",
+            Entity::Map(_) => "a map",
             Entity::Controller(_) => "a controller",
             Entity::Signal(_) => "a signal",
             Entity::State(_) => "a controller state",
@@ -208,6 +211,13 @@ pub(crate) struct InputSlot<'a> {
     pub value: Lazy<(crate::graph::InputSource, Vec<Ty>)>,
 }
 
+pub(crate) struct MapSlot<'a> {
+    pub name: String,
+    pub decl: &'a ast::MapDecl,
+    /// `None` once reported.
+    pub value: Lazy<Option<crate::graph::Map>>,
+}
+
 /// A port: a named place where a bond inside a component meets one outside it.
 pub(crate) struct PortSlot {
     pub name: String,
@@ -251,6 +261,7 @@ pub(crate) struct Resolver<'a> {
     /// Per final bond: whether its domain is known (not in conflict or undetermined).
     pub bond_known: Vec<bool>,
     pub inputs: Vec<InputSlot<'a>>,
+    pub maps: Vec<MapSlot<'a>>,
     pub signals: Vec<ExprSlot<'a>>,
     pub states: Vec<StateSlot<'a>>,
     pub outputs: Vec<ExprSlot<'a>>,
@@ -275,6 +286,7 @@ impl<'a> Resolver<'a> {
             bonds: Vec::new(),
             bond_known: Vec::new(),
             inputs: Vec::new(),
+            maps: Vec::new(),
             signals: Vec::new(),
             states: Vec::new(),
             outputs: Vec::new(),
