@@ -4,6 +4,7 @@
 
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
 use shhs_compiler::equations::{StateKind, StateSpace};
+use shhs_compiler::units::Dim;
 use shhs_runtime::table::Table;
 use shhs_runtime::{integrate, Failure, Method, Options, Stats};
 use std::fmt::Write as _;
@@ -358,7 +359,55 @@ pub fn write_atomic(path: &str, text: &str) -> Result<(), String> {
     })
 }
 
+/// Fuel over a run, from a model's `fuel` integral (a mass) and `distance` (a length).
+/// The fuel's density and CO2 per mass are the parameters `rho_fuel` and `co2_fuel` if the
+/// model has them, else gasoline's: 0.745 kg/L, and 3.17 kg CO2 per kg (86.5 % carbon by
+/// mass, all burnt to CO2: 0.865 · 44/12).
+#[derive(Clone, Copy, Debug)]
+pub struct Fuel {
+    pub kg: f64,
+    pub l_per_100km: f64,
+    pub co2_g_per_km: f64,
+    /// Fuel over the prime mover's work `E_in`, where the model has it.
+    pub bsfc_g_per_kwh: Option<f64>,
+}
+
+impl Fuel {
+    pub fn of(ss: &StateSpace, x: &[f64]) -> Option<Fuel> {
+        let integral = |name: &str, dim: Dim| {
+            ss.states
+                .iter()
+                .zip(x)
+                .find(|(s, _)| {
+                    s.name == name
+                        && matches!(s.kind, StateKind::Energy { .. })
+                        && s.dim.same(dim)
+                })
+                .map(|(_, v)| *v)
+        };
+        let kg = integral("fuel", Dim::new(0, 1, 0, 0))?;
+        let metres = integral("distance", Dim::new(1, 0, 0, 0))?;
+        let param = |name: &str, default: f64| {
+            ss.params
+                .iter()
+                .find(|p| p.name == name)
+                .map_or(default, |p| p.value)
+        };
+        let rho = param("rho_fuel", 745.0);
+        let co2 = param("co2_fuel", 3.17);
+        let km = metres.max(1e-9) / 1e3;
+        let e_in = integral("E_in", Dim::new(2, 1, -2, 0));
+        Some(Fuel {
+            kg,
+            l_per_100km: kg / rho * 1e3 / km * 100.0,
+            co2_g_per_km: kg * co2 * 1e3 / km,
+            bsfc_g_per_kwh: e_in.filter(|e| *e > 0.0).map(|e| kg * 1e3 / (e / 3.6e6)),
+        })
+    }
+}
+
 pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> String {
+    let fuel = Fuel::of(ss, &o.final_x);
     // Energies (and other integrals) at the end, with their units.
     let audit = Audit::of(ss, &o.final_x);
     let energies: Vec<(String, f64, String)> = ss
@@ -404,6 +453,12 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
             "wall_seconds": o.wall,
             "final_integrals_SI": e,
             "ratios": r,
+            "fuel": fuel.map(|f| serde_json::json!({
+                "kg": f.kg,
+                "l_per_100km": f.l_per_100km,
+                "co2_g_per_km": f.co2_g_per_km,
+                "mean_bsfc_g_per_kwh": f.bsfc_g_per_kwh,
+            })),
             "trace_miss_m_per_s": o.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
             "audit": audit.as_ref().map(|a| serde_json::json!({
                 "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
@@ -457,6 +512,18 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
     }
     for (n, v) in &ratios {
         let _ = writeln!(s, "  {n} = {:.2} %", 100.0 * v);
+    }
+    if let Some(f) = fuel {
+        let bsfc = f
+            .bsfc_g_per_kwh
+            .map_or(String::new(), |b| format!("; mean BSFC {b:.0} g/kWh"));
+        let _ = writeln!(
+            s,
+            "  fuel {:.1} g: {:.2} L/100 km, {:.0} g CO2/km{bsfc}",
+            f.kg * 1e3,
+            f.l_per_100km,
+            f.co2_g_per_km
+        );
     }
     if let Some((rms, max)) = o.trace {
         // EPA's tolerance for following a cycle is ±2 mph (0.894 m/s).
