@@ -125,6 +125,22 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Simulate several models over the same cycles; one table and one SVG across them.
+    Compare {
+        /// The models (each with a `cycle` input).
+        #[arg(required = true)]
+        files: Vec<String>,
+        /// A cycle (`udds`, `hwfet`, `us06`, `wltc` or a CSV path); repeat for several.
+        #[arg(long = "cycle", value_name = "CYCLE", default_value = "udds")]
+        cycles: Vec<String>,
+        /// Bars of fuel, E_in and η_EE, and the output power against time, as SVG.
+        #[arg(long, value_name = "SVG")]
+        plot: Option<String>,
+        #[arg(long, default_value_t = 1e-6)]
+        rtol: f64,
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
+    },
     /// Join the result files of a sharded sweep into the file of one whole run.
     Merge {
         /// The shard files.
@@ -463,6 +479,13 @@ pub fn run() -> i32 {
                 Err(code) => code,
             })
         }
+        Command::Compare {
+            files,
+            cycles,
+            plot,
+            rtol,
+            format,
+        } => compare(&files, &cycles, plot.as_deref(), rtol, format == Format::Json),
         Command::Merge { inputs, output } => report(crate::study::merge(&inputs, &output)),
         Command::Graph { file, set } => with_model(&file, &set, |r| {
             match shhs_compiler::causality::assign(&r.graph) {
@@ -522,6 +545,106 @@ fn report(result: Result<String, crate::study::Failed>) -> i32 {
             eprintln!("error: {e}");
             code
         }
+    }
+}
+
+/// `shhs compare`: every model over every cycle. A model that does not check ends the
+/// command (exit 1) before anything is simulated; a run that fails is reported in the
+/// table with what it computed, and the command exits 3.
+fn compare(files: &[String], cycles: &[String], plot: Option<&str>, rtol: f64, json: bool) -> i32 {
+    if !(rtol > 0.0) {
+        eprintln!("error: --rtol must be positive");
+        return EXIT_USAGE;
+    }
+    let none = SetArgs {
+        set: Vec::new(),
+        params: None,
+    };
+    let mut models = Vec::new();
+    for file in files {
+        let mut got = None;
+        let code = with_model(file, &none, |r| match derive(r) {
+            Ok(ss) => {
+                if let Some(out) = plot {
+                    if let Err(code) = refuse_sources(r, &ss, None, &[Some(out)]) {
+                        return code;
+                    }
+                }
+                got = Some(ss);
+                0
+            }
+            Err(code) => code,
+        });
+        match got {
+            Some(ss) if code == 0 => models.push((file.clone(), ss)),
+            _ => return code,
+        }
+    }
+    let mut paths = Vec::new();
+    for c in cycles {
+        let mut per_model = Vec::new();
+        for (file, _) in &models {
+            match crate::simulate::cycle_path(file, c) {
+                Ok(p) => per_model.push(p),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return EXIT_USAGE;
+                }
+            }
+        }
+        paths.push(per_model);
+    }
+    let mut rows = Vec::new();
+    let mut failed = false;
+    let total = models.len() * cycles.len();
+    for (ci, c) in cycles.iter().enumerate() {
+        for (mi, (_, ss)) in models.iter().enumerate() {
+            eprintln!("[{}/{total}] {} over {c}", ci * models.len() + mi + 1, ss.name);
+            let req = crate::simulate::Request {
+                plot: None,
+                cycle: Some(paths[ci][mi].clone()),
+                audit: false,
+                t_end: None,
+                options: shhs_runtime::Options {
+                    rtol,
+                    ..Default::default()
+                },
+                csv: None,
+                json: false,
+            };
+            match crate::simulate::run(ss, &req) {
+                Ok((o, _, _)) => {
+                    let why = o
+                        .failure
+                        .as_ref()
+                        .map(|f| crate::simulate::describe_failure(ss, f));
+                    failed |= why.is_some();
+                    rows.push(crate::compare::Row::of(ss, c, &o, why));
+                }
+                Err(e) => {
+                    eprintln!("error: {} over {c}: {e}", ss.name);
+                    return EXIT_MODEL;
+                }
+            }
+        }
+    }
+    if let Some(path) = plot {
+        let names: Vec<String> = models.iter().map(|(_, ss)| ss.name.clone()).collect();
+        let svg = crate::compare::svg(&rows, &names, cycles);
+        if let Err(e) = crate::simulate::write_atomic(path, &svg) {
+            eprintln!("error: {e}");
+            return EXIT_USAGE;
+        }
+    }
+    if json {
+        out!("{}", crate::compare::json(&rows));
+    } else {
+        out!("{}", crate::compare::table(&rows));
+    }
+    if failed {
+        crate::simulate::EXIT_NUMERICAL
+    } else {
+        0
     }
 }
 

@@ -2,6 +2,7 @@
 //! compiler reads through. This is the only crate that touches the file system and prints.
 
 pub mod cli;
+pub mod compare;
 pub mod design;
 pub mod generate;
 pub mod plot;

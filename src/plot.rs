@@ -56,6 +56,106 @@ pub fn svg(title: &str, t: &[f64], panels: &[Panel]) -> String {
 /// Panels against a common abscissa `t` named `axis` (name, unit).
 pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> String {
     let height = GAP + panels.len() as f64 * (H + GAP) + 20.0;
+    let mut s = header(title, height);
+    time_panels(&mut s, 0.0, axis, t, panels);
+    s.push_str("</svg>\n");
+    s
+}
+
+/// One bar panel: a value per (group, series), e.g. fuel per (cycle, model).
+pub struct Bars {
+    pub name: String,
+    pub unit: String,
+    /// `values[series][group]`; NaN where there is none.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Bar panels over `groups` with a bar per entry of `legend`, then time panels below.
+pub fn bars_and_chart(
+    title: &str,
+    groups: &[String],
+    legend: &[String],
+    bars: &[Bars],
+    axis: (&str, &str),
+    t: &[f64],
+    panels: &[Multi],
+) -> String {
+    let bar_height = bars.len() as f64 * (H + GAP);
+    let height = GAP + bar_height + panels.len() as f64 * (H + GAP) + 20.0;
+    let mut s = header(title, height);
+    let pw = W - LEFT - RIGHT;
+    for (k, b) in bars.iter().enumerate() {
+        let top = GAP + k as f64 * (H + GAP);
+        let hi = b
+            .values
+            .iter()
+            .flatten()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |a, &v| a.max(v));
+        let hi = if hi > 0.0 { hi * 1.15 } else { 1.0 };
+        let _ = writeln!(
+            s,
+            r##"<rect x="{LEFT}" y="{top}" width="{pw}" height="{H}" fill="none" stroke="#999"/>"##
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{LEFT}" y="{}" font-weight="bold">{} [{}]</text>"#,
+            top - 5.0,
+            escape(&b.name),
+            escape(&b.unit)
+        );
+        let gw = pw / groups.len().max(1) as f64;
+        let bw = 0.8 * gw / legend.len().max(1) as f64;
+        for (g, group) in groups.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+                LEFT + (g as f64 + 0.5) * gw,
+                top + H + 13.0,
+                escape(group)
+            );
+            for (m, values) in b.values.iter().enumerate() {
+                let v = values.get(g).copied().unwrap_or(f64::NAN);
+                if !v.is_finite() {
+                    continue;
+                }
+                let x = LEFT + g as f64 * gw + 0.1 * gw + m as f64 * bw;
+                let h = (v.max(0.0) / hi) * H;
+                let color = COLORS[m % COLORS.len()];
+                let _ = writeln!(
+                    s,
+                    r#"<rect x="{x:.1}" y="{:.1}" width="{:.1}" height="{h:.1}" fill="{color}"/>"#,
+                    top + H - h,
+                    0.9 * bw
+                );
+                let _ = writeln!(
+                    s,
+                    r#"<text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="9">{}</text>"#,
+                    x + 0.45 * bw,
+                    top + H - h - 3.0,
+                    label(v)
+                );
+            }
+        }
+        if k == 0 {
+            for (m, name) in legend.iter().enumerate() {
+                let _ = writeln!(
+                    s,
+                    r#"<text x="{}" y="{}" fill="{}" text-anchor="end">{}</text>"#,
+                    LEFT + pw - 6.0,
+                    top + 14.0 + 13.0 * m as f64,
+                    COLORS[m % COLORS.len()],
+                    escape(name)
+                );
+            }
+        }
+    }
+    time_panels(&mut s, bar_height, axis, t, panels);
+    s.push_str("</svg>\n");
+    s
+}
+
+fn header(title: &str, height: f64) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -67,6 +167,11 @@ pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> St
         r#"<text x="{LEFT}" y="18" font-size="14" font-weight="bold">{}</text>"#,
         escape(title)
     );
+    s
+}
+
+/// Time panels starting `offset` below the top.
+fn time_panels(s: &mut String, offset: f64, axis: (&str, &str), t: &[f64], panels: &[Multi]) {
     let (t0, t1) = (
         t.first().copied().unwrap_or(0.0),
         t.last().copied().unwrap_or(1.0),
@@ -74,7 +179,7 @@ pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> St
     let tspan = if t1 > t0 { t1 - t0 } else { 1.0 };
     let pw = W - LEFT - RIGHT;
     for (k, p) in panels.iter().enumerate() {
-        let top = GAP + k as f64 * (H + GAP);
+        let top = offset + GAP + k as f64 * (H + GAP);
         let finite: Vec<f64> = p
             .series
             .iter()
@@ -95,25 +200,25 @@ pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> St
         let y = |v: f64| top + H - (v - lo) / (hi - lo) * H;
         let x = |tt: f64| LEFT + (tt - t0) / tspan * pw;
         let _ = writeln!(
-            s,
+            *s,
             r##"<rect x="{LEFT}" y="{top}" width="{pw}" height="{H}" fill="none" stroke="#999"/>"##
         );
         let _ = writeln!(
-            s,
+            *s,
             r#"<text x="{LEFT}" y="{}" font-weight="bold">{} [{}]</text>"#,
             top - 5.0,
             escape(&p.name),
             escape(&p.unit)
         );
         let _ = writeln!(
-            s,
+            *s,
             r#"<text x="{}" y="{}" text-anchor="end">{}</text>"#,
             LEFT - 6.0,
             top + 10.0,
             label(hi)
         );
         let _ = writeln!(
-            s,
+            *s,
             r#"<text x="{}" y="{}" text-anchor="end">{}</text>"#,
             LEFT - 6.0,
             top + H,
@@ -121,7 +226,7 @@ pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> St
         );
         if lo < 0.0 && hi > 0.0 {
             let _ = writeln!(
-                s,
+                *s,
                 r##"<line x1="{LEFT}" x2="{}" y1="{y0}" y2="{y0}" stroke="#ccc"/>"##,
                 LEFT + pw,
                 y0 = y(0.0)
@@ -136,13 +241,13 @@ pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> St
                 }
             }
             let _ = writeln!(
-                s,
+                *s,
                 r##"<polyline fill="none" stroke="{color}" stroke-width="1" points="{}"/>"##,
                 pts.trim_end()
             );
             if !legend.is_empty() {
                 let _ = writeln!(
-                    s,
+                    *s,
                     r#"<text x="{}" y="{}" fill="{color}" text-anchor="end">{}</text>"#,
                     LEFT + pw - 6.0,
                     top + 14.0 + 13.0 * c as f64,
@@ -151,19 +256,17 @@ pub fn chart(title: &str, axis: (&str, &str), t: &[f64], panels: &[Multi]) -> St
             }
         }
     }
-    let bottom = GAP + panels.len() as f64 * (H + GAP) - GAP + 14.0;
+    let bottom = offset + GAP + panels.len() as f64 * (H + GAP) - GAP + 14.0;
     let (name, unit) = axis;
     let _ = writeln!(
-        s,
+        *s,
         r#"<text x="{LEFT}" y="{bottom}">{} {unit}</text>"#,
         label(t0)
     );
     let _ = writeln!(
-        s,
+        *s,
         r#"<text x="{}" y="{bottom}" text-anchor="end">{name} = {} {unit}</text>"#,
         LEFT + pw,
         label(t1)
     );
-    s.push_str("</svg>\n");
-    s
 }

@@ -204,6 +204,10 @@ pub struct Outcome {
     pub compile: f64,
     pub t_end: f64,
     pub final_x: Vec<f64>,
+    /// The recorded times, and each output (`ss.outputs` order) and state at them.
+    pub times: Vec<f64>,
+    pub outputs: Vec<Vec<f64>>,
+    pub states: Vec<Vec<f64>>,
 }
 
 pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), String> {
@@ -285,22 +289,26 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         }
         _ => None,
     };
+    let times: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
+    let states: Vec<Vec<f64>> = (0..ss.states.len())
+        .map(|i| rows[..cut].iter().map(|(_, x)| x[i]).collect())
+        .collect();
     let plot = req.plot.as_ref().map(|_| {
-        let t: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
+        let t = &times;
         // The model's own outputs (its components' are in the CSV); all if it has none.
         let top = ss.outputs.iter().any(|o| !o.name.contains('.'));
         let panels: Vec<crate::plot::Panel> = ss
             .outputs
             .iter()
-            .zip(series)
+            .zip(&series)
             .filter(|(o, _)| !top || !o.name.contains('.'))
             .map(|(o, values)| crate::plot::Panel {
                 name: &o.name,
                 unit: o.dim.to_string(),
-                values,
+                values: values.clone(),
             })
             .collect();
-        crate::plot::svg(&format!("{} — outputs against time", ss.name), &t, &panels)
+        crate::plot::svg(&format!("{} — outputs against time", ss.name), t, &panels)
     });
     Ok((
         Outcome {
@@ -316,6 +324,9 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
             } else {
                 x
             },
+            times,
+            outputs: series,
+            states,
         },
         csv,
         plot,

@@ -1,0 +1,228 @@
+//! `shhs compare MODEL… --cycle udds --cycle hwfet`: every model over every cycle, one
+//! table of what each powertrain spends and delivers (energies, efficiencies, fuel, trace
+//! miss) and one SVG: the fuel and the input energy as bars per cycle and model, and the
+//! output power against time (the paper's Figure 2 comparison) per cycle.
+
+use crate::simulate::{Fuel, Outcome};
+use shhs_compiler::equations::{StateKind, StateSpace};
+use std::fmt::Write as _;
+
+/// One model over one cycle.
+pub struct Row {
+    pub model: String,
+    pub cycle: String,
+    pub e_in: Option<f64>,
+    pub e_out: Option<f64>,
+    pub eta_ee: Option<f64>,
+    pub eta_re: Option<f64>,
+    pub fuel: Option<Fuel>,
+    pub trace: Option<(f64, f64)>,
+    /// Where the simulation stopped, if it did not finish; the numbers are then up to there.
+    pub failure: Option<String>,
+    /// `P_out` (or, where a model has none, nothing) against time.
+    pub power: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Row {
+    pub fn of(ss: &StateSpace, cycle: &str, o: &Outcome, failure: Option<String>) -> Row {
+        let integral = |name: &str| {
+            ss.states
+                .iter()
+                .zip(&o.final_x)
+                .find(|(s, _)| s.name == name && matches!(s.kind, StateKind::Energy { .. }))
+                .map(|(_, v)| *v)
+        };
+        let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+            _ => None,
+        };
+        let (e_in, e_out) = (integral("E_in"), integral("E_out"));
+        let power = ss
+            .outputs
+            .iter()
+            .position(|o| o.name == "P_out")
+            .map(|k| (o.times.clone(), o.outputs[k].clone()));
+        Row {
+            model: ss.name.clone(),
+            cycle: cycle.to_string(),
+            e_in,
+            e_out,
+            eta_ee: ratio(e_out, e_in),
+            eta_re: ratio(integral("R_E"), integral("B_E")),
+            fuel: Fuel::of(ss, &o.final_x),
+            trace: o.trace,
+            failure,
+            power,
+        }
+    }
+}
+
+fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {
+    v.map_or("—".to_string(), |v| format!("{:.*}", digits, v * scale))
+}
+
+/// The table, one line per model and cycle.
+pub fn table(rows: &[Row]) -> String {
+    let head = [
+        "cycle", "model", "E_in MJ", "E_out MJ", "η_EE %", "η_RE %", "L/100km", "gCO2/km",
+        "BSFC g/kWh", "miss RMS m/s", "miss max m/s",
+    ];
+    let mut cells: Vec<Vec<String>> = vec![head.iter().map(|s| s.to_string()).collect()];
+    for r in rows {
+        let mut c = vec![
+            r.cycle.clone(),
+            r.model.clone(),
+            cell(r.e_in, 1e-6, 3),
+            cell(r.e_out, 1e-6, 3),
+            cell(r.eta_ee, 100.0, 1),
+            cell(r.eta_re, 100.0, 1),
+            cell(r.fuel.map(|f| f.l_per_100km), 1.0, 2),
+            cell(r.fuel.map(|f| f.co2_g_per_km), 1.0, 0),
+            cell(r.fuel.and_then(|f| f.bsfc_g_per_kwh), 1.0, 0),
+            cell(r.trace.map(|t| t.0), 1.0, 3),
+            cell(r.trace.map(|t| t.1), 1.0, 2),
+        ];
+        if r.failure.is_some() {
+            c[1] += " (stopped)";
+        }
+        cells.push(c);
+    }
+    let widths: Vec<usize> = (0..head.len())
+        .map(|k| cells.iter().map(|c| c[k].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut s = String::new();
+    for c in &cells {
+        for (k, v) in c.iter().enumerate() {
+            let pad = widths[k] - v.chars().count();
+            if k < 2 {
+                let _ = write!(s, "{v}{}  ", " ".repeat(pad));
+            } else {
+                let _ = write!(s, "{}{v}  ", " ".repeat(pad));
+            }
+        }
+        s = s.trim_end().to_string();
+        s.push('\n');
+    }
+    for r in rows.iter().filter(|r| r.failure.is_some()) {
+        let _ = writeln!(
+            s,
+            "{} on {} stopped: {}",
+            r.model,
+            r.cycle,
+            r.failure.as_deref().unwrap_or("")
+        );
+    }
+    s
+}
+
+pub fn json(rows: &[Row]) -> String {
+    let list: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "model": r.model,
+                "cycle": r.cycle,
+                "E_in_J": r.e_in,
+                "E_out_J": r.e_out,
+                "eta_EE": r.eta_ee,
+                "eta_RE": r.eta_re,
+                "fuel": r.fuel.map(|f| serde_json::json!({
+                    "kg": f.kg,
+                    "l_per_100km": f.l_per_100km,
+                    "co2_g_per_km": f.co2_g_per_km,
+                    "mean_bsfc_g_per_kwh": f.bsfc_g_per_kwh,
+                })),
+                "trace_miss_m_per_s": r.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
+                "failure": r.failure,
+            })
+        })
+        .collect();
+    format!("{:#}\n", serde_json::Value::Array(list))
+}
+
+/// `values` at `t` by linear interpolation in `times` (NaN outside).
+fn resample(times: &[f64], values: &[f64], grid: &[f64]) -> Vec<f64> {
+    grid.iter()
+        .map(|&t| {
+            let k = times.partition_point(|&s| s < t);
+            if k == 0 {
+                return if times.first() == Some(&t) { values[0] } else { f64::NAN };
+            }
+            if k >= times.len() {
+                return f64::NAN;
+            }
+            let (t0, t1) = (times[k - 1], times[k]);
+            let w = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
+            values[k - 1] + w * (values[k] - values[k - 1])
+        })
+        .collect()
+}
+
+/// Bars of fuel and E_in per cycle and model, then `P_out` of every model per cycle.
+pub fn svg(rows: &[Row], models: &[String], cycles: &[String]) -> String {
+    let pick = |m: &str, c: &str, f: &dyn Fn(&Row) -> Option<f64>| {
+        rows.iter()
+            .find(|r| r.model == m && r.cycle == c)
+            .and_then(f)
+            .unwrap_or(f64::NAN)
+    };
+    let bar = |name: &str, unit: &str, f: &dyn Fn(&Row) -> Option<f64>| crate::plot::Bars {
+        name: name.to_string(),
+        unit: unit.to_string(),
+        values: models
+            .iter()
+            .map(|m| cycles.iter().map(|c| pick(m, c, f)).collect())
+            .collect(),
+    };
+    let bars = [
+        bar("fuel", "L/100 km", &|r| r.fuel.map(|f| f.l_per_100km)),
+        bar("E_in", "MJ", &|r| r.e_in.map(|e| e * 1e-6)),
+        bar("eta_EE", "%", &|r| r.eta_ee.map(|e| e * 100.0)),
+    ];
+    // One time axis for all panels: 1 s steps over the longest run.
+    let t_end = rows
+        .iter()
+        .filter_map(|r| r.power.as_ref().and_then(|(t, _)| t.last().copied()))
+        .fold(0.0f64, f64::max);
+    let grid: Vec<f64> = (0..=(t_end.ceil() as usize)).map(|k| k as f64).collect();
+    let panels: Vec<crate::plot::Multi> = cycles
+        .iter()
+        .map(|c| crate::plot::Multi {
+            name: format!("P_out over {c}"),
+            unit: "W".to_string(),
+            // Every model keeps its place (and colour), with no line where it has no P_out.
+            series: models
+                .iter()
+                .map(|m| {
+                    let r = rows.iter().find(|r| &r.model == m && &r.cycle == c);
+                    let values = match r.and_then(|r| r.power.as_ref()) {
+                        Some((t, p)) => resample(t, p, &grid),
+                        None => vec![f64::NAN; grid.len()],
+                    };
+                    (m.clone(), values)
+                })
+                .collect(),
+        })
+        .collect();
+    crate::plot::bars_and_chart(
+        "shhs compare — fuel, input energy and efficiency per cycle; output power against time",
+        cycles,
+        models,
+        &bars,
+        ("t", "s"),
+        &grid,
+        &panels,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::resample;
+
+    #[test]
+    fn resampling_interpolates_and_leaves_the_outside_empty() {
+        let v = resample(&[0.0, 2.0, 4.0], &[0.0, 4.0, 0.0], &[0.0, 1.0, 3.0, 5.0]);
+        assert_eq!(v[..3], [0.0, 2.0, 2.0]);
+        assert!(v[3].is_nan());
+    }
+}
