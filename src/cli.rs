@@ -136,8 +136,11 @@ enum Command {
         /// Bars of fuel, E_in and η_EE, and the output power against time, as SVG.
         #[arg(long, value_name = "SVG")]
         plot: Option<String>,
+        /// Tolerances as for `simulate`.
         #[arg(long, default_value_t = 1e-6)]
         rtol: f64,
+        #[arg(long, default_value_t = 1e-10)]
+        atol: f64,
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
     },
@@ -484,8 +487,15 @@ pub fn run() -> i32 {
             cycles,
             plot,
             rtol,
+            atol,
             format,
-        } => compare(&files, &cycles, plot.as_deref(), rtol, format == Format::Json),
+        } => compare(
+            &files,
+            &cycles,
+            plot.as_deref(),
+            (rtol, atol),
+            format == Format::Json,
+        ),
         Command::Merge { inputs, output } => report(crate::study::merge(&inputs, &output)),
         Command::Graph { file, set } => with_model(&file, &set, |r| {
             match shhs_compiler::causality::assign(&r.graph) {
@@ -551,9 +561,15 @@ fn report(result: Result<String, crate::study::Failed>) -> i32 {
 /// `shhs compare`: every model over every cycle. A model that does not check ends the
 /// command (exit 1) before anything is simulated; a run that fails is reported in the
 /// table with what it computed, and the command exits 3.
-fn compare(files: &[String], cycles: &[String], plot: Option<&str>, rtol: f64, json: bool) -> i32 {
-    if !(rtol > 0.0) {
-        eprintln!("error: --rtol must be positive");
+fn compare(
+    files: &[String],
+    cycles: &[String],
+    plot: Option<&str>,
+    (rtol, atol): (f64, f64),
+    json: bool,
+) -> i32 {
+    if !(rtol > 0.0 && atol > 0.0) {
+        eprintln!("error: --rtol and --atol must be positive");
         return EXIT_USAGE;
     }
     let none = SetArgs {
@@ -599,7 +615,11 @@ fn compare(files: &[String], cycles: &[String], plot: Option<&str>, rtol: f64, j
     let total = models.len() * cycles.len();
     for (ci, c) in cycles.iter().enumerate() {
         for (mi, (_, ss)) in models.iter().enumerate() {
-            eprintln!("[{}/{total}] {} over {c}", ci * models.len() + mi + 1, ss.name);
+            eprintln!(
+                "[{}/{total}] {} over {c}",
+                ci * models.len() + mi + 1,
+                ss.name
+            );
             let req = crate::simulate::Request {
                 plot: None,
                 cycle: Some(paths[ci][mi].clone()),
@@ -607,6 +627,7 @@ fn compare(files: &[String], cycles: &[String], plot: Option<&str>, rtol: f64, j
                 t_end: None,
                 options: shhs_runtime::Options {
                     rtol,
+                    atol,
                     ..Default::default()
                 },
                 csv: None,

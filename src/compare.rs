@@ -64,8 +64,17 @@ fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {
 /// The table, one line per model and cycle.
 pub fn table(rows: &[Row]) -> String {
     let head = [
-        "cycle", "model", "E_in MJ", "E_out MJ", "η_EE %", "η_RE %", "L/100km", "gCO2/km",
-        "BSFC g/kWh", "miss RMS m/s", "miss max m/s",
+        "cycle",
+        "model",
+        "E_in MJ",
+        "E_out MJ",
+        "η_EE %",
+        "η_RE %",
+        "L/100km",
+        "gCO2/km",
+        "BSFC g/kWh",
+        "miss RMS m/s",
+        "miss max m/s",
     ];
     let mut cells: Vec<Vec<String>> = vec![head.iter().map(|s| s.to_string()).collect()];
     for r in rows {
@@ -88,7 +97,13 @@ pub fn table(rows: &[Row]) -> String {
         cells.push(c);
     }
     let widths: Vec<usize> = (0..head.len())
-        .map(|k| cells.iter().map(|c| c[k].chars().count()).max().unwrap_or(0))
+        .map(|k| {
+            cells
+                .iter()
+                .map(|c| c[k].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
         .collect();
     let mut s = String::new();
     for c in &cells {
@@ -146,7 +161,11 @@ fn resample(times: &[f64], values: &[f64], grid: &[f64]) -> Vec<f64> {
         .map(|&t| {
             let k = times.partition_point(|&s| s < t);
             if k == 0 {
-                return if times.first() == Some(&t) { values[0] } else { f64::NAN };
+                return if times.first() == Some(&t) {
+                    values[0]
+                } else {
+                    f64::NAN
+                };
             }
             if k >= times.len() {
                 return f64::NAN;

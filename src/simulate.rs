@@ -390,9 +390,7 @@ impl Fuel {
                 .iter()
                 .zip(x)
                 .find(|(s, _)| {
-                    s.name == name
-                        && matches!(s.kind, StateKind::Energy { .. })
-                        && s.dim.same(dim)
+                    s.name == name && matches!(s.kind, StateKind::Energy { .. }) && s.dim.same(dim)
                 })
                 .map(|(_, v)| *v)
         };

@@ -97,14 +97,17 @@ impl Evaluator<'_> {
         // With sensitivities, the rows keep them, for the limits' gradients.
         let mut observe = |t: f64, x: &[f64]| rows.push((t, x.to_vec()));
         let mut scales = Vec::new();
+        // The energies the problem reads are error-controlled; the others (fuel, the
+        // audit's) are left to follow, so that they neither cost steps nor move them.
+        let mut watched = vec![pr.e_in, pr.e_out];
+        watched.extend(pr.miss.as_ref().map(|m| m.state));
+        sim.watch_energies(&watched);
         let (result, final_x, dxdp) = if gradient {
             let cols = pr.sensitivity_params();
             assert_eq!(
                 self.model.fns.sensitivities, cols,
                 "compile the model with the problem's sensitivity parameters"
             );
-            let mut watched = vec![pr.e_in, pr.e_out];
-            watched.extend(pr.miss.as_ref().map(|m| m.state));
             let mut sens = Sensitivity::new(&mut sim, &watched);
             let mut xa = sens.initial();
             scales = sens.scales().to_vec();

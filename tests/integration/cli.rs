@@ -398,3 +398,114 @@ fn outputs_never_overwrite_the_model_or_its_inputs() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("write the merged file elsewhere"), "{err}");
 }
+
+/// The other powertrains (issue 8) over a full UDDS: each one's energy balance closes, its
+/// engine delivers what it counts as E_in, and the fuel figures follow from its fuel and
+/// distance integrals (gasoline: 0.745 kg/L, 3.17 kg CO2/kg).
+#[test]
+fn the_other_powertrains_balance_and_burn_fuel_consistently() {
+    for (path, source) in [
+        ("models/conventional.shhs", "engine"),
+        ("models/phhs.shhs", "engine"),
+        ("models/series-4q.shhs", "prime_mover"),
+    ] {
+        let (code, out, err) = shhs(&["simulate", path, "--audit", "--format", "json"]);
+        assert_eq!(code, 0, "{path}: {err}");
+        let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+        let a = &v["audit"];
+        assert!(
+            a["residual_relative"].as_f64().unwrap() <= 0.005,
+            "{path}: {a}"
+        );
+        let e = &v["final_integrals_SI"];
+        let e_in = e["E_in"].as_f64().unwrap();
+        let engine = a["groups_J"][source].as_f64().unwrap();
+        assert!(
+            (engine + e_in).abs() <= 1e-6 * e_in,
+            "{path}: {engine} J vs E_in {e_in} J"
+        );
+        let (kg, m) = (e["fuel"].as_f64().unwrap(), e["distance"].as_f64().unwrap());
+        // About 12 km; a small car burns 3–10 L/100 km in town.
+        assert!((11.5e3..12.5e3).contains(&m), "{path}: {m} m");
+        let f = &v["fuel"];
+        let l100 = f["l_per_100km"].as_f64().unwrap();
+        assert!(
+            (l100 - kg / 0.745 / (m / 1e5)).abs() <= 1e-9 * l100,
+            "{path}: {f}"
+        );
+        assert!((3.0..10.0).contains(&l100), "{path}: {l100} L/100 km");
+        let co2 = f["co2_g_per_km"].as_f64().unwrap();
+        assert!(
+            (co2 - kg * 3.17e3 / (m / 1e3)).abs() <= 1e-9 * co2,
+            "{path}: {f}"
+        );
+        // Mean BSFC no better than the map's best point (255 g/kWh).
+        assert!(
+            f["mean_bsfc_g_per_kwh"].as_f64().unwrap() >= 255.0,
+            "{path}: {f}"
+        );
+        // The cycle is followed within EPA's ±2 mph most of the time.
+        assert!(
+            v["trace_miss_m_per_s"]["rms"].as_f64().unwrap() < 0.5,
+            "{path}"
+        );
+    }
+}
+
+/// `shhs compare`: the table holds, for every model and cycle, the numbers `simulate`
+/// gives for that model on that cycle, and the SVG names every model and cycle.
+#[test]
+fn compare_tabulates_what_simulate_computes() {
+    let svg = temp("compare.svg");
+    let (code, out, err) = shhs(&[
+        "compare",
+        "models/conventional.shhs",
+        "models/phhs.shhs",
+        "--cycle",
+        "udds",
+        "--cycle",
+        "hwfet",
+        "--plot",
+        &svg,
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("[4/4] Phhs over hwfet"), "progress: {err}");
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&out).expect("json");
+    assert_eq!(rows.len(), 4);
+    let (code, alone, _) = shhs(&[
+        "simulate",
+        "models/phhs.shhs",
+        "--cycle",
+        "hwfet",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0);
+    let alone: serde_json::Value = serde_json::from_str(&alone).unwrap();
+    let row = rows
+        .iter()
+        .find(|r| r["model"] == "Phhs" && r["cycle"] == "hwfet")
+        .expect("a row for Phhs on hwfet");
+    assert_eq!(row["E_in_J"], alone["final_integrals_SI"]["E_in"]);
+    assert_eq!(row["fuel"]["l_per_100km"], alone["fuel"]["l_per_100km"]);
+    assert_eq!(row["trace_miss_m_per_s"], alone["trace_miss_m_per_s"]);
+    // The conventional car regenerates nothing: it has no η_RE.
+    assert!(rows
+        .iter()
+        .any(|r| r["model"] == "Conventional" && r["eta_RE"].is_null()));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    for name in ["Conventional", "Phhs", "udds", "hwfet", "P_out over hwfet"] {
+        assert!(text.contains(name), "the SVG lacks {name}");
+    }
+    // Bad input: a model that does not check (exit 1), an unknown cycle (exit 2).
+    let (code, _, err) = shhs(&[
+        "compare",
+        "models/phhs.shhs",
+        "tests/errors/map-misused.shhs",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    let (code, _, err) = shhs(&["compare", "models/phhs.shhs", "--cycle", "nedc"]);
+    assert_eq!(code, 2, "{err}");
+}

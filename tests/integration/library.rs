@@ -141,8 +141,16 @@ fn pump_motor_pumps_and_motors_in_four_quadrants() {
         // Into the line: D·x·ω less the leakage at the line's pressure.
         let q = d * x * w - p / rl;
         let torque = d * x * p + b * w;
-        assert!(rel(out[r.output("q")], q) < 1e-6, "x = {x}: q = {}, expected {q}", out[r.output("q")]);
-        assert!(rel(out[r.output("T")], torque) < 1e-6, "x = {x}: T = {}, expected {torque}", out[r.output("T")]);
+        assert!(
+            rel(out[r.output("q")], q) < 1e-6,
+            "x = {x}: q = {}, expected {q}",
+            out[r.output("q")]
+        );
+        assert!(
+            rel(out[r.output("T")], torque) < 1e-6,
+            "x = {x}: T = {}, expected {torque}",
+            out[r.output("T")]
+        );
     }
 }
 
@@ -156,16 +164,36 @@ fn clutch_locks_below_its_capacity_and_slips_above_it() {
     let (_, out) = r.at(t, &[("T_in", t_in)]);
     let carried = j2 * t_in / (j1 + j2);
     let slip = w_slip * (carried / t_max as f64).atanh();
-    assert!(rel(out[r.output("T")], carried) < 1e-6, "T = {}", out[r.output("T")]);
-    assert!(rel(out[r.output("slip")], slip) < 1e-6, "slip = {}", out[r.output("slip")]);
+    assert!(
+        rel(out[r.output("T")], carried) < 1e-6,
+        "T = {}",
+        out[r.output("T")]
+    );
+    assert!(
+        rel(out[r.output("slip")], slip) < 1e-6,
+        "slip = {}",
+        out[r.output("slip")]
+    );
     let w2 = (t_in * t - j1 * slip) / (j1 + j2);
-    assert!(rel(out[r.output("w2")], w2) < 1e-6, "w2 = {}, expected {w2}", out[r.output("w2")]);
+    assert!(
+        rel(out[r.output("w2")], w2) < 1e-6,
+        "w2 = {}, expected {w2}",
+        out[r.output("w2")]
+    );
     // Slipping: flywheel 2 gets the capacity, flywheel 1 the rest.
     let t_in = 300.0;
     let (_, out) = r.at(t, &[("T_in", t_in)]);
-    assert!(rel(out[r.output("T")], t_max) < 1e-6, "T = {}", out[r.output("T")]);
+    assert!(
+        rel(out[r.output("T")], t_max) < 1e-6,
+        "T = {}",
+        out[r.output("T")]
+    );
     let w1 = (t_in - t_max) * t / j1;
-    assert!(rel(out[r.output("w1")], w1) < 1e-3, "w1 = {}, expected {w1}", out[r.output("w1")]);
+    assert!(
+        rel(out[r.output("w1")], w1) < 1e-3,
+        "w1 = {}, expected {w1}",
+        out[r.output("w1")]
+    );
     // Disengaged, nothing passes.
     let (_, out) = r.at(t, &[("T_in", t_in), ("engage", 0.0)]);
     assert_eq!(out[r.output("w2")], 0.0);

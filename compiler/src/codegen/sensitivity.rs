@@ -61,6 +61,9 @@ impl<'s, 'm> Sensitivity<'s, 'm> {
             names.extend(model.ss.states.iter().map(|s| format!("∂{}/∂{p}", s.name)));
         }
         let mut tolerance = vec![1.0; n * (1 + cols.len())];
+        for (i, t) in tolerance.iter_mut().take(n).enumerate() {
+            *t = sim.tolerance_of(i);
+        }
         for (i, st) in model.ss.states.iter().enumerate() {
             let energy = matches!(
                 st.kind,

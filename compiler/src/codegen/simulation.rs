@@ -63,6 +63,8 @@ pub struct Simulation<'m> {
     rx: Vec<f64>,
     rp: Vec<f64>,
     col: DVector<f64>,
+    /// Factors on the tolerance per state (`System::tolerance_scale`); empty for none.
+    tolerance: Vec<f64>,
 }
 
 impl<'m> Simulation<'m> {
@@ -104,7 +106,38 @@ impl<'m> Simulation<'m> {
             rx: vec![0.0; nz * nx],
             rp: vec![0.0; nz * model.fns.sensitivities.len()],
             col: DVector::zeros(nz),
+            tolerance: Vec::new(),
         })
+    }
+
+    /// Leave every energy but `watched` (state indices) out of the error control. Nothing
+    /// depends on an energy, so the others' values are as accurate as before; only the
+    /// steps their integrands' kinks (a fuel map's grid lines) would cost are saved.
+    pub fn watch_energies(&mut self, watched: &[usize]) {
+        self.tolerance = self
+            .model
+            .ss
+            .states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let energy = matches!(
+                    s.kind,
+                    crate::equations::StateKind::Energy { .. }
+                        | crate::equations::StateKind::Audit { .. }
+                );
+                if energy && !watched.contains(&i) {
+                    f64::INFINITY
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+    }
+
+    /// The tolerance factor of state `i` (1 unless `watch_energies` left it out).
+    pub fn tolerance_of(&self, i: usize) -> f64 {
+        self.tolerance.get(i).copied().unwrap_or(1.0)
     }
 
     /// Set a parameter by name; `false` if there is none.
@@ -473,6 +506,10 @@ impl System for Simulation<'_> {
 
     fn breakpoints(&self) -> &[f64] {
         &self.breaks
+    }
+
+    fn tolerance_scale(&self) -> Option<&[f64]> {
+        (!self.tolerance.is_empty()).then_some(&self.tolerance[..])
     }
 
     fn conditions_len(&self) -> usize {
