@@ -1,6 +1,7 @@
 //! A structure-aware fuzzer (proptest): models put together from the language's pieces —
 //! elements of every kind with linear and expression laws, junctions, bonds between any
-//! names, parameters at the edges of floating point, controllers, outputs — run through
+//! names, parameters at the edges of floating point, controllers, outputs, maps (good,
+//! incomplete and extreme grids, called with anything) — run through
 //! check, equations, compilation and a short simulation. None may panic, and none under
 //! 4 KB may take a second. proptest shrinks a failing model to a small one and keeps it
 //! in `proptest-regressions/`, so every crash found is replayed from then on.
@@ -54,6 +55,8 @@ fn expression() -> impl Strategy<Value = String> {
         pick(&NAMES).prop_map(|n| format!("{n}.e")),
         pick(&NAMES).prop_map(|n| format!("{n}.q")),
         Just("t".to_string()),
+        Just("g(res.e)".to_string()),
+        Just("h(t, cap.e)".to_string()),
     ];
     leaf.prop_recursive(3, 12, 3, |inner| {
         prop_oneof![
@@ -111,11 +114,32 @@ fn statement() -> impl Strategy<Value = String> {
         1 => (pick(&NAMES), expression()).prop_map(|(n, e)| format!("    output {n} = {e}\n")),
         1 => (pick(&NAMES), expression()).prop_map(|(n, e)| format!("    energy {n} = integral({e})\n")),
         1 => (pick(&NAMES), quantity()).prop_map(|(n, q)| format!("    initial {n}.q = {q}\n")),
+        1 => pick(&MAPS).prop_map(|m| format!("    {m}\n")),
         1 => expression().prop_map(|e| format!(
             "    controller k {{\n        state s = 0\n        der(s) = {e}\n        signal u = s\n    }}\n"
         )),
     ]
 }
+
+/// Map files the loader serves: a smooth one, one with extreme values and a cell of
+/// 1e-300 V, one with a point missing, one repeated.
+const MAP_FILES: [(&str, &str); 4] = [
+    ("g.csv", "v,i\n-10,-1\n0,0\n10,1\n"),
+    (
+        "huge.csv",
+        "v,i\n-1e300,-1e300\n0,1e-300\n1e-300,1e300\n1e300,1e-9\n",
+    ),
+    ("holes.csv", "t,v,z\n0,0,1\n0,1,2\n1,0,3\n"),
+    ("twice.csv", "t,v,z\n0,0,1\n0,1,2\n1,0,3\n1,1,4\n1,1,5\n"),
+];
+const MAPS: [&str; 6] = [
+    "map g = table(\"g.csv\", v = v [V], i = i [A])",
+    "map g = table(\"huge.csv\", v = v [V], i = i [A])",
+    "map h = table(\"holes.csv\", t = t [s], v = v [V], z = z [V])",
+    "map h = table(\"twice.csv\", t = t [s], v = v [V], z = z [V])",
+    "map h = table(\"g.csv\", t = v [s], v = i [V], z = i [V])",
+    "map g = table(\"nowhere.csv\", v = v [V], i = i [A])",
+];
 
 /// A well-formed electrical circuit (source, C, R, I on two junctions) whose laws and
 /// values are random, at the edges of floating point included, so that most cases reach
@@ -127,8 +151,9 @@ fn circuit() -> impl Strategy<Value = String> {
         0..3usize,
         pick(&["0", "1"]),
         pick(&["sin", "tanh", "exp", "sqrt", "abs"]),
+        0..3usize,
     )
-        .prop_map(|(src, (v, c, r, i, w), law, k, f)| {
+        .prop_map(|(src, (v, c, r, i, w), law, k, f, res_law)| {
             let (var, unit) = if src.ends_with("Se") { ("effort", "V") } else { ("flow", "A") };
             let cap = match law {
                 0 => format!("C(c = {c} F)"),
@@ -136,8 +161,14 @@ fn circuit() -> impl Strategy<Value = String> {
                 _ => format!("C {{ effort = {w} V * {f}(q / ({c} C)) }}"),
             };
             let other = if k == "0" { "1" } else { "0" };
+            // The resistor linear, or a tabulated law (a smooth map, or an extreme one).
+            let res = match res_law {
+                0 => format!("R(r = {r} ohm)"),
+                1 => format!("R {{ flow = {r} * g(e) }}\n    {}", MAPS[0]),
+                _ => format!("R {{ flow = g(e) }}\n    {}", MAPS[1]),
+            };
             format!(
-                "    element src: {src}(electrical, {var} = {v} {unit} * {f}(t / (1 s)))\n    element cap: {cap}\n    element res: R(r = {r} ohm)\n    element ind: I(i = {i} H)\n    junction n0: {k}\n    junction n1: {other}\n    bond src -> n0\n    bond n0 -> cap\n    bond n0 -> n1\n    bond n1 -> res\n    bond n1 -> ind\n    output v = cap.e\n    energy E = integral(res.e * res.f)\n"
+                "    element src: {src}(electrical, {var} = {v} {unit} * {f}(t / (1 s)))\n    element cap: {cap}\n    element res: {res}\n    element ind: I(i = {i} H)\n    junction n0: {k}\n    junction n1: {other}\n    bond src -> n0\n    bond n0 -> cap\n    bond n0 -> n1\n    bond n1 -> res\n    bond n1 -> ind\n    output v = cap.e\n    energy E = integral(res.e * res.f)\n"
             )
         })
 }
@@ -160,7 +191,10 @@ proptest! {
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(|_| {}));
         let start = Instant::now();
-        let result = pipeline("fuzz.shhs", &text, &MemoryLoader::default());
+        let loader = MAP_FILES
+            .iter()
+            .fold(MemoryLoader::default(), |l, (path, text)| l.with(path, text));
+        let result = pipeline("fuzz.shhs", &text, &loader);
         let took = start.elapsed();
         std::panic::set_hook(previous);
         // `SHHS_FUZZ_STAGES=1 cargo test fuzz -- --nocapture` shows how far each model
