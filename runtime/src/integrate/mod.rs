@@ -133,7 +133,11 @@ fn error_norm(
     o: &Options,
     scale: Option<&[f64]>,
 ) -> (f64, usize) {
-    let n = err.len().max(1) as f64;
+    // The mean is over the states under error control: leaving some out must not loosen
+    // the tolerance on the others.
+    let n = scale
+        .map_or(err.len(), |f| f.iter().filter(|v| v.is_finite()).count())
+        .max(1) as f64;
     let mut s = 0.0;
     let mut worst = (0.0, 0);
     for i in 0..err.len() {
