@@ -210,6 +210,7 @@ pub struct Outcome {
     pub states: Vec<Vec<f64>>,
 }
 
+/// Simulate; the outcome, the CSV text (empty unless `req.csv` asks for one) and the SVG.
 pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), String> {
     let t0 = Instant::now();
     let model = CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
@@ -258,18 +259,26 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
             break;
         }
     }
+    // Numbers to text cost as much as a tenth of a run: only for a CSV asked for.
+    let text = req.csv.is_some();
     for (t, x) in &rows[..cut] {
-        let _ = write!(csv, "{t}");
-        for v in x {
-            let _ = write!(csv, ",{v}");
-        }
         let ok = sim.outputs(*t, x, &mut out).is_ok();
+        if text {
+            let _ = write!(csv, "{t}");
+            for v in x {
+                let _ = write!(csv, ",{v}");
+            }
+        }
         for (k, v) in out.iter().enumerate() {
             let v = if ok { *v } else { f64::NAN };
-            let _ = write!(csv, ",{v}");
+            if text {
+                let _ = write!(csv, ",{v}");
+            }
             series[k].push(v);
         }
-        csv.push('\n');
+        if text {
+            csv.push('\n');
+        }
     }
     if let Some(f) = &failure {
         let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));

@@ -64,6 +64,14 @@ pub trait System {
         1
     }
 
+    /// How many of the last states are quadratures: no derivative depends on them (their
+    /// Jacobian columns are zero), like a model's energy integrals. An implicit method
+    /// factorises only the leading block and gets the quadratures' increments by
+    /// substitution. Only with one Jacobian block (`jacobian_blocks() == 1`).
+    fn quadratures(&self) -> usize {
+        0
+    }
+
     /// A factor on the tolerance of each state (`atol + rtol·|x|`), or `None` for 1 on
     /// all; `f64::INFINITY` leaves a state out of the error control (a quantity nothing
     /// depends on and nobody reads, e.g. an unused forward sensitivity).

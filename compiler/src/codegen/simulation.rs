@@ -53,7 +53,6 @@ pub struct Simulation<'m> {
     /// The run-time unknowns; the last solution is the next starting guess.
     pub z: Vec<f64>,
     breaks: Vec<f64>,
-    r: Vec<f64>,
     rz: Vec<f64>,
     work: Vec<BlockWork>,
     /// ∂r/∂z factorised for the Jacobian.
@@ -93,7 +92,6 @@ impl<'m> Simulation<'m> {
             series,
             z: vec![0.0; nz],
             breaks,
-            r: vec![0.0; nz],
             rz: vec![0.0; nz * nz],
             work: ss
                 .blocks
@@ -224,31 +222,24 @@ impl<'m> Simulation<'m> {
     }
 
     /// The negated residuals of block `bi` into its `step`; with `factor`, its Jacobian
-    /// factorised in place.
+    /// factorised in place. Only the block's own residuals (and partials) are computed.
     fn block_system(&mut self, bi: usize, t: f64, x: &[f64], factor: bool) -> bool {
-        let model = self.model;
-        let f = &model.fns;
-        let block = &model.ss.blocks[bi];
-        let nz = self.z.len();
-        f.residuals
-            .expect("a model with unknowns has residuals")
-            .call(t, x, &self.p, &self.u, &self.z, &mut self.r);
+        let f = &self.model.fns.blocks[bi];
         let wk = &mut self.work[bi];
-        for (a, &k) in block.unknowns.iter().enumerate() {
-            wk.step[a] = -self.r[k as usize];
+        let nb = wk.step.len();
+        if factor {
+            f.system.call(t, x, &self.p, &self.u, &self.z, &mut wk.buf);
+        } else {
+            f.residuals
+                .call(t, x, &self.p, &self.u, &self.z, &mut wk.buf[..nb]);
+        }
+        for a in 0..nb {
+            wk.step[a] = -wk.buf[a];
         }
         if factor {
-            f.drdz.expect("a model with unknowns has ∂r/∂z").call(
-                t,
-                x,
-                &self.p,
-                &self.u,
-                &self.z,
-                &mut self.rz,
-            );
-            for (a, &ka) in block.unknowns.iter().enumerate() {
-                for (b, &kb) in block.unknowns.iter().enumerate() {
-                    wk.w[(a, b)] = self.rz[ka as usize + nz * kb as usize];
+            for b in 0..nb {
+                for a in 0..nb {
+                    wk.w[(a, b)] = wk.buf[nb + a + nb * b];
                 }
             }
             return lu_in_place(&mut wk.w, &mut wk.piv);
@@ -464,6 +455,8 @@ struct BlockWork {
     d: DVector<f64>,
     wts: Vec<f64>,
     start: Vec<f64>,
+    /// The block's residuals, then its ∂r/∂z, as its functions write them.
+    buf: Vec<f64>,
 }
 
 impl BlockWork {
@@ -475,6 +468,7 @@ impl BlockWork {
             d: DVector::zeros(n),
             wts: vec![0.0; n],
             start: vec![0.0; n],
+            buf: vec![0.0; n + n * n],
         }
     }
 }
@@ -510,6 +504,10 @@ impl System for Simulation<'_> {
 
     fn tolerance_scale(&self) -> Option<&[f64]> {
         (!self.tolerance.is_empty()).then_some(&self.tolerance[..])
+    }
+
+    fn quadratures(&self) -> usize {
+        self.model.quadratures
     }
 
     fn conditions_len(&self) -> usize {

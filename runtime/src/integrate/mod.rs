@@ -193,7 +193,11 @@ pub fn integrate(
     let tol: Option<Vec<f64>> = sys.tolerance_scale().map(<[f64]>::to_vec);
     let mut stepper: Box<dyn Stepper> = match o.method {
         Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
-        Method::Rodas4 => Box::new(rodas4::Rodas4::new(n, sys.jacobian_blocks())),
+        Method::Rodas4 => Box::new(rodas4::Rodas4::new(
+            n,
+            sys.jacobian_blocks(),
+            sys.quadratures(),
+        )),
     };
     let fail = |kind, t, state, stats| {
         Err(Failure {

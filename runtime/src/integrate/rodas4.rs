@@ -57,9 +57,11 @@ const D: [f64; 6] = [0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0];
 
 pub(crate) struct Rodas4 {
     n: usize,
-    /// The order of one Jacobian block (`System::jacobian_blocks`): W is m×m, and
-    /// `jac` holds J then the coupling blocks L₁ … L_{b−1}.
+    /// The order of one Jacobian block (`System::jacobian_blocks`), and of it the
+    /// leading states that are not quadratures (`System::quadratures`): W is d×d, and
+    /// `jac` holds J (m×m) then the coupling blocks L₁ … L_{b−1}.
     m: usize,
+    d: usize,
     f0: Vec<f64>,
     dfdt: Vec<f64>,
     jac: Vec<f64>,
@@ -75,21 +77,28 @@ pub(crate) struct Rodas4 {
 }
 
 impl Rodas4 {
-    /// For `n` states whose Jacobian is `blocks` identical diagonal blocks.
-    pub fn new(n: usize, blocks: usize) -> Self {
+    /// For `n` states whose Jacobian is `blocks` identical diagonal blocks, the last
+    /// `quadratures` of them (with one block) quadratures.
+    pub fn new(n: usize, blocks: usize, quadratures: usize) -> Self {
         let blocks = blocks.max(1);
         assert_eq!(n % blocks, 0, "System::jacobian_blocks must divide len");
         let m = n / blocks;
+        let d = if blocks == 1 {
+            m - quadratures.min(m)
+        } else {
+            m
+        };
         Rodas4 {
             n,
             m,
+            d,
             f0: vec![0.0; n],
             dfdt: vec![0.0; n],
             jac: vec![0.0; m * m * blocks],
             have_jac: false,
             f0_ok: false,
-            w: DMatrix::zeros(m, m),
-            piv: vec![0; m],
+            w: DMatrix::zeros(d, d),
+            piv: vec![0; d],
             k: std::array::from_fn(|_| DVector::zeros(n)),
             xs: vec![0.0; n],
             fs: vec![0.0; n],
@@ -139,9 +148,9 @@ impl Stepper for Rodas4 {
             }
             self.have_jac = true;
         }
-        let m = self.m;
-        for j in 0..m {
-            for i in 0..m {
+        let (m, d) = (self.m, self.d);
+        for j in 0..d {
+            for i in 0..d {
                 self.w[(i, j)] = -self.jac[i + m * j];
             }
             self.w[(j, j)] += 1.0 / (GAMMA * h);
@@ -190,7 +199,17 @@ impl Stepper for Rodas4 {
             }
             // Block-lower-triangular W: the first block, then W_J kⱼ = rhsⱼ + Lⱼ k₀.
             let (first, rest) = rhs.as_mut_slice().split_at_mut(m);
-            lu_solve_slice(&self.w, &self.piv, first);
+            // Within it, the quadratures' rows are k_q/(γh) − J_qd k_d = rhs_q.
+            let (dynamic, quad) = first.split_at_mut(d);
+            lu_solve_slice(&self.w, &self.piv, dynamic);
+            for (r, v) in quad.iter_mut().enumerate() {
+                let i = d + r;
+                let mut s = *v;
+                for (c, &k) in dynamic.iter().enumerate() {
+                    s += self.jac[i + m * c] * k;
+                }
+                *v = GAMMA * h * s;
+            }
             for (j, block) in rest.chunks_exact_mut(m).enumerate() {
                 let l = &self.jac[m * m * (j + 1)..m * m * (j + 2)];
                 for (c, &k0) in first.iter().enumerate() {
