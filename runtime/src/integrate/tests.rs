@@ -348,3 +348,56 @@ fn a_system_without_states_integrates() {
         integrate(&mut sys, 0.0, 1.0, &mut x, &o, &mut |_, _| {}).expect("no states, no trouble");
     }
 }
+
+/// A stiff pair and two quadratures of it (x₁² and x₁·x₂, read by nothing): declaring them
+/// quadratures changes only how W is factorised, so the steps and the result are those
+/// of the full factorisation to rounding.
+#[test]
+fn quadratures_solve_by_substitution_as_the_full_matrix_would() {
+    struct Quad(usize);
+    impl System for Quad {
+        fn len(&self) -> usize {
+            4
+        }
+        fn rhs(&mut self, _t: f64, x: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+            d[0] = -1000.0 * x[0] + x[1];
+            d[1] = -x[1];
+            d[2] = x[0] * x[0];
+            d[3] = x[0] * x[1];
+            Ok(())
+        }
+        fn jacobian(&mut self, _t: f64, x: &[f64], j: &mut [f64]) -> Result<(), RhsError> {
+            j.fill(0.0);
+            j[0] = -1000.0;
+            j[4] = 1.0;
+            j[5] = -1.0;
+            j[2] = 2.0 * x[0];
+            j[3] = x[1];
+            j[4 + 3] = x[0];
+            Ok(())
+        }
+        fn quadratures(&self) -> usize {
+            self.0
+        }
+    }
+    let o = Options {
+        method: Method::Rodas4,
+        rtol: 1e-8,
+        atol: 1e-12,
+        ..Options::default()
+    };
+    let (mut a, mut b) = ([1.0, 1.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0]);
+    let sa = run(&mut Quad(0), 5.0, &mut a, &o);
+    let sb = run(&mut Quad(2), 5.0, &mut b, &o);
+    assert_eq!(sa.steps, sb.steps);
+    for i in 0..4 {
+        assert!(
+            (a[i] - b[i]).abs() <= 1e-13 * a[i].abs().max(1e-300),
+            "{a:?} vs {b:?}"
+        );
+    }
+    // x₁ = A e^{-1000t} + e^{-t}/999 with A = 1 − 1/999: ∫₀⁵ x₁x₂ dt in closed form.
+    let (a0, c) = (1.0 - 1.0 / 999.0, 1.0 / 999.0);
+    let exact = a0 * (1.0 - (-5005.0f64).exp()) / 1001.0 + c * (1.0 - (-10.0f64).exp()) / 2.0;
+    assert!((b[3] - exact).abs() <= 1e-6 * exact, "{} vs {exact}", b[3]);
+}
