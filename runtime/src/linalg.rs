@@ -46,27 +46,38 @@ pub fn lu_solve(a: &DMatrix<f64>, piv: &[usize], b: &mut DVector<f64>) {
     lu_solve_slice(a, piv, b.as_mut_slice());
 }
 
-/// `lu_solve` on a slice of the matrix's order.
+/// `lu_solve` on a slice of the matrix's order. Column by column over the column-major
+/// storage, so the inner loops are slice zips without bounds checks: for the 1×1 to
+/// 20×20 matrices of a model's Newton blocks and Rosenbrock stages, index arithmetic
+/// would cost more than the arithmetic.
 pub fn lu_solve_slice(a: &DMatrix<f64>, piv: &[usize], b: &mut [f64]) {
     let n = a.nrows();
+    let data = a.as_slice();
     for k in 0..n {
         if piv[k] != k {
             b.swap(k, piv[k]);
         }
     }
-    for i in 0..n {
-        let mut s = b[i];
-        for j in 0..i {
-            s -= a[(i, j)] * b[j];
+    // L y = b (unit diagonal).
+    for j in 0..n {
+        let (head, tail) = b.split_at_mut(j + 1);
+        let bj = head[j];
+        if bj != 0.0 {
+            for (v, l) in tail.iter_mut().zip(&data[n * j + j + 1..n * (j + 1)]) {
+                *v -= l * bj;
+            }
         }
-        b[i] = s;
     }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for j in i + 1..n {
-            s -= a[(i, j)] * b[j];
+    // U x = y.
+    for j in (0..n).rev() {
+        let (head, tail) = b.split_at_mut(j);
+        let xj = tail[0] / data[n * j + j];
+        tail[0] = xj;
+        if xj != 0.0 {
+            for (v, u) in head.iter_mut().zip(&data[n * j..n * j + j]) {
+                *v -= u * xj;
+            }
         }
-        b[i] = s / a[(i, i)];
     }
 }
 

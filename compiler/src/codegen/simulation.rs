@@ -96,7 +96,13 @@ impl<'m> Simulation<'m> {
             work: ss
                 .blocks
                 .iter()
-                .map(|b| BlockWork::new(b.unknowns.len()))
+                .map(|b| {
+                    let typical = b
+                        .unknowns
+                        .iter()
+                        .map(|&k| ss.unknowns[k as usize].typical());
+                    BlockWork::new(typical.collect())
+                })
                 .collect(),
             w: DMatrix::zeros(nz, nz),
             piv: vec![0; nz],
@@ -268,10 +274,7 @@ impl<'m> Simulation<'m> {
             wk.d.copy_from(&wk.step);
             // Weights fixed for this iteration, so both norms of the test measure alike.
             for (a, &k) in block.unknowns.iter().enumerate() {
-                wk.wts[a] = 1.0
-                    / self.z[k as usize]
-                        .abs()
-                        .max(model.ss.unknowns[k as usize].typical());
+                wk.wts[a] = 1.0 / self.z[k as usize].abs().max(wk.typical[a]);
             }
             let norm = weighted(&wk.wts, &wk.d);
             // Converged when every correction is below 1e-10 of the unknown's size (or of
@@ -457,11 +460,15 @@ struct BlockWork {
     start: Vec<f64>,
     /// The block's residuals, then its ∂r/∂z, as its functions write them.
     buf: Vec<f64>,
+    /// Each unknown's typical size (`UnknownInfo::typical`), for the Newton weights.
+    typical: Vec<f64>,
 }
 
 impl BlockWork {
-    fn new(n: usize) -> BlockWork {
+    fn new(typical: Vec<f64>) -> BlockWork {
+        let n = typical.len();
         BlockWork {
+            typical,
             w: DMatrix::zeros(n, n),
             piv: vec![0; n],
             step: DVector::zeros(n),
