@@ -11,6 +11,9 @@ use shhs_compiler::interp::Interp;
 use shhs_compiler::{check, Overrides};
 use shhs_runtime::{integrate, Method, Options};
 
+#[path = "hand/shhs.rs"]
+mod hand_shhs;
+
 fn state_space(path: &str) -> StateSpace {
     let r = check(path, &FsLoader, &Overrides::default()).unwrap_or_else(|f| panic!("{f:?}"));
     derive(&r.graph).unwrap_or_else(|_| panic!("{path} derives"))
@@ -97,6 +100,59 @@ fn rhs(c: &mut Criterion) {
     g.finish();
 }
 
+/// The series hybrid's right-hand side at a point of the UDDS (18 m/s, pressures 20–30
+/// MPa), the unknowns as the simulation's Newton iteration leaves them.
+fn rhs_shhs(c: &mut Criterion) {
+    let ss = state_space("models/shhs.shhs");
+    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+    let mut interp = Interp::new(&ss);
+    let p: Vec<f64> = ss.params.iter().map(|q| q.value).collect();
+    let pj = model.params(&p);
+    let hand = hand_shhs::Shhs::new(&ss, &p);
+    let c_oil = 5e-4 / 1.5e9;
+    let mut x = vec![0.0; ss.states.len()];
+    x[0] = c_oil * 26e6;
+    x[1] = c_oil * 25e6;
+    x[2] = 1000.0 * 18.0;
+    x[3] = c_oil * 0.2e6;
+    x[4] = 4e-3;
+    x[5] = 0.3;
+    let u = [18.5];
+    // The unknowns at this point: the interpreter's Newton solution.
+    let mut dx = vec![0.0; x.len()];
+    interp.rhs(0.0, &x, &p, &u, &mut dx).unwrap();
+    let z = interp.z.clone();
+    let (mut a, mut b) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    hand.rhs(&x, u[0], &z, &mut a);
+    model.fns.rhs.call(0.0, &x, &pj, &u, &z, &mut b);
+    // At a Newton solution the accumulator's in- and outflows nearly cancel, so its
+    // derivative agrees to 1e-10 only; the test `the_hand_written_hybrid_agrees_with_the_jit`
+    // checks 1e-12 at random points.
+    for (u, v) in a.iter().zip(&b) {
+        assert!(
+            (u - v).abs() <= 1e-9 * u.abs().max(v.abs()),
+            "{a:?} vs {b:?}"
+        );
+    }
+    let mut g = c.benchmark_group("rhs_shhs");
+    g.bench_function("jit", |bch| {
+        bch.iter(|| {
+            model
+                .fns
+                .rhs
+                .call(0.0, black_box(&x), black_box(&pj), &u, &z, &mut dx)
+        })
+    });
+    g.bench_function("hand", |bch| {
+        bch.iter(|| hand.rhs(black_box(&x), black_box(u[0]), &z, &mut dx))
+    });
+    // The same function: the unknowns given, not solved.
+    g.bench_function("interp", |bch| {
+        bch.iter(|| interp.rhs_with(0.0, black_box(&x), black_box(&p), &u, &z, &mut dx))
+    });
+    g.finish();
+}
+
 fn compile(c: &mut Criterion) {
     let mut g = c.benchmark_group("text_to_native");
     g.sample_size(20);
@@ -104,6 +160,7 @@ fn compile(c: &mut Criterion) {
         "models/examples/hydrostatic.shhs",
         "tests/models/modulated.shhs",
         "tests/models/four-way-junction.shhs",
+        "models/shhs.shhs",
     ] {
         let name = std::path::Path::new(path)
             .file_stem()
@@ -149,7 +206,7 @@ fn udds(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rhs, compile, udds);
+criterion_group!(benches, rhs, rhs_shhs, compile, udds);
 
 fn main() {
     benches();
@@ -168,5 +225,18 @@ fn main() {
         m("rhs_hydrostatic", "interp"),
     ) {
         println!("rhs (hydrostatic): JIT = {:.2}× hand-written (target ≤ 1.25×); interpreter = {:.1}× JIT (target ≥ 20×)", j / h, i / j);
+    }
+    if let (Some(j), Some(h), Some(i)) = (
+        m("rhs_shhs", "jit"),
+        m("rhs_shhs", "hand"),
+        m("rhs_shhs", "interp"),
+    ) {
+        println!("rhs (series hybrid): JIT = {:.2}× hand-written (target ≤ 1.25×); interpreter = {:.1}× JIT (target ≥ 20×)", j / h, i / j);
+    }
+    if let Some(t) = m("text_to_native", "shhs") {
+        println!(
+            "text → native code (series hybrid): {:.1} ms (target ≤ 20 ms)",
+            t * 1e-6
+        );
     }
 }

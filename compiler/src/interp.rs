@@ -216,6 +216,23 @@ impl Interp {
     }
 
     /// dx/dt at (t, x) with parameters `p` and inputs `u`.
+    /// dx/dt with the unknowns given (not solved): the generated `rhs` function's meaning.
+    pub fn rhs_with(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        p: &[f64],
+        u: &[f64],
+        z: &[f64],
+        dxdt: &mut [f64],
+    ) {
+        self.z.copy_from_slice(z);
+        self.sweep(t, x, p, u);
+        for (d, &id) in dxdt.iter_mut().zip(&self.ss.dxdt) {
+            *d = self.vals[id as usize];
+        }
+    }
+
     pub fn rhs(
         &mut self,
         t: f64,

@@ -306,3 +306,45 @@ fn the_jit_handles_a_thousand_states() {
     // The source charges the first capacitor first.
     assert!(x0[0] > 0.0, "{:?}", &x0[..3]);
 }
+
+#[path = "../../benches/hand/shhs.rs"]
+mod hand_shhs;
+
+/// The hand-written series hybrid (the runtime benchmark's reference) computes what the
+/// generated code computes, at random states, inputs and unknowns around the cycle's.
+#[test]
+fn the_hand_written_hybrid_agrees_with_the_jit() {
+    let ss = state_space("models/shhs.shhs");
+    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+    let p: Vec<f64> = ss.params.iter().map(|q| q.value).collect();
+    let pj = model.params(&p);
+    let hand = hand_shhs::Shhs::new(&ss, &p);
+    let mut rng = Rng::new(11);
+    let c = 5e-4 / 1.5e9;
+    let mut worst = 0.0f64;
+    for _ in 0..1000 {
+        // Pressures 0–35 MPa in the oil volumes, the accumulator from empty to nearly full,
+        // the car from standing to 30 m/s.
+        let mut x = vec![0.0; ss.states.len()];
+        x[0] = c * rng.range(0.0, 35e6);
+        x[1] = c * rng.range(-1e5, 35e6);
+        x[2] = 1000.0 * rng.range(0.0, 30.0);
+        x[3] = c * rng.range(0.0, 35e6);
+        x[4] = rng.range(-1e-4, 9e-3);
+        x[5] = rng.range(-3.0, 3.0);
+        let v_ref = rng.range(0.0, 30.0);
+        let z = [
+            rng.range(-1e-4, 1e-3),
+            rng.range(0.0, 38e6),
+            rng.range(-1e5, 5e6),
+            rng.range(-1e-4, 1e-3),
+        ];
+        let (mut a, mut b) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        hand.rhs(&x, v_ref, &z, &mut a);
+        model.fns.rhs.call(0.0, &x, &pj, &[v_ref], &z, &mut b);
+        for i in 0..x.len() {
+            worst = worst.max(rel(a[i], b[i]));
+        }
+    }
+    assert!(worst <= 1e-12, "hand-written and JIT differ by {worst:e}");
+}
