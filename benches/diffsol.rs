@@ -18,15 +18,27 @@ type LS = NalgebraLU<f64>;
 const ATOL_PER_RTOL: f64 = 1e-4;
 
 fn ours(model: &CompiledModel, series: &[Series], rtol: f64, t_end: f64) -> (Vec<f64>, usize) {
+    driven(model, series, Method::Rodas4, rtol, t_end)
+}
+
+/// A run through our driver: Rodas4, or diffsol's BDF behind it (`Method::Bdf`: events
+/// located and restarted, as `shhs simulate --method bdf` runs it).
+fn driven(
+    model: &CompiledModel,
+    series: &[Series],
+    method: Method,
+    rtol: f64,
+    t_end: f64,
+) -> (Vec<f64>, usize) {
     let mut sim = Simulation::new(model, series.to_vec()).unwrap();
     let mut x = sim.initial();
     let o = Options {
-        method: Method::Rodas4,
+        method,
         rtol,
         atol: ATOL_PER_RTOL * rtol,
         ..Options::default()
     };
-    let s = integrate(&mut sim, 0.0, t_end, &mut x, &o, &mut |_, _| {}).expect("Rodas4 completes");
+    let s = integrate(&mut sim, 0.0, t_end, &mut x, &o, &mut |_, _| {}).expect("the run completes");
     (x, s.rhs)
 }
 
@@ -173,6 +185,19 @@ fn main() {
                 err(&y)
             );
             rows.push(("shhs rodas4".into(), rtol, t, err(&y)));
+        }
+        if let Some((t, y, e)) =
+            time(&mut || Some(driven(&model, &series, Method::Bdf, rtol, t_end)))
+        {
+            println!(
+                "  {:<18} {:>7.0e} {:>10.1} {:>9} {:>10.2e}",
+                "shhs --method bdf",
+                rtol,
+                t * 1e3,
+                e,
+                err(&y)
+            );
+            rows.push(("shhs --method bdf".into(), rtol, t, err(&y)));
         }
         for m in ["bdf", "esdirk34", "tr_bdf2"] {
             match time(&mut || theirs(&model, &series, m, rtol, t_end)) {

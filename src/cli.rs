@@ -66,7 +66,7 @@ enum Command {
         rtol: f64,
         #[arg(long, default_value_t = 1e-10)]
         atol: f64,
-        /// `rodas4` (stiff, default) or `dopri5` (explicit).
+        /// `rodas4` (stiff, default), `bdf` (diffsol's BDF, stiff) or `dopri5` (explicit).
         #[arg(long, default_value = "rodas4")]
         method: MethodArg,
         /// Write time, states and outputs to this CSV file.
@@ -258,6 +258,7 @@ enum Emit {
 enum MethodArg {
     Rodas4,
     Dopri5,
+    Bdf,
 }
 
 #[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
@@ -370,6 +371,7 @@ pub fn run() -> i32 {
             let method = match method {
                 MethodArg::Rodas4 => shhs_runtime::Method::Rodas4,
                 MethodArg::Dopri5 => shhs_runtime::Method::Dopri5,
+                MethodArg::Bdf => shhs_runtime::Method::Bdf,
             };
             let options = shhs_runtime::Options {
                 method,

@@ -1,8 +1,10 @@
 //! Integrators: an adaptive explicit pair (Dormand–Prince 5(4)) and an adaptive L-stable
 //! Rosenbrock method with the analytic Jacobian (Rodas4), under one driver that never
 //! steps across a breakpoint (the samples of a drive cycle), stops on the output grid,
-//! and ends a failure with the time, the state and what was computed so far.
+//! and ends a failure with the time, the state and what was computed so far; and
+//! diffsol's BDF behind the same contract (`bdf`).
 
+mod bdf;
 mod dopri5;
 mod rodas4;
 
@@ -15,6 +17,9 @@ pub enum Method {
     Dopri5,
     /// Rodas4 (Hairer–Wanner), L-stable Rosenbrock of order 4(3): for stiff models.
     Rodas4,
+    /// diffsol's variable-order BDF (orders 1–5) with the analytic Jacobian: for stiff
+    /// models at moderate accuracy, where it takes fewer right-hand sides than Rodas4.
+    Bdf,
 }
 
 impl Method {
@@ -22,13 +27,14 @@ impl Method {
         match self {
             Method::Dopri5 => "dopri5",
             Method::Rodas4 => "rodas4",
+            Method::Bdf => "bdf",
         }
     }
     /// The order of the embedded (lower) solution plus one, for step-size control.
     fn error_exponent(self) -> f64 {
         match self {
             Method::Dopri5 => 1.0 / 5.0,
-            Method::Rodas4 => 1.0 / 4.0,
+            Method::Rodas4 | Method::Bdf => 1.0 / 4.0,
         }
     }
 }
@@ -187,13 +193,16 @@ pub fn integrate(
     o: &Options,
     observe: &mut dyn FnMut(f64, &[f64]),
 ) -> Result<Stats, Failure> {
+    if o.method == Method::Bdf {
+        return bdf::integrate(sys, t0, t1, x, o, observe);
+    }
     let n = x.len();
     let mut stats = Stats::default();
     // Copied so that `sys` can be borrowed mutably in the loop.
     let tol: Option<Vec<f64>> = sys.tolerance_scale().map(<[f64]>::to_vec);
     let mut stepper: Box<dyn Stepper> = match o.method {
         Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
-        Method::Rodas4 => Box::new(rodas4::Rodas4::new(
+        Method::Rodas4 | Method::Bdf => Box::new(rodas4::Rodas4::new(
             n,
             sys.jacobian_blocks(),
             sys.quadratures(),

@@ -35,8 +35,8 @@ fn run(sys: &mut dyn System, t1: f64, x: &mut [f64], o: &Options) -> Stats {
 }
 
 #[test]
-fn both_methods_meet_tight_tolerances_on_decay() {
-    for method in [Method::Dopri5, Method::Rodas4] {
+fn every_method_meets_tight_tolerances_on_decay() {
+    for method in [Method::Dopri5, Method::Rodas4, Method::Bdf] {
         let o = Options {
             method,
             rtol: 1e-10,
@@ -150,7 +150,7 @@ fn a_lossless_oscillator_keeps_its_energy() {
 /// what was computed.
 #[test]
 fn a_blow_up_fails_with_time_and_state() {
-    for method in [Method::Dopri5, Method::Rodas4] {
+    for method in [Method::Dopri5, Method::Rodas4, Method::Bdf] {
         let o = Options {
             method,
             ..Options::default()
@@ -207,23 +207,61 @@ fn breakpoints_are_not_straddled() {
 
 #[test]
 fn the_output_grid_is_exact() {
+    for method in [Method::Rodas4, Method::Bdf] {
+        let o = Options {
+            method,
+            every: Some(0.25),
+            ..Options::default()
+        };
+        let mut ts = Vec::new();
+        let mut x = [1.0];
+        integrate(
+            &mut ode(1, |_, x, d| d[0] = -x[0]),
+            0.0,
+            1.0,
+            &mut x,
+            &o,
+            &mut |t, _| ts.push(t),
+        )
+        .unwrap();
+        assert_eq!(ts, [0.0, 0.25, 0.5, 0.75, 1.0], "{method:?}");
+    }
+}
+
+/// diffsol's BDF on the stiff Van der Pol oscillator agrees with a tight explicit run, and
+/// lands on every breakpoint as the one-step methods do.
+#[test]
+fn bdf_handles_a_stiff_oscillator_and_its_stops() {
+    let vdp = |_: f64, x: &[f64], d: &mut [f64]| {
+        d[0] = x[1];
+        d[1] = 1000.0 * ((1.0 - x[0] * x[0]) * x[1]) - x[0];
+    };
     let o = Options {
-        method: Method::Rodas4,
-        every: Some(0.25),
+        method: Method::Bdf,
+        rtol: 1e-7,
+        atol: 1e-10,
         ..Options::default()
     };
-    let mut ts = Vec::new();
-    let mut x = [1.0];
-    integrate(
-        &mut ode(1, |_, x, d| d[0] = -x[0]),
-        0.0,
-        1.0,
-        &mut x,
-        &o,
-        &mut |t, _| ts.push(t),
-    )
-    .unwrap();
-    assert_eq!(ts, [0.0, 0.25, 0.5, 0.75, 1.0]);
+    let mut xs = [2.0, 0.0];
+    let mut seen = Vec::new();
+    let mut sys = Ode {
+        n: 2,
+        f: vdp,
+        breaks: vec![2.5, 5.0, 7.5],
+    };
+    integrate(&mut sys, 0.0, 10.0, &mut xs, &o, &mut |t, _| seen.push(t)).unwrap();
+    for b in [2.5, 5.0, 7.5, 10.0] {
+        assert!(seen.contains(&b), "stop {b} not observed");
+    }
+    let mut xr = [2.0, 0.0];
+    let tight = Options {
+        method: Method::Dopri5,
+        rtol: 1e-11,
+        atol: 1e-13,
+        ..Options::default()
+    };
+    run(&mut ode(2, vdp), 10.0, &mut xr, &tight);
+    assert!((xs[0] - xr[0]).abs() < 1e-4, "{} vs {}", xs[0], xr[0]);
 }
 
 /// A system with one condition: `x' = if g(t, x) ≥ 0 then a else b`.
@@ -258,7 +296,7 @@ impl<G: Fn(f64, &[f64]) -> f64> System for Switch<G> {
 /// tolerances, few rejected steps.
 #[test]
 fn discontinuities_are_located() {
-    for method in [Method::Dopri5, Method::Rodas4] {
+    for method in [Method::Dopri5, Method::Rodas4, Method::Bdf] {
         let o = Options {
             method,
             rtol: 1e-10,
@@ -279,7 +317,10 @@ fn discontinuities_are_located() {
         );
         assert!((x[0] - 0.5).abs() < 1e-12, "{method:?}: {}", x[0]);
         assert_eq!(s.events, 1);
-        assert!(s.rejected < 10, "{method:?}: {s:?}");
+        // BDF restarts at order one after the jump and climbs back through its orders,
+        // rejecting on the way; the one-step methods just go on.
+        let budget = if method == Method::Bdf { 150 } else { 10 };
+        assert!(s.rejected < budget, "{method:?}: {s:?}");
         // A jump in state: x grows at 1 until it reaches 0.3, then at 3.
         let mut x = [0.0];
         let s = run(
@@ -306,7 +347,7 @@ fn discontinuities_are_located() {
 /// step before it sees the switching), not integrated forever.
 #[test]
 fn a_sliding_mode_is_reported_not_chattered_through() {
-    for method in [Method::Dopri5, Method::Rodas4] {
+    for method in [Method::Dopri5, Method::Rodas4, Method::Bdf] {
         let o = Options {
             method,
             rtol: 1e-8,
@@ -330,7 +371,8 @@ fn a_sliding_mode_is_reported_not_chattered_through() {
         assert_eq!(f.kind, FailureKind::Chattering(0), "{method:?}");
         assert!(f.t >= 0.1 - 1e-9 && f.t < 0.2, "{method:?}: {}", f.t);
         assert!((x[0] - 0.1).abs() < 1e-6, "{method:?}: x = {}", x[0]);
-        assert!(f.stats.steps < 1000, "{method:?}: {:?}", f.stats);
+        let budget = if method == Method::Bdf { 2000 } else { 1000 };
+        assert!(f.stats.steps < budget, "{method:?}: {:?}", f.stats);
     }
 }
 
@@ -338,7 +380,7 @@ fn a_sliding_mode_is_reported_not_chattered_through() {
 /// found by the fuzzer, when an empty block panicked in Rodas4.
 #[test]
 fn a_system_without_states_integrates() {
-    for method in [Method::Rodas4, Method::Dopri5] {
+    for method in [Method::Rodas4, Method::Dopri5, Method::Bdf] {
         let mut sys = ode(0, |_, _, _| {});
         let o = Options {
             method,
