@@ -66,8 +66,9 @@ enum Command {
         rtol: f64,
         #[arg(long, default_value_t = 1e-10)]
         atol: f64,
-        /// `rodas4` (stiff, default), `bdf` (diffsol's BDF, stiff) or `dopri5` (explicit).
-        #[arg(long, default_value = "rodas4")]
+        /// `bdf` (diffsol's BDF, stiff, default: the faster at this accuracy), `rodas4`
+        /// (stiff, our Rosenbrock: the more accurate at a given rtol) or `dopri5` (explicit).
+        #[arg(long, default_value = "bdf")]
         method: MethodArg,
         /// Write time, states and outputs to this CSV file.
         #[arg(short = 'o', long = "output", value_name = "CSV")]
@@ -240,7 +241,10 @@ impl StudyArgs {
             },
             cycle,
             t_end,
+            // Rodas4: the forward sensitivities need its block-triangular solve, and plain
+            // and gradient runs must share one integrator for the line searches.
             options: shhs_runtime::Options {
+                method: shhs_runtime::Method::Rodas4,
                 rtol: self.rtol,
                 atol: self.atol,
                 ..Default::default()
@@ -628,6 +632,7 @@ fn compare(
                 audit: false,
                 t_end: None,
                 options: shhs_runtime::Options {
+                    method: shhs_runtime::Method::Bdf,
                     rtol,
                     atol,
                     ..Default::default()

@@ -60,7 +60,7 @@ fn simulate_writes_a_csv_with_units_and_a_summary() {
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(
-        out.contains("RcDischarge: simulated to t = 4 s with rodas4 (complete)"),
+        out.contains("RcDischarge: simulated to t = 4 s with bdf (complete)"),
         "{out}"
     );
     assert!(out.contains("E_heat = "), "{out}");

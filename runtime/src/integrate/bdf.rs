@@ -28,6 +28,9 @@ struct Shared<'s> {
     jacobians: usize,
     /// The first right-hand side that failed since it was last read.
     error: Option<RhsError>,
+    /// Where a right-hand side last gave a value that is not a number, since the last
+    /// accepted step: (t, state).
+    nan: Option<(f64, usize)>,
 }
 
 pub(crate) fn integrate(
@@ -49,6 +52,17 @@ pub(crate) fn integrate(
             stats,
         })
     };
+    if sys.jacobian_blocks() > 1 {
+        return fail(
+            FailureKind::Rhs(RhsError {
+                message: "BDF does not take the forward-sensitivity block structure; use rodas4"
+                    .into(),
+            }),
+            t0,
+            None,
+            stats,
+        );
+    }
     if o.fixed_step.is_some() {
         return fail(
             FailureKind::Rhs(RhsError {
@@ -95,6 +109,7 @@ pub(crate) fn integrate(
         rhs: 0,
         jacobians: 0,
         error: None,
+        nan: None,
     });
     let x0 = x.to_vec();
     let rhs = |y: &[f64], _p: &[f64], t: f64, dy: &mut [f64]| {
@@ -103,6 +118,8 @@ pub(crate) fn integrate(
         if let Err(e) = s.sys.rhs(t, y, dy) {
             s.error.get_or_insert(e);
             dy.iter_mut().for_each(|v| *v = f64::NAN);
+        } else if let Some(i) = dy.iter().position(|v| !v.is_finite()) {
+            s.nan = Some((t, i));
         }
     };
     // diffsol asks for J·v column by column: the Jacobian is evaluated once per (t, x).
@@ -209,11 +226,17 @@ pub(crate) fn integrate(
             let reason = match reason {
                 Ok(r) => r,
                 Err(e) => {
+                    // A law that gave NaN is named as such, not as the step-size collapse
+                    // it caused.
+                    if let (None, Some((t, i))) = (&failed, shared.borrow().nan) {
+                        return fail(FailureKind::NonFinite, t, Some(i), stats);
+                    }
                     let state = blame(&mut *shared.borrow_mut().sys, t_now, x, o);
                     let kind = failed.map_or_else(|| diffsol_failure(&e), FailureKind::Rhs);
                     return fail(kind, t_now, state, stats);
                 }
             };
+            shared.borrow_mut().nan = None;
             match reason {
                 OdeSolverStopReason::InternalTimestep => {
                     read(solver.state().y, x);
