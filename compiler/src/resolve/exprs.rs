@@ -999,33 +999,9 @@ impl<'a> Resolver<'a> {
         let mut tys = Vec::new();
         let mut ok = true;
         for c in &tab.columns {
-            if !header.iter().any(|h| h == &c.column.name) {
-                let mut d = Diagnostic::new(
-                    Code::BadTable,
-                    format!("`{path}` has no column `{}`", c.column.name),
-                )
-                .label(c.column.span, "not in the file's header");
-                d = match crate::diagnostic::did_you_mean(
-                    &c.column.name,
-                    header.iter().map(String::as_str),
-                ) {
-                    Some(s) => d.help(format!("did you mean `{s}`?")),
-                    None => d.help(format!("its columns are: {}", header.join(", "))),
-                };
-                self.error(d);
+            let Some((factor, dim)) = self.column(&path, c, &header) else {
                 ok = false;
                 continue;
-            }
-            let (factor, dim) = match &c.unit {
-                Some(u) => match crate::units::eval(u) {
-                    Ok(u) => (u.factor, u.dim),
-                    Err(d) => {
-                        self.error(d);
-                        ok = false;
-                        continue;
-                    }
-                },
-                None => (1.0, Dim::NONE),
             };
             let col = Column {
                 name: format!("{name}.{}", c.name.name),
@@ -1065,6 +1041,44 @@ impl<'a> Resolver<'a> {
             },
             tys,
         ))
+    }
+}
+
+impl Resolver<'_> {
+    /// A mapped column of a table or map file: in the file's header, its unit known; its
+    /// factor to SI and its dimension, or `None` once reported.
+    pub(super) fn column(
+        &mut self,
+        path: &str,
+        c: &ast::ColumnMap,
+        header: &[String],
+    ) -> Option<(f64, Dim)> {
+        if !header.iter().any(|h| h == &c.column.name) {
+            let mut d = Diagnostic::new(
+                Code::BadTable,
+                format!("`{path}` has no column `{}`", c.column.name),
+            )
+            .label(c.column.span, "not in the file's header");
+            d = match crate::diagnostic::did_you_mean(
+                &c.column.name,
+                header.iter().map(String::as_str),
+            ) {
+                Some(s) => d.help(format!("did you mean `{s}`?")),
+                None => d.help(format!("its columns are: {}", header.join(", "))),
+            };
+            self.error(d);
+            return None;
+        }
+        match &c.unit {
+            Some(u) => match crate::units::eval(u) {
+                Ok(u) => Some((u.factor, u.dim)),
+                Err(d) => {
+                    self.error(d);
+                    None
+                }
+            },
+            None => Some((1.0, Dim::NONE)),
+        }
     }
 }
 

@@ -5,7 +5,6 @@
 use super::{Lazy, Resolver};
 use crate::diagnostic::{Code, Diagnostic};
 use crate::graph::{Column, Map};
-use crate::units::Dim;
 use shhs_runtime::map::{Columns, Map as Grid};
 use shhs_runtime::table::Table;
 use std::sync::Arc;
@@ -75,32 +74,7 @@ impl<'a> Resolver<'a> {
         }
         let mut cols = Vec::new();
         for c in &tab.columns {
-            if table.column(&c.column.name).is_none() {
-                let mut d = Diagnostic::new(
-                    Code::BadTable,
-                    format!("`{path}` has no column `{}`", c.column.name),
-                )
-                .label(c.column.span, "not in the file's header");
-                d = match crate::diagnostic::did_you_mean(
-                    &c.column.name,
-                    table.headers.iter().map(String::as_str),
-                ) {
-                    Some(s) => d.help(format!("did you mean `{s}`?")),
-                    None => d.help(format!("its columns are: {}", table.headers.join(", "))),
-                };
-                self.error(d);
-                return None;
-            }
-            let (factor, dim) = match &c.unit {
-                Some(u) => match crate::units::eval(u) {
-                    Ok(u) => (u.factor, u.dim),
-                    Err(d) => {
-                        self.error(d);
-                        return None;
-                    }
-                },
-                None => (1.0, Dim::NONE),
-            };
+            let (factor, dim) = self.column(&path, c, &table.headers)?;
             cols.push(Column {
                 name: c.name.name.clone(),
                 column: c.column.name.clone(),

@@ -10,7 +10,7 @@
 //! there (restarting BDF at every sample of a 1 Hz cycle would hold it at order one), and
 //! its error test sees the kink.
 
-use super::{Failure, FailureKind, Options, Stats};
+use super::{changed, Failure, FailureKind, Options, Stats};
 use crate::system::{RhsError, System};
 use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason};
 use std::cell::RefCell;
@@ -73,24 +73,7 @@ pub(crate) fn integrate(
             stats,
         );
     }
-    let mut stops: Vec<f64> = sys
-        .breakpoints()
-        .iter()
-        .copied()
-        .filter(|&b| b > t0 && b < t1)
-        .collect();
-    let mut grid: Vec<f64> = Vec::new();
-    if let Some(dt) = o.every {
-        let mut k = 1.0;
-        while t0 + k * dt < t1 - 1e-12 * dt {
-            grid.push(t0 + k * dt);
-            k += 1.0;
-        }
-    }
-    stops.extend(&grid);
-    stops.push(t1);
-    stops.sort_by(f64::total_cmp);
-    stops.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
+    let (stops, grid) = super::stops(sys, t0, t1, o);
     if n == 0 {
         // Nothing to integrate (diffsol's solvers need a state).
         observe(t0, x);
@@ -394,11 +377,6 @@ fn write(v: &mut diffsol::NalgebraVec<f64>, x: &[f64]) {
     for (i, &xi) in x.iter().enumerate() {
         v[i] = xi;
     }
-}
-
-fn changed(a: &[f64], b: &[f64]) -> bool {
-    let s = |v: f64| (v > 0.0) as i8 - (v < 0.0) as i8;
-    a.iter().zip(b).any(|(&x, &y)| s(x) != s(y))
 }
 
 fn diffsol_failure(e: &diffsol::error::DiffsolError) -> FailureKind {

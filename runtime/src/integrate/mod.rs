@@ -217,25 +217,7 @@ pub fn integrate(
         })
     };
 
-    // Stops: breakpoints inside (t0, t1), the output grid, and t1.
-    let mut stops: Vec<f64> = sys
-        .breakpoints()
-        .iter()
-        .copied()
-        .filter(|&b| b > t0 && b < t1)
-        .collect();
-    let mut grid: Vec<f64> = Vec::new();
-    if let Some(dt) = o.every {
-        let mut k = 1.0;
-        while t0 + k * dt < t1 - 1e-12 * dt {
-            grid.push(t0 + k * dt);
-            k += 1.0;
-        }
-    }
-    stops.extend(&grid);
-    stops.push(t1);
-    stops.sort_by(f64::total_cmp);
-    stops.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
+    let (stops, grid) = stops(sys, t0, t1, o);
 
     observe(t0, x);
     let mut t = t0;
@@ -441,8 +423,32 @@ pub fn integrate(
     Ok(stats)
 }
 
+/// Where every method stops: the breakpoints inside (t0, t1), the output grid, and t1,
+/// in order; and the grid alone.
+pub(crate) fn stops(sys: &dyn System, t0: f64, t1: f64, o: &Options) -> (Vec<f64>, Vec<f64>) {
+    let mut stops: Vec<f64> = sys
+        .breakpoints()
+        .iter()
+        .copied()
+        .filter(|&b| b > t0 && b < t1)
+        .collect();
+    let mut grid: Vec<f64> = Vec::new();
+    if let Some(dt) = o.every {
+        let mut k = 1.0;
+        while t0 + k * dt < t1 - 1e-12 * dt {
+            grid.push(t0 + k * dt);
+            k += 1.0;
+        }
+    }
+    stops.extend(&grid);
+    stops.push(t1);
+    stops.sort_by(f64::total_cmp);
+    stops.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
+    (stops, grid)
+}
+
 /// Whether any condition changed sign (−, 0, +) between two points.
-fn changed(a: &[f64], b: &[f64]) -> bool {
+pub(crate) fn changed(a: &[f64], b: &[f64]) -> bool {
     let s = |v: f64| (v > 0.0) as i8 - (v < 0.0) as i8;
     a.iter().zip(b).any(|(&x, &y)| s(x) != s(y))
 }
