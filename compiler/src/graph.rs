@@ -193,6 +193,20 @@ pub struct Column {
     pub dim: Dim,
 }
 
+/// `speed = cycMps [×1 → m/s]`: the name, the file's column, its factor to SI and dimension.
+impl fmt::Display for Column {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} = {} [×{} → {}]",
+            self.name,
+            self.column,
+            fmt_num(self.factor),
+            self.dim
+        )
+    }
+}
+
 #[derive(Clone, Debug)]
 pub enum InputSource {
     /// A CSV table, interpolated linearly in its first (time) column.
@@ -451,14 +465,7 @@ impl fmt::Display for BondGraph {
                             fmt_num(time.factor)
                         )?;
                         for c in columns {
-                            write!(
-                                f,
-                                ", {} = {} [×{} → {}]",
-                                c.name,
-                                c.column,
-                                fmt_num(c.factor),
-                                c.dim
-                            )?;
+                            write!(f, ", {c}")?;
                         }
                         writeln!(f, ")")?;
                     }
@@ -483,14 +490,7 @@ impl fmt::Display for BondGraph {
                     m.path
                 )?;
                 for c in m.axes.iter().chain([&m.value]) {
-                    write!(
-                        f,
-                        ", {} = {} [×{} → {}]",
-                        c.name,
-                        c.column,
-                        fmt_num(c.factor),
-                        c.dim
-                    )?;
+                    write!(f, ", {c}")?;
                 }
                 writeln!(f, ")")?;
             }
