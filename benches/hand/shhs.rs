@@ -164,6 +164,7 @@ impl Shhs {
         let q_pfcv = s.pfcv_area * opening * (a / (s.pfcv_lin * s.pfcv_lin + a * a).sqrt().sqrt())
             + s.pfcv_leak * dp_pfcv;
         let q_relief = valve(s.relief, p_4w);
+        let q_relief_open = valve((s.relief.0, s.relief.1, 0.0, s.relief.3), p_4w);
         let q_makeup = valve(s.makeup, -p_tm);
         let q_nrv2 = valve(s.nrv2, p_rp - q_hose3 * s.r_hose - p_acc);
         // Shaft and wheels.
@@ -191,5 +192,6 @@ impl Shhs {
         dx[13] = s.fuel.eval(Part::Value, w_pm.max(s.w_idle), t_pm.max(0.0))
             * smooth_step(w_pm - 0.5 * s.w_idle, 5.0);
         dx[14] = v;
+        dx[15] = q_relief_open;
     }
 }

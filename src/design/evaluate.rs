@@ -99,16 +99,15 @@ impl Evaluator<'_> {
         let mut scales = Vec::new();
         // The energies the problem reads are error-controlled; the others (fuel, the
         // audit's) are left to follow, so that they neither cost steps nor move them.
-        let mut watched = vec![pr.e_in, pr.e_out];
-        watched.extend(pr.miss.as_ref().map(|m| m.state));
-        sim.watch_energies(&watched);
+        let watched = &pr.watched;
+        sim.watch_energies(watched);
         let (result, final_x, dxdp) = if gradient {
             let cols = pr.sensitivity_params();
             assert_eq!(
                 self.model.fns.sensitivities, cols,
                 "compile the model with the problem's sensitivity parameters"
             );
-            let mut sens = Sensitivity::new(&mut sim, &watched);
+            let mut sens = Sensitivity::new(&mut sim, watched);
             let mut xa = sens.initial();
             scales = sens.scales().to_vec();
             let r = integrate(&mut sens, 0.0, pr.t_end, &mut xa, &pr.options, &mut observe);

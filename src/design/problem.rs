@@ -2,6 +2,7 @@
 //! steps), the objective, and the constraints, checked against the model's names.
 
 use crate::cli::parse_value;
+use shhs_compiler::dag::Node;
 use shhs_compiler::equations::{StateKind, StateSpace};
 use shhs_compiler::units::Dim;
 use shhs_runtime::Options;
@@ -145,6 +146,9 @@ pub struct Problem {
     pub precharge: Option<Precharge>,
     /// The states E_in and E_out (energies).
     pub e_in: usize,
+    /// The energies the problem reads (E_in, E_out, the trace miss, those its limits'
+    /// outputs are made of): under error control in every run; the others are not.
+    pub watched: Vec<usize>,
     pub e_out: usize,
     pub t_end: f64,
     pub options: Options,
@@ -181,7 +185,9 @@ pub const TABLE4: [&str; 4] = [
 ];
 
 /// The series hybrid's constraints (used when its outputs exist): the relief valve stays
-/// shut, the accumulator is neither over its rating nor empty (1 mL of oil).
+/// shut, the accumulator is neither over its rating nor empty (1 mL of oil). (The smooth
+/// `relief_volume <= 1 mL`, an integral with an exact gradient, was tried in its place:
+/// BFGS stalled on it, infeasible, after 27 evaluations; it stays available to `--limit`.)
 pub const DEFAULT_LIMITS: [&str; 3] = [
     "max(p_motor) <= 40 MPa",
     "max(p_acc) <= 40 MPa",
@@ -301,7 +307,20 @@ impl Problem {
         } else {
             None
         };
+        let mut watched = vec![e_in, e_out];
+        watched.extend(miss.as_ref().map(|m| m.state));
+        for l in &limits {
+            let value = ss.outputs[l.output].value;
+            for (i, s) in ss.states.iter().enumerate() {
+                let energy = matches!(s.kind, StateKind::Energy { .. });
+                let reads = || ss.dag.depends(value, |n| n == Node::State(i as u32));
+                if energy && !watched.contains(&i) && reads() {
+                    watched.push(i);
+                }
+            }
+        }
         Ok(Problem {
+            watched,
             vars,
             objective,
             limits,

@@ -359,3 +359,23 @@ fn bad_design_variables_and_limits_are_usage_errors() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("0 ≤ K < N"), "{err}");
 }
+
+/// A limit on an output made of an energy (the relief valve's opened volume) puts that
+/// energy under error control in design runs, so its sensitivity is accurate; the energies
+/// nothing reads (fuel, distance) stay out.
+#[test]
+fn limits_on_energies_watch_them() {
+    let ss = state_space("models/shhs.shhs");
+    let spec = Spec {
+        limits: vec!["relief_volume <= 1 mL".into()],
+        ..Spec::default()
+    };
+    let p = Problem::new(&ss, &spec, 60.0, Options::default()).unwrap();
+    let state = |name: &str| ss.states.iter().position(|s| s.name == name).unwrap();
+    for watched in ["E_in", "E_out", "miss_sq", "V_relief"] {
+        assert!(p.watched.contains(&state(watched)), "{watched} not watched");
+    }
+    for unread in ["fuel", "distance", "E_road"] {
+        assert!(!p.watched.contains(&state(unread)), "{unread} watched");
+    }
+}
