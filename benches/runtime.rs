@@ -206,7 +206,43 @@ fn udds(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rhs, rhs_shhs, compile, udds);
+/// Issue 5's benchmark: the series hybrid over the full UDDS at rtol 1e-6, compiled once
+/// and re-run (target ≤ 2 ms on one core), with each method's steps, right-hand sides and
+/// Jacobians printed.
+fn udds_shhs(c: &mut Criterion) {
+    let ss = state_space("models/shhs.shhs");
+    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+    let series = shhs::simulate::load_series(&ss).unwrap();
+    let mut g = c.benchmark_group("udds_shhs");
+    g.sample_size(10);
+    for method in [Method::Bdf, Method::Rodas4] {
+        let run = || {
+            let mut sim = Simulation::new(&model, series.clone()).unwrap();
+            let mut x = sim.initial();
+            let o = Options {
+                method,
+                rtol: 1e-6,
+                atol: 1e-10,
+                ..Options::default()
+            };
+            integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {}).unwrap()
+        };
+        let s = run();
+        println!(
+            "udds_shhs/{}: {} steps ({} rejected), {} right-hand sides, {} Jacobians, {} factorisations",
+            method.name(),
+            s.steps,
+            s.rejected,
+            s.rhs,
+            s.jacobians,
+            s.factorizations
+        );
+        g.bench_function(method.name(), |bch| bch.iter(|| run().steps));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, rhs, rhs_shhs, compile, udds, udds_shhs);
 
 fn main() {
     benches();
@@ -232,6 +268,15 @@ fn main() {
         m("rhs_shhs", "interp"),
     ) {
         println!("rhs (series hybrid): JIT = {:.2}× hand-written (target ≤ 1.25×); interpreter = {:.1}× JIT (target ≥ 20×)", j / h, i / j);
+    }
+    for method in ["bdf", "rodas4"] {
+        if let Some(t) = m("udds_shhs", method) {
+            println!(
+                "series hybrid, full UDDS with {method}: {:.0} ms ({:.0}× the 2 ms target)",
+                t * 1e-6,
+                t * 1e-6 / 2.0
+            );
+        }
     }
     if let Some(t) = m("text_to_native", "shhs") {
         println!(
