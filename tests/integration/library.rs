@@ -163,7 +163,7 @@ fn clutch_locks_below_its_capacity_and_slips_above_it() {
     let (t, t_in) = (2.0, 50.0);
     let (_, out) = r.at(t, &[("T_in", t_in)]);
     let carried = j2 * t_in / (j1 + j2);
-    let slip = w_slip * (carried / t_max as f64).atanh();
+    let slip = w_slip * (carried / t_max).atanh();
     assert!(
         rel(out[r.output("T")], carried) < 1e-6,
         "T = {}",
