@@ -4,7 +4,7 @@
 //! output power against time (the paper's Figure 2 comparison) per cycle.
 
 use crate::simulate::{Fuel, Outcome};
-use shhs_compiler::equations::{StateKind, StateSpace};
+use shhs_compiler::equations::StateSpace;
 use std::fmt::Write as _;
 
 /// One model over one cycle.
@@ -25,13 +25,7 @@ pub struct Row {
 
 impl Row {
     pub fn of(ss: &StateSpace, cycle: &str, o: &Outcome, failure: Option<String>) -> Row {
-        let integral = |name: &str| {
-            ss.states
-                .iter()
-                .zip(&o.final_x)
-                .find(|(s, _)| s.name == name && matches!(s.kind, StateKind::Energy { .. }))
-                .map(|(_, v)| *v)
-        };
+        let integral = |name: &str| crate::simulate::integral(ss, &o.final_x, name).map(|(v, _)| v);
         let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(a), Some(b)) if b > 0.0 => Some(a / b),
             _ => None,

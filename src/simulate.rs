@@ -392,16 +392,21 @@ pub struct Fuel {
     pub bsfc_g_per_kwh: Option<f64>,
 }
 
+/// The value in `x` of the model's integral (`energy`) `name`, with its dimension.
+pub fn integral(ss: &StateSpace, x: &[f64], name: &str) -> Option<(f64, Dim)> {
+    ss.states
+        .iter()
+        .zip(x)
+        .find(|(s, _)| s.name == name && matches!(s.kind, StateKind::Energy { .. }))
+        .map(|(s, v)| (*v, s.dim))
+}
+
 impl Fuel {
     pub fn of(ss: &StateSpace, x: &[f64]) -> Option<Fuel> {
         let integral = |name: &str, dim: Dim| {
-            ss.states
-                .iter()
-                .zip(x)
-                .find(|(s, _)| {
-                    s.name == name && matches!(s.kind, StateKind::Energy { .. }) && s.dim.same(dim)
-                })
-                .map(|(_, v)| *v)
+            integral(ss, x, name)
+                .filter(|(_, d)| d.same(dim))
+                .map(|(v, _)| v)
         };
         let kg = integral("fuel", Dim::new(0, 1, 0, 0))?;
         let metres = integral("distance", Dim::new(1, 0, 0, 0))?;
