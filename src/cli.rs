@@ -280,6 +280,11 @@ struct SetArgs {
     /// any `--set`.
     #[arg(long = "params", value_name = "FILE")]
     params: Option<String>,
+    /// Hold storages in equilibrium: `--quasi-static '*.oil'` (names, an instance for all
+    /// its storages, `*` patterns; comma-separated). Each loses its state: its pressure
+    /// (or force) follows from the flows at every instant, and the fast mode it made goes.
+    #[arg(long = "quasi-static", value_name = "STORAGES", value_delimiter = ',')]
+    quasi_static: Vec<String>,
 }
 
 /// Reads models and tables from disk.
@@ -581,6 +586,7 @@ fn compare(
     let none = SetArgs {
         set: Vec::new(),
         params: None,
+        quasi_static: Vec::new(),
     };
     let mut models = Vec::new();
     for file in files {
@@ -803,7 +809,10 @@ fn with_model(
     let from_file = items.len();
     items.extend(set.set.iter().cloned());
     let overrides = match parse_overrides(&items, from_file) {
-        Ok(o) => o,
+        Ok(o) => Overrides {
+            quasi_static: set.quasi_static.clone(),
+            ..o
+        },
         Err(msg) => {
             eprintln!("error: {msg}");
             return EXIT_USAGE;

@@ -162,6 +162,9 @@ pub struct Element {
     /// The statement in the model that brought it in (`mp = Pump(…)`); `None` for
     /// elements declared in the model itself.
     pub instance: Option<Span>,
+    /// A C or I held in equilibrium (`--quasi-static`): its stored quantity follows from
+    /// dq/dt = 0 (dp/dt = 0) at every instant instead of being integrated.
+    pub quasi_static: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -530,6 +533,9 @@ impl fmt::Display for BondGraph {
                     if e.kind == Kind::C { "q" } else { "p" },
                     self.show(x)
                 )?;
+            }
+            if e.quasi_static {
+                write!(f, "; quasi-static")?;
             }
             let bonds: Vec<String> = e.bonds.iter().map(|b| format!("b{b}")).collect();
             writeln!(f, "  [{}]", bonds.join(" "))?;

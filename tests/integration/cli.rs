@@ -192,6 +192,57 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
     assert!(v["trace_miss_m_per_s"]["max"].as_f64().unwrap() >= rms);
 }
 
+/// The hybrid with its three machines' oil volumes held quasi-static (`--quasi-static
+/// '*.oil'`): their states are gone, the energy balance still closes, and the cycle's
+/// figures stay within 1 % of the full model's (the oil springs' mode is what is left
+/// out, and the energy it held is a few joules).
+#[test]
+fn quasi_static_oil_keeps_the_hybrids_figures() {
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "models/shhs.shhs",
+            "--audit",
+            "--format",
+            "json",
+        ];
+        args.extend(extra);
+        let (code, out, err) = shhs(&args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).expect("json")
+    };
+    let (full, qs) = (run(&[]), run(&["--quasi-static", "*.oil"]));
+    assert!(
+        qs["audit"]["residual_relative"].as_f64().unwrap() <= 0.005,
+        "{}",
+        qs["audit"]
+    );
+    for name in ["E_in", "E_out", "R_E", "fuel", "distance"] {
+        let (a, b) = (
+            full["final_integrals_SI"][name].as_f64().unwrap(),
+            qs["final_integrals_SI"][name].as_f64().unwrap(),
+        );
+        assert!(
+            (a - b).abs() <= 0.01 * a.abs(),
+            "{name}: full {a}, quasi-static {b}"
+        );
+    }
+    let steps = |v: &serde_json::Value| v["steps"].as_f64().unwrap();
+    assert!(
+        steps(&qs) < steps(&full),
+        "{} vs {}",
+        steps(&qs),
+        steps(&full)
+    );
+    // A pattern that selects nothing is a usage of the model's names: a diagnostic.
+    let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--quasi-static", "tm.oli"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("`--quasi-static tm.oli`") && err.contains("did you mean `tm.oil`"),
+        "{err}"
+    );
+}
+
 #[test]
 fn cycles_by_name_and_by_path() {
     // WLTC's file starts with a byte-order mark.

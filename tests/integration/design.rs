@@ -1,7 +1,7 @@
 //! Design studies: forward sensitivities against closed forms and differences, the
 //! optimiser, and sweeps that shard, merge and resume into the bytes of one run.
 
-use crate::equations::state_space;
+use crate::equations::{state_space, state_space_with};
 use crate::{shhs, temp};
 use shhs::design::problem::{Problem, Spec};
 use shhs::design::Evaluator;
@@ -61,7 +61,23 @@ fn rc_sensitivities_match_the_closed_form() {
 /// central differences of tightly integrated runs.
 #[test]
 fn sensitivities_through_an_algebraic_loop_match_differences() {
-    let ss = state_space("tests/models/orifices-in-series.shhs");
+    sensitivities_match_differences(state_space("tests/models/orifices-in-series.shhs"));
+}
+
+/// The same through a loop that a quasi-static oil volume closes (its stored volume a
+/// Newton unknown beside the junction's flows).
+#[test]
+fn sensitivities_through_a_quasi_static_storage_match_differences() {
+    let qs = shhs_compiler::Overrides {
+        quasi_static: vec!["line_oil".into()],
+        ..Default::default()
+    };
+    let ss = state_space_with("tests/models/pump-line.shhs", &qs);
+    assert_eq!(ss.quasi_static.len(), 1);
+    sensitivities_match_differences(ss);
+}
+
+fn sensitivities_match_differences(ss: shhs_compiler::equations::StateSpace) {
     assert!(!ss.unknowns.is_empty(), "the model must have a loop");
     let all: Vec<usize> = (0..ss.params.len()).collect();
     let model = CompiledModel::new(

@@ -9,8 +9,11 @@ use shhs_compiler::interp::Interp;
 use shhs_compiler::{check, diagnostic, Overrides};
 
 pub fn state_space(path: &str) -> StateSpace {
-    let r =
-        check(path, &FsLoader, &Overrides::default()).unwrap_or_else(|f| panic!("{path}:\n{f:?}"));
+    state_space_with(path, &Overrides::default())
+}
+
+pub fn state_space_with(path: &str, overrides: &Overrides) -> StateSpace {
+    let r = check(path, &FsLoader, overrides).unwrap_or_else(|f| panic!("{path}:\n{f:?}"));
     derive(&r.graph)
         .unwrap_or_else(|d| panic!("{path}: {}", diagnostic::render(&r.sources, &d, false, 100)))
 }
@@ -93,8 +96,8 @@ impl At<'_> {
     }
 }
 
-fn close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-11 * a.abs().max(b.abs()) + 1e-300
+fn close_to(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs()) + 1e-300
 }
 
 /// At `n` random points, the derived dx/dt of each named state equals the hand-written one.
@@ -104,7 +107,26 @@ fn agrees(
     t_range: (f64, f64),
     expected: impl Fn(&At) -> Vec<(&'static str, f64)>,
 ) {
-    let ss = state_space(path);
+    agrees_with(
+        path,
+        &Overrides::default(),
+        1e-11,
+        scales,
+        t_range,
+        expected,
+    )
+}
+
+/// `agrees` for a model checked with `overrides`, to `rel`.
+fn agrees_with(
+    path: &str,
+    overrides: &Overrides,
+    rel: f64,
+    scales: &[(&str, f64)],
+    t_range: (f64, f64),
+    expected: impl Fn(&At) -> Vec<(&'static str, f64)>,
+) {
+    let ss = state_space_with(path, overrides);
     let mut interp = Interp::new(&ss);
     let mut rng = Rng::new(0x5eed ^ path.len() as u64);
     for _ in 0..200 {
@@ -134,7 +156,7 @@ fn agrees(
         for (name, want) in expected(&at) {
             let got = dx[at.state(name)];
             assert!(
-                close(got, want),
+                close_to(got, want, rel),
                 "{path}: d({name})/dt = {got}, by hand {want} at t = {}",
                 at.t
             );
@@ -454,6 +476,44 @@ fn four_way_junction_without_storage() {
             ]
         },
     );
+}
+
+/// The four-way junction with its pump-side and motor-side oil volumes quasi-static:
+/// no flow may enter either, so both hoses carry none, the junction's pressure is where
+/// the accumulator valve's flow equals the relief valve's, and the accumulator is the one
+/// state left, draining through the relief valve.
+#[test]
+fn quasi_static_oil_volumes_pass_no_flow() {
+    let path = "tests/models/four-way-junction.shhs";
+    let qs = Overrides {
+        quasi_static: vec!["pump_side".into(), "motor_side".into()],
+        ..Overrides::default()
+    };
+    let ss = state_space_with(path, &qs);
+    let names: Vec<&str> = ss.states.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["accumulator.q"]);
+    assert_eq!(ss.quasi_static.len(), 2);
+    // To 1e-9: the junction's pressure is now a Newton unknown (corrections stop at 1e-10
+    // of its size), and the valve's small pressure drop magnifies its error.
+    agrees_with(
+        path,
+        &qs,
+        1e-9,
+        &[("accumulator.q", 3e-2)],
+        (0.0, 1.0),
+        |a| {
+            let pa = a.x("accumulator.q") / a.p("C_a");
+            let (cd, av, rho) = (a.p("Cd"), a.p("A_v"), a.p("rho"));
+            let (pset, go, gc) = (a.p("p_set"), a.p("G_open"), a.p("G_closed"));
+            let valve = |e: f64| cd * av * sqrt_reg(2.0 * e / rho, 2.0 * 1e5 / rho);
+            let relief = |e: f64| go * (e - pset) * smooth_step(e - pset, 1e5) + gc * e;
+            let p2 = root(-1e9, 1e9, |p2| valve(pa - p2) - relief(p2));
+            vec![("accumulator.q", -valve(pa - p2))]
+        },
+    );
+    insta::with_settings!({ snapshot_path => "snapshots/equations", prepend_module_to_snapshot => false, omit_expression => true, description => "four-way-junction.shhs --quasi-static pump_side,motor_side" }, {
+        insta::assert_snapshot!("four-way-junction-quasi-static", ss.to_string());
+    });
 }
 
 /// The Jacobian (symbolic partials, unknowns eliminated by the implicit function theorem)

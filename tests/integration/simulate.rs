@@ -1,14 +1,19 @@
 //! Native code and integration: the JIT against the reference interpreter, and
 //! simulations against closed-form solutions.
 
-use crate::equations::{state_space, Rng};
+use crate::equations::{state_space, state_space_with, Rng};
 use crate::shhs_files;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
 use shhs_compiler::interp::Interp;
+use shhs_compiler::Overrides;
 use shhs_runtime::{integrate, Method, Options, System};
 
 fn compiled(path: &str) -> CompiledModel {
-    let ss = state_space(path);
+    compiled_with(path, &Overrides::default())
+}
+
+fn compiled_with(path: &str, overrides: &Overrides) -> CompiledModel {
+    let ss = state_space_with(path, overrides);
     // With every parameter's sensitivities, so that their code is compiled and run too.
     let all = (0..ss.params.len()).collect();
     CompiledModel::new(&ss, &CompileOptions { sensitivities: all })
@@ -19,15 +24,36 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
 }
 
-/// JIT and interpreter agree to 1e-12 relative at 1,000 random points, for every model:
-/// right-hand side, outputs and Jacobian.
+/// Oil volumes held quasi-static: the runs below check these models too.
+fn quasi_static_cases() -> Vec<(String, Overrides)> {
+    let qs = |names: &[&str]| Overrides {
+        quasi_static: names.iter().map(|n| n.to_string()).collect(),
+        ..Overrides::default()
+    };
+    vec![
+        ("models/shhs.shhs".into(), qs(&["*.oil"])),
+        ("tests/models/pump-line.shhs".into(), qs(&["line_oil"])),
+        (
+            "tests/models/four-way-junction.shhs".into(),
+            qs(&["pump_side", "motor_side"]),
+        ),
+    ]
+}
+
+/// JIT and interpreter agree to 1e-12 relative at 1,000 random points, for every model
+/// (and those with quasi-static storages): right-hand side, outputs and Jacobian.
 #[test]
 fn jit_agrees_with_the_interpreter() {
     let mut files = shhs_files("models/examples");
     files.extend(shhs_files("models"));
     files.extend(shhs_files("tests/models"));
-    for path in files {
-        let model = compiled(&path);
+    let mut cases: Vec<(String, Overrides)> = files
+        .into_iter()
+        .map(|f| (f, Overrides::default()))
+        .collect();
+    cases.extend(quasi_static_cases());
+    for (path, overrides) in cases {
+        let model = compiled_with(&path, &overrides);
         let ss = &model.ss;
         let mut interp = Interp::new(ss);
         let mut rng = Rng::new(7);
@@ -87,11 +113,17 @@ fn jit_agrees_with_the_interpreter() {
 /// The compiled simulation, solving its own unknowns, matches the interpreter.
 #[test]
 fn compiled_newton_matches_the_interpreter() {
-    for path in [
+    let mut cases: Vec<(String, Overrides)> = [
         "tests/models/four-way-junction.shhs",
         "tests/models/orifices-in-series.shhs",
-    ] {
-        let model = compiled(path);
+    ]
+    .into_iter()
+    .map(|p| (p.to_string(), Overrides::default()))
+    .collect();
+    cases.extend(quasi_static_cases().into_iter().skip(1));
+    for (path, overrides) in cases {
+        let path = path.as_str();
+        let model = compiled_with(path, &overrides);
         let ss = &model.ss;
         let mut interp = Interp::new(ss);
         let mut sim = Simulation::new(&model, vec![]).unwrap();

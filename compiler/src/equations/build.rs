@@ -22,6 +22,7 @@ pub fn derive_with(g: &BondGraph, opts: &DeriveOptions) -> Result<StateSpace, Ve
         return Err(b.diags);
     }
     b.build();
+    b.quasi_static();
     if !b.diags.is_empty() {
         return Err(b.diags);
     }
@@ -58,6 +59,8 @@ pub(super) enum UnkOrigin {
     /// A storage forced out of its law's form: its law is solved for the variable.
     Inverse(u32),
     Derivative(u32),
+    /// The stored quantity of a quasi-static storage (this element), from dq/dt = 0.
+    Steady(u32),
 }
 
 pub(super) struct Builder<'g> {
@@ -85,6 +88,8 @@ pub(super) struct Builder<'g> {
     pub outputs: Vec<OutputInfo>,
     pub eliminated: Vec<EliminatedInfo>,
     pub diags: Vec<Diagnostic>,
+    /// Quasi-static storages (elements), once `quasi_static` has taken their states.
+    pub quasi: Vec<u32>,
 }
 
 fn quantity(d: Domain, v: Var) -> &'static str {
@@ -147,6 +152,7 @@ impl<'g> Builder<'g> {
             outputs: Vec::new(),
             eliminated: Vec::new(),
             diags: Vec::new(),
+            quasi: Vec::new(),
         };
         // Parameters in the model's order, so the listing follows the source.
         for i in 0..g.params.len() {

@@ -9,6 +9,7 @@
 //! solved symbolically, any other block is left to a Newton iteration at run time (`solve`).
 
 mod build;
+mod quasi_static;
 mod solve;
 mod values;
 
@@ -151,6 +152,9 @@ pub struct StateSpace {
     pub outputs: Vec<OutputInfo>,
     pub loops: Vec<LoopInfo>,
     pub eliminated: Vec<EliminatedInfo>,
+    /// Storages held in equilibrium (elements): their stored quantity is a run-time
+    /// unknown with the state's derivative as its residual.
+    pub quasi_static: Vec<u32>,
 }
 
 /// Symbolic partial derivatives for the code generator.
@@ -177,6 +181,8 @@ impl UnknownInfo {
         match self.dim {
             Some(d) if d.same(Dim::new(-1, 1, -2, 0)) => 1e6,
             Some(d) if d.same(Dim::new(3, 0, -1, 0)) => 1e-4,
+            // A quasi-static oil volume's compression: 1 mL.
+            Some(d) if d.same(Dim::new(3, 0, 0, 0)) => 1e-6,
             _ => 1.0,
         }
     }
@@ -362,6 +368,19 @@ impl fmt::Display for StateSpace {
                     self.show(e.flow)
                 )?;
             }
+        }
+        if !self.quasi_static.is_empty() {
+            let names: Vec<&str> = self
+                .quasi_static
+                .iter()
+                .map(|&e| g.elements[e as usize].name.as_str())
+                .collect();
+            writeln!(
+                f,
+                "quasi-static storages ({}): {}; no state, the stored quantity solved from d/dt = 0",
+                names.len(),
+                names.join(", ")
+            )?;
         }
         if !self.unknowns.is_empty() {
             writeln!(f, "run-time unknowns ({})", self.unknowns.len())?;

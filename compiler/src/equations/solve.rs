@@ -174,7 +174,9 @@ impl Builder<'_> {
         for (u, x) in self.unknowns.iter().enumerate() {
             let elements: Vec<String> = match x.origin {
                 UnkOrigin::Loop(k) => self.loops[k].1.clone(),
-                UnkOrigin::Inverse(r) => vec![self.g.elements[r as usize].name.clone()],
+                UnkOrigin::Inverse(r) | UnkOrigin::Steady(r) => {
+                    vec![self.g.elements[r as usize].name.clone()]
+                }
                 UnkOrigin::Derivative(_) => continue,
             };
             let solution = solution[u].clone().expect("every unknown is solved");
@@ -219,6 +221,7 @@ impl Builder<'_> {
             outputs,
             loops,
             eliminated,
+            quasi_static: self.quasi,
         }
     }
 }

@@ -403,6 +403,7 @@ impl<'a> Resolver<'a> {
                 initial: e.initial.as_ref().map(|(x, _)| x.clone()),
                 span: e.span,
                 instance: e.instance,
+                quasi_static: false,
             })
             .collect();
         let named = |list: &Vec<ExprSlot<'a>>| -> Vec<graph::Output> {

@@ -11,6 +11,7 @@ mod exprs;
 mod laws;
 mod load;
 mod maps;
+mod quasi_static;
 
 use crate::ast;
 use crate::diagnostic::{Code, Diagnostic, Failure};
@@ -25,6 +26,10 @@ use std::collections::{BTreeMap, HashMap};
 pub struct Overrides {
     /// SI value and, where a unit was given, its dimension.
     pub values: BTreeMap<String, (f64, Option<Dim>)>,
+    /// Storages to hold in equilibrium (`--quasi-static`): element names, a name standing
+    /// for everything inside an instance (`mp` for `mp.oil`), `*` matching any run of
+    /// characters (`*.oil`).
+    pub quasi_static: Vec<String>,
 }
 
 /// A checked model and the sources its spans point into.
@@ -53,7 +58,8 @@ pub fn resolve(
     r.connect();
     r.resolve_all();
     let mut diags = std::mem::take(&mut r.diags);
-    let graph = r.finish();
+    let mut graph = r.finish();
+    diags.extend(quasi_static::mark(&mut graph, &overrides.quasi_static));
     let Program { sources, .. } = program;
     if diags.is_empty() {
         Ok(Resolved { graph, sources })

@@ -1,0 +1,107 @@
+//! Quasi-static storages: the singular perturbation of a C or I whose own dynamics are
+//! far faster than anything a result depends on. Its state leaves the integration and
+//! becomes a run-time unknown whose residual is what was its derivative (the net flow
+//! into a C, the net effort on an I), so it is solved with the algebraic loop it now
+//! closes. Power into the element is then zero: the energy balance still closes, with
+//! the storage holding nothing over time.
+
+use super::build::{Builder, Unk, UnkOrigin};
+use super::*;
+use crate::diagnostic::{Code, Diagnostic};
+use rustc_hash::FxHashMap as HashMap;
+
+impl Builder<'_> {
+    /// Take the states of the storages marked `quasi_static` (after `build`, before
+    /// `finish`, which groups the new unknowns into blocks with the others).
+    pub(super) fn quasi_static(&mut self) {
+        let g = self.g;
+        let element_of = |s: &StateInfo| match s.kind {
+            StateKind::Displacement { element } | StateKind::Momentum { element } => Some(element),
+            _ => None,
+        };
+        for (i, el) in g.elements.iter().enumerate() {
+            let has_state = self.states.iter().any(|s| element_of(s) == Some(i as u32));
+            if el.quasi_static && !has_state {
+                self.diags.push(
+                    Diagnostic::new(
+                        Code::BadOverride,
+                        format!(
+                            "`--quasi-static {}`: {} `{}` is in derivative causality, so it has no state to hold in equilibrium",
+                            el.name,
+                            el.kind.name(),
+                            el.name
+                        ),
+                    )
+                    .label(el.span, "in derivative causality")
+                    .help("leave it out of `--quasi-static`: it already follows the storage it is coupled to"),
+                );
+            }
+        }
+        let steady: Vec<bool> = self
+            .states
+            .iter()
+            .map(|s| element_of(s).is_some_and(|e| g.elements[e as usize].quasi_static))
+            .collect();
+        if !steady.contains(&true) {
+            return;
+        }
+        // Every state leaf to its unknown, or to its new index among the states kept.
+        let mut replace: HashMap<Node, Id> = HashMap::default();
+        let mut taken: Vec<(usize, u32)> = Vec::new();
+        let mut kept = 0u32;
+        for (k, s) in self.states.iter().enumerate() {
+            let to = if steady[k] {
+                let u = (self.unknowns.len() + taken.len()) as u32;
+                taken.push((k, u));
+                Node::Unknown(u)
+            } else {
+                kept += 1;
+                Node::State(kept - 1)
+            };
+            if to != Node::State(k as u32) {
+                let leaf = self.dag.leaf(to, s.dim);
+                replace.insert(Node::State(k as u32), leaf);
+            }
+        }
+        let mut roots: Vec<Id> = self.dxdt.clone();
+        roots.extend(self.outputs.iter().map(|o| o.value));
+        roots.extend(self.eliminated.iter().flat_map(|e| [e.effort, e.flow]));
+        roots.extend(self.unknowns.iter().filter_map(|u| u.residual));
+        let m = self.dag.substitute(&roots, &replace);
+        for o in &mut self.outputs {
+            o.value = m[&o.value];
+        }
+        for e in &mut self.eliminated {
+            e.effort = m[&e.effort];
+            e.flow = m[&e.flow];
+        }
+        for u in &mut self.unknowns {
+            u.residual = u.residual.map(|r| m[&r]);
+        }
+        for &(k, _) in &taken {
+            let s = &self.states[k];
+            let element = element_of(s).expect("a storage's state");
+            self.unknowns.push(Unk {
+                name: s.name.clone(),
+                dim: Some(s.dim),
+                residual: Some(m[&self.dxdt[k]]),
+                origin: UnkOrigin::Steady(element),
+            });
+            self.quasi.push(element);
+        }
+        let mut k = 0;
+        self.states.retain(|_| {
+            k += 1;
+            !steady[k - 1]
+        });
+        let mut k = 0;
+        let dxdt: Vec<Id> = self.dxdt.iter().map(|d| m[d]).collect();
+        self.dxdt = dxdt
+            .into_iter()
+            .filter(|_| {
+                k += 1;
+                !steady[k - 1]
+            })
+            .collect();
+    }
+}
