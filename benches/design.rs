@@ -4,7 +4,8 @@
 //! make of the paper's 703,170-design grid and of a 60-evaluation BFGS.
 //! Goals (issue #6): the whole grid in ≤ 15 min on 2 cores; BFGS in ≤ 60 evaluations, ≤ 1 s.
 //!
-//! `cargo bench --bench design` (a plain harness: each sample is a whole drive cycle).
+//! `cargo bench --bench design` (a plain harness: each sample is a whole drive cycle),
+//! for the model as written and with its oil volumes quasi-static.
 
 use rayon::prelude::*;
 use shhs::design::problem::{Problem, Spec};
@@ -16,7 +17,17 @@ use std::time::Instant;
 
 fn main() {
     // `cargo bench` passes `--bench`; nothing else to parse.
-    let r = check("models/shhs.shhs", &FsLoader, &Overrides::default()).expect("checks");
+    measure("models/shhs.shhs", &Overrides::default());
+    // The machines' oil volumes held in equilibrium: their spring-mass mode gone.
+    let qs = Overrides {
+        quasi_static: vec!["*.oil".into()],
+        ..Overrides::default()
+    };
+    measure("models/shhs.shhs --quasi-static '*.oil'", &qs);
+}
+
+fn measure(label: &str, overrides: &Overrides) {
+    let r = check("models/shhs.shhs", &FsLoader, overrides).expect("checks");
     let ss = derive(&r.graph).unwrap_or_else(|_| panic!("derives"));
     let series = shhs::simulate::load_series(&ss).expect("cycle");
     let opts = shhs_runtime::Options {
@@ -69,7 +80,7 @@ fn main() {
     let base = t.elapsed().as_secs_f64();
 
     println!(
-        "full UDDS (1,369 s) of models/shhs.shhs at rtol 1e-6, {} designs:",
+        "full UDDS (1,369 s) of {label} at rtol 1e-6, {} designs:",
         designs.len()
     );
     println!(

@@ -15,7 +15,11 @@ use shhs_runtime::{integrate, Method, Options};
 mod hand_shhs;
 
 fn state_space(path: &str) -> StateSpace {
-    let r = check(path, &FsLoader, &Overrides::default()).unwrap_or_else(|f| panic!("{f:?}"));
+    state_space_with(path, &Overrides::default())
+}
+
+fn state_space_with(path: &str, overrides: &Overrides) -> StateSpace {
+    let r = check(path, &FsLoader, overrides).unwrap_or_else(|f| panic!("{f:?}"));
     derive(&r.graph).unwrap_or_else(|_| panic!("{path} derives"))
 }
 
@@ -210,34 +214,41 @@ fn udds(c: &mut Criterion) {
 /// and re-run (target ≤ 2 ms on one core), with each method's steps, right-hand sides and
 /// Jacobians printed.
 fn udds_shhs(c: &mut Criterion) {
-    let ss = state_space("models/shhs.shhs");
-    let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
-    let series = shhs::simulate::load_series(&ss).unwrap();
     let mut g = c.benchmark_group("udds_shhs");
     g.sample_size(10);
-    for method in [Method::Bdf, Method::Rodas4] {
-        let run = || {
-            let mut sim = Simulation::new(&model, series.clone()).unwrap();
-            let mut x = sim.initial();
-            let o = Options {
-                method,
-                rtol: 1e-6,
-                atol: 1e-10,
-                ..Options::default()
+    // As written, and with the machines' oil volumes held in equilibrium.
+    let qs = Overrides {
+        quasi_static: vec!["*.oil".into()],
+        ..Overrides::default()
+    };
+    for (variant, overrides) in [("", Overrides::default()), ("-quasi-static", qs)] {
+        let ss = state_space_with("models/shhs.shhs", &overrides);
+        let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+        let series = shhs::simulate::load_series(&ss).unwrap();
+        for method in [Method::Bdf, Method::Rodas4] {
+            let id = format!("{}{variant}", method.name());
+            let run = || {
+                let mut sim = Simulation::new(&model, series.clone()).unwrap();
+                let mut x = sim.initial();
+                let o = Options {
+                    method,
+                    rtol: 1e-6,
+                    atol: 1e-10,
+                    ..Options::default()
+                };
+                integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {}).unwrap()
             };
-            integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {}).unwrap()
-        };
-        let s = run();
-        println!(
-            "udds_shhs/{}: {} steps ({} rejected), {} right-hand sides, {} Jacobians, {} factorisations",
-            method.name(),
+            let s = run();
+            println!(
+            "udds_shhs/{id}: {} steps ({} rejected), {} right-hand sides, {} Jacobians, {} factorisations",
             s.steps,
             s.rejected,
             s.rhs,
             s.jacobians,
             s.factorizations
         );
-        g.bench_function(method.name(), |bch| bch.iter(|| run().steps));
+            g.bench_function(&id, |bch| bch.iter(|| run().steps));
+        }
     }
     g.finish();
 }
@@ -269,7 +280,7 @@ fn main() {
     ) {
         println!("rhs (series hybrid): JIT = {:.2}× hand-written (target ≤ 1.25×); interpreter = {:.1}× JIT (target ≥ 20×)", j / h, i / j);
     }
-    for method in ["bdf", "rodas4"] {
+    for method in ["bdf", "rodas4", "bdf-quasi-static", "rodas4-quasi-static"] {
         if let Some(t) = m("udds_shhs", method) {
             println!(
                 "series hybrid, full UDDS with {method}: {:.0} ms ({:.0}× the 2 ms target)",

@@ -6,6 +6,14 @@ use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Simulation};
 use shhs_runtime::{integrate, Stats, System};
 
 /// What one design scored. `objective` is minimised (η enters as −η).
+
+/// The factor on the tolerance of the forward sensitivities in a gradient run. Held to
+/// the states' own tolerance they decide the steps: over the hybrid's UDDS at rtol 1e-6,
+/// 89,500 steps against a plain run's 24,900. At 100× the gradient's components stay
+/// within 4e-4 of a run at rtol 1e-9 (measured: η_EE's gradient in V_a, D_mp, D_tm, P0)
+/// in 30,700 steps; out of error control altogether they drift by up to 3 %.
+pub const SENSITIVITY_TOLERANCE: f64 = 100.0;
+
 #[derive(Clone, Debug)]
 pub struct Evaluation {
     /// The design variables' values (SI).
@@ -108,6 +116,7 @@ impl Evaluator<'_> {
                 "compile the model with the problem's sensitivity parameters"
             );
             let mut sens = Sensitivity::new(&mut sim, watched);
+            sens.loosen(SENSITIVITY_TOLERANCE);
             let mut xa = sens.initial();
             scales = sens.scales().to_vec();
             let r = integrate(&mut sens, 0.0, pr.t_end, &mut xa, &pr.options, &mut observe);

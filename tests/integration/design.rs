@@ -182,6 +182,69 @@ fn the_hybrids_gradient_matches_central_differences() {
     }
 }
 
+/// At the design studies' tolerance (rtol 1e-6, the sensitivities held to 100× it:
+/// `SENSITIVITY_TOLERANCE`) the gradient over the UDDS's first 200 s stays within 1e-3 of
+/// one at rtol 1e-10, for fewer steps than with the sensitivities as tight as the states.
+#[test]
+fn the_gradient_at_the_design_tolerance_is_close_to_a_tight_one() {
+    let ss = state_space("models/shhs.shhs");
+    let series = shhs::simulate::load_series(&ss).unwrap();
+    let problem = |rtol: f64| {
+        let opts = Options {
+            rtol,
+            atol: rtol * 1e-4,
+            ..Default::default()
+        };
+        Problem::new(&ss, &Spec::default(), 200.0, opts).unwrap()
+    };
+    let (loose, tight) = (problem(1e-6), problem(1e-10));
+    let model = CompiledModel::new(
+        &ss,
+        &CompileOptions {
+            sensitivities: loose.sensitivity_params(),
+        },
+    )
+    .unwrap();
+    let x0: Vec<f64> = loose
+        .vars
+        .iter()
+        .map(|v| ss.params[v.param].value)
+        .collect();
+    let gradient = |problem: &Problem| {
+        let ev = Evaluator {
+            problem,
+            model: &model,
+            series: &series,
+        };
+        let e = ev.evaluate(&x0, true, false);
+        assert!(e.failure.is_none(), "{:?}", e.failure);
+        (e.gradient.unwrap(), e.stats.steps)
+    };
+    let ((g, steps), (g_ref, _)) = (gradient(&loose), gradient(&tight));
+    for k in 0..g.len() {
+        assert!(
+            rel(g[k], g_ref[k]) <= 1e-3,
+            "dη/d{}: {:e} at rtol 1e-6, {:e} at 1e-10",
+            loose.vars[k].name,
+            g[k],
+            g_ref[k]
+        );
+    }
+    // The sensitivities follow the states' steps, nearly: a plain run's count and a bit.
+    let plain = Evaluator {
+        problem: &loose,
+        model: &model,
+        series: &series,
+    }
+    .evaluate(&x0, false, false)
+    .stats
+    .steps;
+    assert!(
+        steps < 2 * plain,
+        "{steps} steps with sensitivities, {plain} without"
+    );
+}
+
 /// A 3 × 3 grid over the first minute of the UDDS (it idles for 20 s): small enough
 /// for a test, with feasible and infeasible designs.
 const GRID: [&str; 8] = [

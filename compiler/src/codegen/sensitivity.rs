@@ -101,6 +101,15 @@ impl<'s, 'm> Sensitivity<'s, 'm> {
         }
     }
 
+    /// Control the sensitivities' errors at `factor` times the states' tolerance (1, as
+    /// built: as tightly as the states; ∞: not at all, the states' steps alone).
+    pub fn loosen(&mut self, factor: f64) {
+        let n = self.n;
+        for t in &mut self.tolerance[n..] {
+            *t *= factor;
+        }
+    }
+
     /// The number of parameters.
     pub fn k(&self) -> usize {
         self.scale.len()
