@@ -233,17 +233,14 @@ pub fn minimise(
                 d[i] = 0.0;
             }
         }
-        // No first move beyond a quarter of the box.
+        // No move beyond a quarter of the box until the inverse Hessian has been updated,
+        // from an infeasible point too: the gradient's scale says nothing of the step's.
         let dmax = d.amax();
         if dmax <= 1e-14 {
             reason = "stopped: no feasible descent direction".into();
             break;
         }
-        let mut alpha = if updated || infeasible {
-            1.0
-        } else {
-            (0.25 / dmax).min(1.0)
-        };
+        let mut alpha = if updated { 1.0 } else { (0.25 / dmax).min(1.0) };
         let mut accepted = None;
         for _ in 0..12 {
             if evaluations >= o.max_evaluations {

@@ -89,19 +89,12 @@ impl Builder<'_> {
             });
             self.quasi.push(element);
         }
-        let mut k = 0;
-        self.states.retain(|_| {
-            k += 1;
-            !steady[k - 1]
-        });
-        let mut k = 0;
-        let dxdt: Vec<Id> = self.dxdt.iter().map(|d| m[d]).collect();
-        self.dxdt = dxdt
-            .into_iter()
-            .filter(|_| {
-                k += 1;
-                !steady[k - 1]
-            })
+        let mut gone = steady.iter();
+        self.states
+            .retain(|_| !gone.next().expect("a flag per state"));
+        self.dxdt = (self.dxdt.iter().zip(&steady))
+            .filter(|(_, &s)| !s)
+            .map(|(d, _)| m[d])
             .collect();
     }
 }
