@@ -154,6 +154,10 @@ pub struct Problem {
     pub options: Options,
     /// Notes for the user (defaults that did not apply).
     pub notes: Vec<String>,
+    /// What else decides every design's result: the storages held quasi-static and a
+    /// digest of every other parameter's value (so `--set`, `--params` and edits to the
+    /// model are part of a sweep's identity; the design variables' own values are not).
+    pub model: String,
 }
 
 /// The command line's words for a problem, before they are checked against a model.
@@ -319,7 +323,9 @@ impl Problem {
                 }
             }
         }
+        let model = model_identity(ss, &vars);
         Ok(Problem {
+            model,
             watched,
             vars,
             objective,
@@ -379,7 +385,8 @@ impl Problem {
             .collect();
         let limits: Vec<&str> = self.limits.iter().map(|l| l.text.as_str()).collect();
         format!(
-            "model={model} cycle={cycle} t_end={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
+            "model={model} {} cycle={cycle} t_end={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
+            self.model,
             self.t_end,
             self.options.rtol,
             self.options.atol,
@@ -391,6 +398,31 @@ impl Problem {
             self.precharge.is_some()
         )
     }
+}
+
+/// `quasi_static=[…] params=#…`: the quasi-static storages by name and an FNV-1a digest of
+/// the name and value bits of every parameter but the design variables (stable across
+/// builds, unlike `std`'s hasher).
+fn model_identity(ss: &StateSpace, vars: &[Var]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for (i, p) in ss.params.iter().enumerate() {
+        if vars.iter().any(|v| v.param == i) {
+            continue;
+        }
+        eat(p.name.as_bytes());
+        eat(&p.value.to_bits().to_le_bytes());
+    }
+    let quasi: Vec<&str> = ss
+        .quasi_static
+        .iter()
+        .map(|&e| ss.graph.elements[e as usize].name.as_str())
+        .collect();
+    format!("quasi_static=[{}] params=#{h:016x}", quasi.join(" "))
 }
 
 fn quantity(text: &str, dim: Dim, what: &str) -> Result<f64, String> {

@@ -351,6 +351,16 @@ fn an_interrupted_sweep_resumes_to_the_same_file() {
     let (code, _, err) = sweep(&out, &["--resume"]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("another study"), "{err}");
+    // So is one resumed with the model changed: a parameter set otherwise, or storages
+    // held quasi-static, changes every design's result.
+    std::fs::write(format!("{out}.partial"), &partial).unwrap();
+    for other in [&["--set", "B=0.02N*m*s"][..], &["--quasi-static", "*.oil"]] {
+        let mut args = vec!["--resume"];
+        args.extend(other);
+        let (code, _, err) = sweep(&out, &args);
+        assert_eq!(code, 1, "{other:?}: {err}");
+        assert!(err.contains("another study"), "{other:?}: {err}");
+    }
 }
 
 #[test]
