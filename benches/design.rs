@@ -35,7 +35,7 @@ fn measure(label: &str, overrides: &Overrides) {
         atol: 1e-10,
         ..Default::default()
     };
-    let p = Problem::new(&ss, &Spec::default(), 1369.0, opts).expect("problem");
+    let p = Problem::new(&ss, &Spec::default(), 1369.0, opts.clone()).expect("problem");
     let plain = CompiledModel::new(&ss, &CompileOptions::default()).expect("compiles");
     let sens = CompiledModel::new(
         &ss,
@@ -71,6 +71,28 @@ fn measure(label: &str, overrides: &Overrides) {
         .map(|d| ev.evaluate(d, false, false).objective)
         .collect();
     let all = t.elapsed().as_secs_f64() / designs.len() as f64;
+    // The same plain runs with diffsol's BDF (`sweep --method bdf`).
+    let pb = Problem::new(
+        &ss,
+        &Spec::default(),
+        1369.0,
+        shhs_runtime::Options {
+            method: shhs_runtime::Method::Bdf,
+            ..opts
+        },
+    )
+    .expect("problem");
+    let evb = Evaluator {
+        problem: &pb,
+        model: &plain,
+        series: &series,
+    };
+    let t = Instant::now();
+    let _: Vec<_> = designs
+        .par_iter()
+        .map(|d| evb.evaluate(d, false, false).objective)
+        .collect();
+    let all_bdf = t.elapsed().as_secs_f64() / designs.len() as f64;
     let x0: Vec<f64> = p.vars.iter().map(|v| ss.params[v.param].value).collect();
     let t = Instant::now();
     let g = evs.evaluate(&x0, true, false);
@@ -96,6 +118,13 @@ fn measure(label: &str, overrides: &Overrides) {
         grid_s / 3600.0,
         grid_s / 900.0,
         n as f64 * one / 3600.0
+    );
+    println!(
+        "  with BDF (`sweep --method bdf`): {:.2} designs/s on {threads} threads ({:.2}× Rodas4's), the grid in {:.1} h ({:.0}× the goal)",
+        1.0 / all_bdf,
+        all / all_bdf,
+        n as f64 * all_bdf / 3600.0,
+        n as f64 * all_bdf / 900.0
     );
     println!(
         "  a gradient (4 forward sensitivities + the accumulator's mass) costs {:.1}× a plain run ({} vs {} steps)",

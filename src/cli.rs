@@ -125,6 +125,10 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// The integrator of every design's run: `rodas4` (the optimiser's, so the two
+        /// compare like with like) or `bdf` (diffsol's, faster at rtol 1e-6 here).
+        #[arg(long, value_enum, default_value = "rodas4")]
+        method: SweepMethod,
     },
     /// Simulate several models over the same cycles; one table and one SVG across them.
     Compare {
@@ -256,6 +260,12 @@ impl StudyArgs {
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Emit {
     Graph,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SweepMethod {
+    Rodas4,
+    Bdf,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -455,8 +465,13 @@ pub fn run() -> i32 {
             resume,
             shard,
             threads,
+            method,
         } => {
-            let parsed = study.common(&file).and_then(|c| {
+            let parsed = study.common(&file).and_then(|mut c| {
+                c.options.method = match method {
+                    SweepMethod::Rodas4 => shhs_runtime::Method::Rodas4,
+                    SweepMethod::Bdf => shhs_runtime::Method::Bdf,
+                };
                 let shard = shard
                     .as_deref()
                     .map(crate::design::sweep::Shard::parse)

@@ -385,9 +385,10 @@ impl Problem {
             .collect();
         let limits: Vec<&str> = self.limits.iter().map(|l| l.text.as_str()).collect();
         format!(
-            "model={model} {} cycle={cycle} t_end={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
+            "model={model} {} cycle={cycle} t_end={} method={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
             self.model,
             self.t_end,
+            self.options.method.name(),
             self.options.rtol,
             self.options.atol,
             self.objective,

@@ -316,6 +316,51 @@ fn shards_merge_into_the_bytes_of_one_run_whatever_the_threads() {
     assert!(!std::path::Path::new(&partial).exists());
 }
 
+/// `sweep --method bdf` (diffsol's BDF for every design): the same designs, feasible and
+/// not alike, each objective within 1e-4 of Rodas4's, and a file of its own study.
+#[test]
+fn a_bdf_sweep_agrees_with_rodas4() {
+    // (index, objective, feasible) of every row; the grid has two variables, so the
+    // objective is the fifth column.
+    let rows = |path: &str| -> Vec<(String, f64, bool)> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("index"))
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (f[0].to_string(), f[4].parse().unwrap(), l.ends_with(",ok"))
+            })
+            .collect()
+    };
+    let (a, b) = (temp("sweep-rodas4.csv"), temp("sweep-bdf.csv"));
+    for (path, method) in [(&a, "rodas4"), (&b, "bdf")] {
+        let (code, _, err) = sweep(path, &["--method", method]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let (ra, rb) = (rows(&a), rows(&b));
+    assert_eq!((ra.len(), rb.len()), (9, 9));
+    for (x, y) in ra.iter().zip(&rb) {
+        assert_eq!((&x.0, x.2), (&y.0, y.2), "the same design, as feasible");
+        assert!(
+            (x.1 - y.1).abs() <= 1e-4 * x.1.abs(),
+            "design {}: {} vs {}",
+            x.0,
+            x.1,
+            y.1
+        );
+    }
+    let study = |p: &str| {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .nth(1)
+            .unwrap()
+            .to_string()
+    };
+    assert!(study(&b).contains("method=bdf") && study(&a).contains("method=rodas4"));
+}
+
 #[test]
 fn an_interrupted_sweep_resumes_to_the_same_file() {
     let whole = temp("resume-whole.csv");
