@@ -54,9 +54,9 @@ fn measure(label: &str, overrides: &Overrides) {
         model: &sens,
         series: &series,
     };
-    // Eight designs spread over Table 4's grid.
+    // Sixteen designs spread over Table 4's grid (enough that two threads share them evenly).
     let n = p.grid_len();
-    let designs: Vec<Vec<f64>> = (0..8).map(|k| p.grid_point(k * (n / 8) + n / 16)).collect();
+    let designs: Vec<Vec<f64>> = (0..16).map(|k| p.grid_point(k * (n / 16) + n / 32)).collect();
 
     let t = Instant::now();
     let mut steps = 0;
