@@ -56,7 +56,9 @@ fn measure(label: &str, overrides: &Overrides) {
     };
     // Sixteen designs spread over Table 4's grid (enough that two threads share them evenly).
     let n = p.grid_len();
-    let designs: Vec<Vec<f64>> = (0..16).map(|k| p.grid_point(k * (n / 16) + n / 32)).collect();
+    let designs: Vec<Vec<f64>> = (0..16)
+        .map(|k| p.grid_point(k * (n / 16) + n / 32))
+        .collect();
 
     let t = Instant::now();
     let mut steps = 0;

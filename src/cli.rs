@@ -824,8 +824,12 @@ fn with_model(
     let from_file = items.len();
     items.extend(set.set.iter().cloned());
     let overrides = match parse_overrides(&items, from_file) {
+        // A stray comma (`--quasi-static tm.oil,`) names nothing.
         Ok(o) => Overrides {
-            quasi_static: set.quasi_static.clone(),
+            quasi_static: (set.quasi_static.iter())
+                .filter(|n| !n.trim().is_empty())
+                .map(|n| n.trim().to_string())
+                .collect(),
             ..o
         },
         Err(msg) => {

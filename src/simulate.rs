@@ -240,14 +240,16 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     let mut finite_so_far = true;
     let mut cut = rows.len();
     for (r, (t, x)) in rows.iter().enumerate() {
-        let ok = sim.outputs(*t, x, &mut out).is_ok();
+        let res = sim.outputs(*t, x, &mut out);
+        let ok = res.is_ok();
         if r == 0 {
             finite_so_far = ok && was_finite(&out);
         } else if finite_so_far && !(ok && was_finite(&out)) {
             let k = out.iter().position(|v| !v.is_finite()).unwrap_or(0);
-            let what = match ss.outputs.get(k) {
-                Some(o) if ok => format!("output `{}` became {}", o.name, out[k]),
-                _ => "the outputs could not be evaluated".to_string(),
+            let what = match (res, ss.outputs.get(k)) {
+                (Err(e), _) => format!("the outputs could not be evaluated: {}", e.message),
+                (Ok(()), Some(o)) => format!("output `{}` became {}", o.name, out[k]),
+                (Ok(()), None) => "the outputs could not be evaluated".to_string(),
             };
             failure = Some(Failure {
                 kind: shhs_runtime::FailureKind::Invalid(what),
