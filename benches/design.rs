@@ -67,12 +67,16 @@ fn measure(label: &str, overrides: &Overrides) {
     }
     let one = t.elapsed().as_secs_f64() / designs.len() as f64;
     let threads = rayon::current_num_threads();
-    let t = Instant::now();
-    let _: Vec<_> = designs
-        .par_iter()
-        .map(|d| ev.evaluate(d, false, false).objective)
-        .collect();
-    let all = t.elapsed().as_secs_f64() / designs.len() as f64;
+    // Seconds per design, the designs shared among all threads.
+    let parallel = |ev: &Evaluator| {
+        let t = Instant::now();
+        let _: Vec<_> = designs
+            .par_iter()
+            .map(|d| ev.evaluate(d, false, false).objective)
+            .collect();
+        t.elapsed().as_secs_f64() / designs.len() as f64
+    };
+    let all = parallel(&ev);
     // The same plain runs with diffsol's BDF (`sweep --method bdf`).
     let pb = Problem::new(
         &ss,
@@ -89,12 +93,7 @@ fn measure(label: &str, overrides: &Overrides) {
         model: &plain,
         series: &series,
     };
-    let t = Instant::now();
-    let _: Vec<_> = designs
-        .par_iter()
-        .map(|d| evb.evaluate(d, false, false).objective)
-        .collect();
-    let all_bdf = t.elapsed().as_secs_f64() / designs.len() as f64;
+    let all_bdf = parallel(&evb);
     let x0: Vec<f64> = p.vars.iter().map(|v| ss.params[v.param].value).collect();
     let t = Instant::now();
     let g = evs.evaluate(&x0, true, false);

@@ -5,11 +5,11 @@
 
 use criterion::{black_box, criterion_group, Criterion};
 use shhs::FsLoader;
-use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
+use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
 use shhs_compiler::equations::{derive, StateSpace};
 use shhs_compiler::interp::Interp;
 use shhs_compiler::{check, Overrides};
-use shhs_runtime::{integrate, Method, Options};
+use shhs_runtime::{integrate, Method, Options, Stats};
 
 #[path = "hand/shhs.rs"]
 mod hand_shhs;
@@ -184,6 +184,19 @@ fn compile(c: &mut Criterion) {
     g.finish();
 }
 
+/// One UDDS (1,369 s) of a compiled model at rtol 1e-6: a fresh simulation each time.
+fn udds_run(model: &CompiledModel, series: &[Series], method: Method) -> Stats {
+    let mut sim = Simulation::new(model, series.to_vec()).unwrap();
+    let mut x = sim.initial();
+    let o = Options {
+        method,
+        rtol: 1e-6,
+        atol: 1e-10,
+        ..Options::default()
+    };
+    integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {}).unwrap()
+}
+
 fn udds(c: &mut Criterion) {
     let ss = state_space("models/examples/hydrostatic-udds.shhs");
     let model = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
@@ -192,19 +205,7 @@ fn udds(c: &mut Criterion) {
     g.sample_size(20);
     for method in [Method::Rodas4, Method::Dopri5] {
         g.bench_function(method.name(), |bch| {
-            bch.iter(|| {
-                let mut sim = Simulation::new(&model, series.clone()).unwrap();
-                let mut x = sim.initial();
-                let o = Options {
-                    method,
-                    rtol: 1e-6,
-                    atol: 1e-10,
-                    ..Options::default()
-                };
-                integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {})
-                    .unwrap()
-                    .steps
-            })
+            bch.iter(|| udds_run(&model, &series, method).steps)
         });
     }
     g.finish();
@@ -227,17 +228,7 @@ fn udds_shhs(c: &mut Criterion) {
         let series = shhs::simulate::load_series(&ss).unwrap();
         for method in [Method::Bdf, Method::Rodas4] {
             let id = format!("{}{variant}", method.name());
-            let run = || {
-                let mut sim = Simulation::new(&model, series.clone()).unwrap();
-                let mut x = sim.initial();
-                let o = Options {
-                    method,
-                    rtol: 1e-6,
-                    atol: 1e-10,
-                    ..Options::default()
-                };
-                integrate(&mut sim, 0.0, 1369.0, &mut x, &o, &mut |_, _| {}).unwrap()
-            };
+            let run = || udds_run(&model, &series, method);
             let s = run();
             println!(
             "udds_shhs/{id}: {} steps ({} rejected), {} right-hand sides, {} Jacobians, {} factorisations",
