@@ -5,8 +5,6 @@ use super::problem::{Agg, Objective, Problem};
 use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Simulation};
 use shhs_runtime::{integrate, Stats, System};
 
-/// What one design scored. `objective` is minimised (η enters as −η).
-
 /// The factor on the tolerance of the forward sensitivities in a gradient run. Held to
 /// the states' own tolerance they decide the steps: over the hybrid's UDDS at rtol 1e-6,
 /// 89,500 steps against a plain run's 24,900. At 100× the gradient's components stay
@@ -14,6 +12,7 @@ use shhs_runtime::{integrate, Stats, System};
 /// in 30,700 steps; out of error control altogether they drift by up to 3 %.
 pub const SENSITIVITY_TOLERANCE: f64 = 100.0;
 
+/// What one design scored. `objective` is minimised (η enters as −η).
 #[derive(Clone, Debug)]
 pub struct Evaluation {
     /// The design variables' values (SI).

@@ -47,12 +47,12 @@ impl Builder<'_> {
         }
         // Every state leaf to its unknown, or to its new index among the states kept.
         let mut replace: HashMap<Node, Id> = HashMap::default();
-        let mut taken: Vec<(usize, u32)> = Vec::new();
+        let mut taken: Vec<usize> = Vec::new();
         let mut kept = 0u32;
         for (k, s) in self.states.iter().enumerate() {
             let to = if steady[k] {
                 let u = (self.unknowns.len() + taken.len()) as u32;
-                taken.push((k, u));
+                taken.push(k);
                 Node::Unknown(u)
             } else {
                 kept += 1;
@@ -78,7 +78,8 @@ impl Builder<'_> {
         for u in &mut self.unknowns {
             u.residual = u.residual.map(|r| m[&r]);
         }
-        for &(k, _) in &taken {
+        // In the order of their leaves: unknown `unknowns.len() + i` is `taken[i]`.
+        for &k in &taken {
             let s = &self.states[k];
             let element = element_of(s).expect("a storage's state");
             self.unknowns.push(Unk {
