@@ -1,12 +1,13 @@
 //! A structure-aware fuzzer (proptest): models put together from the language's pieces —
 //! elements of every kind with linear and expression laws, junctions, bonds between any
 //! names, parameters at the edges of floating point, controllers, outputs, maps (good,
-//! incomplete and extreme grids, called with anything) — run through
+//! incomplete and extreme grids, called with anything), with storages held quasi-static
+//! or not — run through
 //! check, equations, compilation and a short simulation. None may panic, and none under
 //! 4 KB may take a second. proptest shrinks a failing model to a small one and keeps it
 //! in `proptest-regressions/`, so every crash found is replayed from then on.
 
-use crate::mutate::pipeline;
+use crate::mutate::pipeline_with;
 use proptest::prelude::*;
 use shhs_compiler::MemoryLoader;
 use std::time::{Duration, Instant};
@@ -173,6 +174,10 @@ fn circuit() -> impl Strategy<Value = String> {
         })
 }
 
+/// `--quasi-static` for a generated model: none, the circuit's C, its I, every storage, or
+/// names that may select nothing.
+const QUASI: [&[&str]; 5] = [&[], &["cap"], &["ind"], &["*"], &["a", "x"]];
+
 /// A circuit alone, a circuit with a few random statements, or random statements alone.
 fn model() -> impl Strategy<Value = String> {
     let wrap = |body: String| format!("model Fuzz {{\n{body}}}\n");
@@ -187,14 +192,21 @@ fn model() -> impl Strategy<Value = String> {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
     #[test]
-    fn generated_models_never_panic_or_hang(text in model()) {
+    fn generated_models_never_panic_or_hang(
+        text in model(),
+        quasi in pick(&QUASI),
+    ) {
+        let overrides = shhs_compiler::Overrides {
+            quasi_static: quasi.iter().map(|s| s.to_string()).collect(),
+            ..Default::default()
+        };
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(|_| {}));
         let start = Instant::now();
         let loader = MAP_FILES
             .iter()
             .fold(MemoryLoader::default(), |l, (path, text)| l.with(path, text));
-        let result = pipeline("fuzz.shhs", &text, &loader);
+        let result = pipeline_with("fuzz.shhs", &text, &loader, &overrides);
         let took = start.elapsed();
         std::panic::set_hook(previous);
         // `SHHS_FUZZ_STAGES=1 cargo test fuzz -- --nocapture` shows how far each model
@@ -202,7 +214,7 @@ proptest! {
         if std::env::var("SHHS_FUZZ_STAGES").is_ok() {
             eprintln!("stage {:?}", result);
         }
-        prop_assert!(result.is_ok(), "panic: {:?}\n--- input ---\n{}", result, text);
+        prop_assert!(result.is_ok(), "panic: {:?} (quasi-static {:?})\n--- input ---\n{}", result, quasi, text);
         if text.len() < 4096 {
             prop_assert!(took < Duration::from_secs(1), "took {:?}\n--- input ---\n{}", took, text);
         }

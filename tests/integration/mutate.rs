@@ -70,12 +70,22 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
 /// Run the pipeline on one text: how far it got (0 check failed … 4 simulated); `Err`
 /// only for a panic.
 pub(crate) fn pipeline(path: &str, text: &str, libs: &MemoryLoader) -> Result<usize, String> {
+    pipeline_with(path, text, libs, &Overrides::default())
+}
+
+/// `pipeline` with the model checked under `overrides` (quasi-static storages, say).
+pub(crate) fn pipeline_with(
+    path: &str,
+    text: &str,
+    libs: &MemoryLoader,
+    overrides: &Overrides,
+) -> Result<usize, String> {
     let mut loader = MemoryLoader {
         files: libs.files.clone(),
     };
     loader.files.insert(path.to_string(), text.to_string());
     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        let Ok(r) = check(path, &loader, &Overrides::default()) else {
+        let Ok(r) = check(path, &loader, overrides) else {
             return 0;
         };
         let Ok(ss) = derive(&r.graph) else { return 1 };
