@@ -231,7 +231,10 @@ impl Builder<'_> {
     /// residual is `c·z + h` with c a non-zero constant and h free of z (a torn variable
     /// that another simply equals, a flow that a valve law gives outright) is solved for
     /// and substituted into the rest, repeatedly. The four-way junction of the series
-    /// hybrid goes from five Newton unknowns to three. Returns the unknowns left.
+    /// hybrid goes from five Newton unknowns to three. Failing that, another block
+    /// residual of that form in z serves (a quasi-static storage's flow balance gives the
+    /// flow of the hose it feeds): z is solved from it, and the unknown that residual
+    /// belonged to takes z's own residual instead. Returns the unknowns left.
     fn peel(
         &mut self,
         mut block: Vec<u32>,
@@ -240,21 +243,38 @@ impl Builder<'_> {
         solution: &mut [Option<LoopSolution>],
     ) -> Vec<u32> {
         loop {
-            let found = block.iter().position(|&u| {
-                let r = current[u as usize];
-                let d = self.dag.derivative(&[r], Node::Unknown(u))[0];
-                self.dag
-                    .constant(d)
-                    .is_some_and(|c| c != 0.0 && c.is_finite())
-            });
-            let Some(i) = found else {
+            let solvable = |dag: &mut Dag, r: Id, u: u32| {
+                let d = dag.derivative(&[r], Node::Unknown(u))[0];
+                dag.constant(d).is_some_and(|c| c != 0.0 && c.is_finite())
+            };
+            // (the residual's owner, the unknown solved from it)
+            let mut found = None;
+            for &u in &block {
+                if solvable(&mut self.dag, current[u as usize], u) {
+                    found = Some((u, u));
+                    break;
+                }
+            }
+            if found.is_none() {
+                'pairs: for &v in &block {
+                    for &u in &block {
+                        if u != v && solvable(&mut self.dag, current[v as usize], u) {
+                            found = Some((v, u));
+                            break 'pairs;
+                        }
+                    }
+                }
+            }
+            let Some((owner, u)) = found else {
                 return block;
             };
             if block.len() == 1 {
                 return block; // a single equation is solved as well by Newton's first step
             }
-            let u = block.remove(i);
-            let r = current[u as usize];
+            let r = current[owner as usize];
+            // The owner keeps a residual: the one u leaves behind.
+            current[owner as usize] = current[u as usize];
+            block.retain(|&w| w != u);
             let d = self.dag.derivative(&[r], Node::Unknown(u))[0];
             let c = self.dag.constant(d).unwrap_or(1.0);
             // z = −(r with z = 0)/c.
