@@ -177,8 +177,9 @@ enum OptMethod {
 struct StudyArgs {
     #[command(flatten)]
     set: SetArgs,
-    /// A design variable `NAME=LO..HI:STEP` (units accepted); default: Table 4's V_a,
-    /// D_mp, D_tm, P0.
+    /// A design variable `NAME=LO..HI:STEP` (units accepted), or `NAME` for the range the
+    /// model's `design NAME(…)` declares; default: every design variable the model
+    /// declares (the hybrid's: Table 4's V_a, D_mp, D_tm, P0).
     #[arg(long = "var", value_name = "NAME=LO..HI:STEP")]
     vars: Vec<String>,
     /// `eta` (maximise E_out/E_in), `ein` (minimise E_in), `eta-mass` (η minus a

@@ -74,6 +74,7 @@ pub enum Stmt {
     Initial(InitialDecl),
     Output(OutputDecl),
     Energy(EnergyDecl),
+    Design(DesignDecl),
     Instance(InstanceDecl),
 }
 
@@ -217,6 +218,14 @@ pub struct OutputDecl {
 pub struct EnergyDecl {
     pub name: Ident,
     pub integrand: Expr,
+    pub span: Span,
+}
+
+/// `design V_a(min = 8 L, max = 20 L, step = 1 L)`: a parameter the design studies vary.
+#[derive(Clone, Debug)]
+pub struct DesignDecl {
+    pub name: Ident,
+    pub args: Vec<NamedArg>,
     pub span: Span,
 }
 

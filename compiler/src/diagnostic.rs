@@ -38,6 +38,7 @@ pub enum Code {
     DerivativeCausality,
     BadOverride,
     BadValue,
+    BadDesign,
 }
 
 impl Code {
@@ -72,6 +73,7 @@ impl Code {
             DerivativeCausality => "shhs::derivative-causality",
             BadOverride => "shhs::bad-override",
             BadValue => "shhs::bad-value",
+            BadDesign => "shhs::bad-design",
         }
     }
 }

@@ -285,6 +285,22 @@ pub struct BondGraph {
     pub outputs: Vec<Output>,
     /// `dim` is that of the integral.
     pub energies: Vec<Output>,
+    /// The model's `design` statements, in the order written.
+    pub designs: Vec<Design>,
+}
+
+/// `design V_a(min = 8 L, max = 20 L, step = 1 L)`: a parameter the design studies vary
+/// between bounds (SI), on a grid of `step` where one is given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Design {
+    /// Index in `params`; its value is a number (an independent parameter).
+    pub param: u32,
+    pub lo: f64,
+    pub hi: f64,
+    pub step: Option<f64>,
+    /// The unit `min` was written in and its SI factor, for reports (`""`, 1: none).
+    pub unit: (String, f64),
+    pub span: Span,
 }
 
 impl BondGraph {
@@ -447,6 +463,32 @@ impl fmt::Display for BondGraph {
                         p.dim
                     )?,
                     None => writeln!(f, "  {} = {} [{}]", p.name, self.show(&p.value), p.dim)?,
+                }
+            }
+        }
+        if !self.designs.is_empty() {
+            writeln!(f, "design variables")?;
+            for d in &self.designs {
+                let (u, k) = &d.unit;
+                // Twelve significant digits: `6 cc/rev`, not its round trip through SI.
+                let show = |v: f64| {
+                    let x: f64 = format!("{:.11e}", v / k).parse().unwrap_or(v / k);
+                    if u.is_empty() {
+                        fmt_num(x)
+                    } else {
+                        format!("{} {u}", fmt_num(x))
+                    }
+                };
+                write!(
+                    f,
+                    "  {} in {} .. {}",
+                    self.params[d.param as usize].name,
+                    show(d.lo),
+                    show(d.hi)
+                )?;
+                match d.step {
+                    Some(s) => writeln!(f, " step {}", show(s))?,
+                    None => writeln!(f)?,
                 }
             }
         }

@@ -233,6 +233,7 @@ fn is_keyword(r: Rule) -> bool {
             | kw_initial
             | kw_output
             | kw_energy
+            | kw_design
             | kw_integral
             | kw_if
             | kw_then
@@ -249,8 +250,10 @@ fn describe(r: Rule) -> String {
     match r {
         param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
         | map_decl | kw_map | controller | initial_decl | output_decl | energy_decl
-        | instance_decl | kw_param | kw_port | kw_junction | kw_element | kw_bond | kw_input
-        | kw_controller | kw_initial | kw_output | kw_energy => "a statement".into(),
+        | instance_decl | design_decl | kw_param | kw_port | kw_junction | kw_element | kw_bond
+        | kw_input | kw_controller | kw_initial | kw_output | kw_energy | kw_design => {
+            "a statement".into()
+        }
         _ => r.describe().into(),
     }
 }
@@ -514,6 +517,11 @@ impl Lower<'_> {
                     integrand,
                     span,
                 })
+            }
+            Rule::design_decl => {
+                let name = self.ident(child(&mut it));
+                let args = it.map(|a| self.named_arg(a)).collect::<Result<_, _>>()?;
+                Stmt::Design(DesignDecl { name, args, span })
             }
             Rule::instance_decl => {
                 let name = self.ident(child(&mut it));

@@ -52,6 +52,7 @@ impl Rule {
             output_decl | kw_output => "`output`",
             energy_decl | kw_energy => "`energy`",
             kw_integral => "`integral(…)`",
+            design_decl | kw_design => "`design NAME(min = …, max = …, step = …)`",
             instance_decl => "a component instance `name = Component(…)`",
             expr | if_expr | or_expr | and_expr | not_expr | cmp_expr | add_expr | mul_expr
             | unary | pow_expr | atom => "an expression",

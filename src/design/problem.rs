@@ -163,7 +163,8 @@ pub struct Problem {
 /// The command line's words for a problem, before they are checked against a model.
 #[derive(Clone, Debug, Default)]
 pub struct Spec {
-    /// `NAME=LO..HI[:STEP]` with units; empty: Table 4's four.
+    /// `NAME=LO..HI[:STEP]` with units, or `NAME` for the model's own `design NAME(…)`;
+    /// empty: every design variable the model declares.
     pub vars: Vec<String>,
     /// `eta`, `ein` or `eta-mass`.
     pub objective: String,
@@ -179,14 +180,6 @@ pub struct Spec {
     pub acc_mass: Option<String>,
     pub precharge_rule: bool,
 }
-
-/// Table 4 of the paper: the design variables, their bounds and grid steps.
-pub const TABLE4: [&str; 4] = [
-    "V_a=8L..20L:1L",
-    "D_mp=6cc/rev..14cc/rev:1cc/rev",
-    "D_tm=8cc/rev..68cc/rev:0.1cc/rev",
-    "P0=6MPa..15MPa:1MPa",
-];
 
 /// The series hybrid's constraints (used when its outputs exist): the relief valve stays
 /// shut, the accumulator is neither over its rating nor empty (1 mL of oil). (The smooth
@@ -207,13 +200,26 @@ impl Problem {
     ) -> Result<Problem, String> {
         let mut notes = Vec::new();
         let texts: Vec<String> = if spec.vars.is_empty() {
-            TABLE4.iter().map(|s| s.to_string()).collect()
+            if ss.graph.designs.is_empty() {
+                return Err(format!(
+                    "model `{}` declares no design variables: give them as `--var NAME=LO..HI:STEP` or declare them in the model, `design V_a(min = 8 L, max = 20 L, step = 1 L)`",
+                    ss.name
+                ));
+            }
+            let g = &ss.graph;
+            (g.designs.iter())
+                .map(|d| g.params[d.param as usize].name.clone())
+                .collect()
         } else {
             spec.vars.clone()
         };
         let mut vars = Vec::new();
         for t in &texts {
-            let v = parse_var(ss, t)?;
+            let v = if t.contains('=') {
+                parse_var(ss, t)?
+            } else {
+                declared_var(ss, t.trim())?
+            };
             if vars.iter().any(|w: &Var| w.param == v.param) {
                 return Err(format!("--var {t}: `{}` is given twice", v.name));
             }
@@ -495,6 +501,35 @@ fn parse_var(ss: &StateSpace, text: &str) -> Result<Var, String> {
         hi,
         step,
         unit,
+    })
+}
+
+/// `--var NAME`: the variable as the model's `design NAME(…)` declares it.
+fn declared_var(ss: &StateSpace, name: &str) -> Result<Var, String> {
+    let g = &ss.graph;
+    let declared: Vec<&str> = (g.designs.iter())
+        .map(|d| g.params[d.param as usize].name.as_str())
+        .collect();
+    let Some(d) = (g.designs.iter()).find(|d| g.params[d.param as usize].name == name) else {
+        let hint = match shhs_compiler::diagnostic::did_you_mean(name, declared.iter().copied()) {
+            Some(s) => format!("did you mean `{s}`?"),
+            None if declared.is_empty() => "it declares none".to_string(),
+            None => format!("it declares {}", declared.join(", ")),
+        };
+        return Err(format!(
+            "--var {name}: the model declares no design variable `{name}` ({hint}); give its range, `--var {name}=LO..HI:STEP`"
+        ));
+    };
+    let param = ss.param_index(name).ok_or_else(|| {
+        format!("--var {name}: the model's equations do not use `{name}`, so varying it changes nothing")
+    })?;
+    Ok(Var {
+        name: name.to_string(),
+        param,
+        lo: d.lo,
+        hi: d.hi,
+        step: d.step,
+        unit: d.unit.clone(),
     })
 }
 

@@ -513,3 +513,59 @@ fn limits_on_energies_watch_them() {
         assert!(!p.watched.contains(&state(unread)), "{unread} watched");
     }
 }
+
+/// The hybrid declares Table 4 in its own file (`design V_a(min = 8 L, …)`): a study
+/// without `--var` takes those four with their bounds and steps, the 703,170-design grid;
+/// `--var NAME` takes one as declared; a model that declares none needs `--var`.
+#[test]
+fn the_design_variables_come_from_the_model() {
+    let ss = state_space("models/shhs.shhs");
+    let opts = Options::default();
+    let p = Problem::new(&ss, &Spec::default(), 10.0, opts.clone()).unwrap();
+    let got: Vec<(&str, f64, f64, Option<f64>, usize)> = (p.vars.iter())
+        .map(|v| (v.name.as_str(), v.lo, v.hi, v.step, v.levels()))
+        .collect();
+    let cc = 1e-6 / (2.0 * std::f64::consts::PI);
+    let want = [
+        ("V_a", 8e-3, 20e-3, Some(1e-3), 13),
+        ("D_mp", 6.0 * cc, 14.0 * cc, Some(cc), 9),
+        ("D_tm", 8.0 * cc, 68.0 * cc, Some(0.1 * cc), 601),
+        ("P0", 6e6, 15e6, Some(1e6), 10),
+    ];
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert_eq!((g.0, g.4), (w.0, w.4));
+        for (a, b) in [(g.1, w.1), (g.2, w.2), (g.3.unwrap(), w.3.unwrap())] {
+            assert!(rel(a, b) < 1e-12, "{}: {a} vs {b}", g.0);
+        }
+    }
+    assert_eq!(
+        p.vars.iter().map(|v| v.levels()).product::<usize>(),
+        703_170
+    );
+    assert_eq!(p.vars[2].show(p.vars[2].hi), "68 cc/rev");
+
+    let one = Spec {
+        vars: vec!["P0".into(), "V_a=10L..12L:1L".into()],
+        ..Spec::default()
+    };
+    let p = Problem::new(&ss, &one, 10.0, opts.clone()).unwrap();
+    assert_eq!(
+        (p.vars[0].lo, p.vars[0].hi, p.vars[0].levels()),
+        (6e6, 15e6, 10)
+    );
+    assert_eq!(p.vars[1].levels(), 3);
+    let typo = Spec {
+        vars: vec!["P1".into()],
+        ..Spec::default()
+    };
+    let e = Problem::new(&ss, &typo, 10.0, opts.clone()).unwrap_err();
+    assert!(
+        e.contains("no design variable `P1`") && e.contains("did you mean `P0`"),
+        "{e}"
+    );
+
+    let rc = state_space("models/examples/rc.shhs");
+    let e = Problem::new(&rc, &Spec::default(), 10.0, opts).unwrap_err();
+    assert!(e.contains("declares no design variables"), "{e}");
+}

@@ -304,6 +304,22 @@ impl<'a> Resolver<'a> {
                 self.energies.push(slot);
                 self.declare(scope, &o.name, Entity::Energy(id));
             }
+            Stmt::Design(d) => {
+                if comp.is_model {
+                    self.designs.push(d);
+                } else {
+                    self.error(
+                        Diagnostic::new(
+                            Code::BadDesign,
+                            "design variables belong to the model, not to a component",
+                        )
+                        .label(d.span, format!("inside component `{}`", comp.name.name))
+                        .help(format!(
+                            "give the component a parameter and declare `design` on the model's parameter that sets it"
+                        )),
+                    );
+                }
+            }
             Stmt::Bond(_) | Stmt::Initial(_) => {}
         }
     }

@@ -446,7 +446,9 @@ impl<'a> Resolver<'a> {
         for e in &mut energies {
             e.dim = e.dim.mul(Dim::new(0, 0, 1, 0));
         }
+        let designs = self.design_vars();
         BondGraph {
+            designs,
             name: self.model_name.clone(),
             params,
             inputs,

@@ -7,6 +7,7 @@
 
 mod connect;
 mod declare;
+mod design;
 mod exprs;
 mod laws;
 mod load;
@@ -57,8 +58,9 @@ pub fn resolve(
     r.instantiate_model(model);
     r.connect();
     r.resolve_all();
-    let mut diags = std::mem::take(&mut r.diags);
+    // `finish` checks the design statements too: its diagnostics join the others.
     let mut graph = r.finish();
+    let mut diags = std::mem::take(&mut r.diags);
     diags.extend(quasi_static::mark(&mut graph, &overrides.quasi_static));
     let Program { sources, .. } = program;
     if diags.is_empty() {
@@ -273,6 +275,8 @@ pub(crate) struct Resolver<'a> {
     pub outputs: Vec<ExprSlot<'a>>,
     pub energies: Vec<ExprSlot<'a>>,
     pub initials: Vec<(&'a ast::InitialDecl, ScopeId)>,
+    /// The model's `design` statements (read in the model's scope, 0).
+    pub designs: Vec<&'a ast::DesignDecl>,
     pub model_name: String,
 }
 
@@ -298,6 +302,7 @@ impl<'a> Resolver<'a> {
             outputs: Vec::new(),
             energies: Vec::new(),
             initials: Vec::new(),
+            designs: Vec::new(),
             model_name: String::new(),
         }
     }
