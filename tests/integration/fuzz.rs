@@ -1,9 +1,8 @@
 //! A structure-aware fuzzer (proptest): models put together from the language's pieces —
 //! elements of every kind with linear and expression laws, junctions, bonds between any
-//! names, parameters at the edges of floating point, controllers, outputs, maps (good,
-//! incomplete and extreme grids, called with anything), with storages held quasi-static
-//! or not — run through
-//! check, equations, compilation and a short simulation. None may panic, and none under
+//! names, parameters at the edges of floating point, controllers, outputs, design
+//! statements, maps (good, incomplete and extreme grids, called with anything), with
+//! storages held quasi-static or not — run through check, equations, compilation and a short simulation. None may panic, and none under
 //! 4 KB may take a second. proptest shrinks a failing model to a small one and keeps it
 //! in `proptest-regressions/`, so every crash found is replayed from then on.
 
@@ -116,6 +115,9 @@ fn statement() -> impl Strategy<Value = String> {
         1 => (pick(&NAMES), expression()).prop_map(|(n, e)| format!("    energy {n} = integral({e})\n")),
         1 => (pick(&NAMES), quantity()).prop_map(|(n, q)| format!("    initial {n}.q = {q}\n")),
         1 => pick(&MAPS).prop_map(|m| format!("    {m}\n")),
+        1 => (pick(&NAMES), expression(), quantity(), quantity()).prop_map(|(n, lo, hi, step)| {
+            format!("    design {n}(min = {lo}, max = {hi}, step = {step})\n")
+        }),
         1 => expression().prop_map(|e| format!(
             "    controller k {{\n        state s = 0\n        der(s) = {e}\n        signal u = s\n    }}\n"
         )),
