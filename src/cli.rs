@@ -148,6 +148,10 @@ enum Command {
         atol: f64,
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
+        /// Hold storages in equilibrium, as for `simulate`, in every model that has them:
+        /// each name must select a storage in at least one of the models.
+        #[arg(long = "quasi-static", value_name = "STORAGES", value_delimiter = ',')]
+        quasi_static: Vec<String>,
     },
     /// Join the result files of a sharded sweep into the file of one whole run.
     Merge {
@@ -296,6 +300,9 @@ struct SetArgs {
     /// (or force) follows from the flows at every instant, and the fast mode it made goes.
     #[arg(long = "quasi-static", value_name = "STORAGES", value_delimiter = ',')]
     quasi_static: Vec<String>,
+    /// A name that selects nothing in this model is no error (`compare`).
+    #[arg(skip)]
+    quasi_static_optional: bool,
 }
 
 /// Reads models and tables from disk.
@@ -516,11 +523,13 @@ pub fn run() -> i32 {
             rtol,
             atol,
             format,
+            quasi_static,
         } => compare(
             &files,
             &cycles,
             plot.as_deref(),
             (rtol, atol),
+            &quasi_static,
             format == Format::Json,
         ),
         Command::Merge { inputs, output } => report(crate::study::merge(&inputs, &output)),
@@ -593,21 +602,23 @@ fn compare(
     cycles: &[String],
     plot: Option<&str>,
     (rtol, atol): (f64, f64),
+    quasi_static: &[String],
     json: bool,
 ) -> i32 {
     if !(rtol > 0.0 && atol > 0.0) {
         eprintln!("error: --rtol and --atol must be positive");
         return EXIT_USAGE;
     }
-    let none = SetArgs {
+    let set = SetArgs {
         set: Vec::new(),
         params: None,
-        quasi_static: Vec::new(),
+        quasi_static: quasi_static.to_vec(),
+        quasi_static_optional: true,
     };
     let mut models = Vec::new();
     for file in files {
         let mut got = None;
-        let code = with_model(file, &none, |r| match derive(r) {
+        let code = with_model(file, &set, |r| match derive(r) {
             Ok(ss) => {
                 if let Some(out) = plot {
                     if let Err(code) = refuse_sources(r, &ss, None, &[Some(out)]) {
@@ -623,6 +634,10 @@ fn compare(
             Some(ss) if code == 0 => models.push((file.clone(), ss)),
             _ => return code,
         }
+    }
+    if let Err(e) = quasi_static_somewhere(quasi_static, &models) {
+        eprintln!("error: {e}");
+        return EXIT_USAGE;
     }
     let mut paths = Vec::new();
     for c in cycles {
@@ -696,6 +711,53 @@ fn compare(
     } else {
         0
     }
+}
+
+/// Every `--quasi-static` name of `compare` selects a storage in one of the models at
+/// least (a typo is not silently nothing); what each model holds is said.
+fn quasi_static_somewhere(
+    names: &[String],
+    models: &[(String, shhs_compiler::equations::StateSpace)],
+) -> Result<(), String> {
+    let names: Vec<&str> = (names.iter().map(|n| n.trim()))
+        .filter(|n| !n.is_empty())
+        .collect();
+    if names.is_empty() {
+        return Ok(());
+    }
+    for name in &names {
+        let found = models.iter().any(|(_, ss)| {
+            (ss.graph.elements.iter()).any(|e| {
+                e.kind.is_storage() && shhs_compiler::resolve::selects_storage(name, &e.name)
+            })
+        });
+        if !found {
+            let storages: Vec<&str> = (models.iter())
+                .flat_map(|(_, ss)| ss.graph.elements.iter())
+                .filter(|e| e.kind.is_storage())
+                .map(|e| e.name.as_str())
+                .collect();
+            let hint = match shhs_compiler::diagnostic::did_you_mean(name, storages.into_iter()) {
+                Some(s) => format!("; did you mean `{s}`?"),
+                None => String::new(),
+            };
+            return Err(format!(
+                "--quasi-static {name}: no C or I element of any of the models is `{name}` or inside it{hint}"
+            ));
+        }
+    }
+    for (file, ss) in models {
+        let held: Vec<&str> = (ss.quasi_static.iter())
+            .map(|&e| ss.graph.elements[e as usize].name.as_str())
+            .collect();
+        let what = if held.is_empty() {
+            "none".to_string()
+        } else {
+            held.join(", ")
+        };
+        eprintln!("quasi-static in {file}: {what}");
+    }
+    Ok(())
 }
 
 fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 {
@@ -831,6 +893,7 @@ fn with_model(
                 .filter(|n| !n.trim().is_empty())
                 .map(|n| n.trim().to_string())
                 .collect(),
+            quasi_static_optional: set.quasi_static_optional,
             ..o
         },
         Err(msg) => {

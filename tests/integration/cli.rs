@@ -243,6 +243,46 @@ fn quasi_static_oil_keeps_the_hybrids_figures() {
     );
 }
 
+/// `compare --quasi-static` holds the storages in the models that have them (the hybrid's
+/// row is `simulate --quasi-static`'s, the conventional car's is unchanged); a name that
+/// selects nothing in any model is refused.
+#[test]
+fn compare_holds_storages_where_the_models_have_them() {
+    let json = |args: &[&str]| {
+        let (code, out, err) = shhs(args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).expect("json")
+    };
+    let rows = json(&[
+        "compare",
+        "models/conventional.shhs",
+        "models/shhs.shhs",
+        "--quasi-static",
+        "*.oil",
+        "--format",
+        "json",
+    ]);
+    let row = |model: &str| {
+        let r = rows
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["model"] == model);
+        r.unwrap()["E_in_J"].as_f64().unwrap()
+    };
+    let alone = |extra: &[&str]| {
+        let v = json(&[&["simulate", "--format", "json"], extra].concat());
+        v["final_integrals_SI"]["E_in"].as_f64().unwrap()
+    };
+    let held = alone(&["models/shhs.shhs", "--quasi-static", "*.oil"]);
+    assert_eq!(row("Shhs"), held);
+    assert_ne!(row("Shhs"), alone(&["models/shhs.shhs"]));
+    assert_eq!(row("Conventional"), alone(&["models/conventional.shhs"]));
+    let (code, _, err) = shhs(&["compare", "models/shhs.shhs", "--quasi-static", "tm.oli"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("did you mean `tm.oil`"), "{err}");
+}
+
 #[test]
 fn cycles_by_name_and_by_path() {
     // WLTC's file starts with a byte-order mark.

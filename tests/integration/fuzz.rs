@@ -2,9 +2,10 @@
 //! elements of every kind with linear and expression laws, junctions, bonds between any
 //! names, parameters at the edges of floating point, controllers, outputs, design
 //! statements, maps (good, incomplete and extreme grids, called with anything), with
-//! storages held quasi-static or not — run through check, equations, compilation and a short simulation. None may panic, and none under
-//! 4 KB may take a second. proptest shrinks a failing model to a small one and keeps it
-//! in `proptest-regressions/`, so every crash found is replayed from then on.
+//! storages held quasi-static or not — run through check, equations, compilation and a
+//! short simulation. None may panic, and none under 4 KB may take a second. proptest
+//! shrinks a failing model to a small one and keeps it in `proptest-regressions/`, so
+//! every crash found is replayed from then on.
 
 use crate::mutate::pipeline_with;
 use proptest::prelude::*;

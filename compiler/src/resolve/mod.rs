@@ -14,6 +14,8 @@ mod load;
 mod maps;
 mod quasi_static;
 
+pub use quasi_static::selects as selects_storage;
+
 use crate::ast;
 use crate::diagnostic::{Code, Diagnostic, Failure};
 use crate::expr::Expr;
@@ -31,6 +33,9 @@ pub struct Overrides {
     /// for everything inside an instance (`mp` for `mp.oil`), `*` matching any run of
     /// characters (`*.oil`).
     pub quasi_static: Vec<String>,
+    /// A `quasi_static` name that selects nothing is no error (`shhs compare` gives the
+    /// same names to every model; the command checks each selects something somewhere).
+    pub quasi_static_optional: bool,
 }
 
 /// A checked model and the sources its spans point into.
@@ -61,7 +66,11 @@ pub fn resolve(
     // `finish` checks the design statements too: its diagnostics join the others.
     let mut graph = r.finish();
     let mut diags = std::mem::take(&mut r.diags);
-    diags.extend(quasi_static::mark(&mut graph, &overrides.quasi_static));
+    diags.extend(quasi_static::mark(
+        &mut graph,
+        &overrides.quasi_static,
+        overrides.quasi_static_optional,
+    ));
     let Program { sources, .. } = program;
     if diags.is_empty() {
         Ok(Resolved { graph, sources })

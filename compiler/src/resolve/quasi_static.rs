@@ -6,8 +6,9 @@
 use crate::diagnostic::{did_you_mean, Code, Diagnostic};
 use crate::graph::BondGraph;
 
-/// Mark the storages `names` select; a name that selects none is a diagnostic.
-pub(super) fn mark(g: &mut BondGraph, names: &[String]) -> Vec<Diagnostic> {
+/// Mark the storages `names` select; a name that selects none is a diagnostic unless
+/// `optional` (the same names given to several models, `shhs compare`).
+pub(super) fn mark(g: &mut BondGraph, names: &[String], optional: bool) -> Vec<Diagnostic> {
     let mut diags = Vec::new();
     for name in names {
         let mut any = false;
@@ -17,7 +18,7 @@ pub(super) fn mark(g: &mut BondGraph, names: &[String]) -> Vec<Diagnostic> {
                 any = true;
             }
         }
-        if !any {
+        if !any && !optional {
             let storages = g
                 .elements
                 .iter()
@@ -38,7 +39,7 @@ pub(super) fn mark(g: &mut BondGraph, names: &[String]) -> Vec<Diagnostic> {
 }
 
 /// `name` selects an element by its whole name, an instance's prefix, or a `*` pattern.
-fn selects(pattern: &str, name: &str) -> bool {
+pub fn selects(pattern: &str, name: &str) -> bool {
     if !pattern.contains('*') {
         return name == pattern
             || name
