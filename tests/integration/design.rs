@@ -569,3 +569,44 @@ fn the_design_variables_come_from_the_model() {
     let e = Problem::new(&rc, &Spec::default(), 10.0, opts).unwrap_err();
     assert!(e.contains("declares no design variables"), "{e}");
 }
+
+/// Designs a hair apart score alike, and none fails: over the whole UDDS at (12 L,
+/// 12 MPa), three motors 10 ppb apart at 28.000005 cc/rev (the first once failed at
+/// t = 947 s: the step up to a located switch, taken again from another Newton start, did
+/// not evaluate, and ended the run instead of being shortened).
+#[test]
+fn designs_a_hair_apart_all_simulate_and_agree() {
+    let out = temp("hair.csv");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "-o",
+        &out,
+        "--set",
+        "P0=12MPa",
+        "--set",
+        "V_a=12L",
+        "--var",
+        "D_tm=0.000004456339202347785..0.000004456339292347785:0.00000000000004",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("index"))
+        .collect();
+    assert!(rows.len() >= 3, "{text}");
+    let objectives: Vec<f64> = rows
+        .iter()
+        .map(|r| {
+            assert!(r.ends_with(",ok"), "{r}");
+            r.split(',').nth(3).unwrap().parse().unwrap()
+        })
+        .collect();
+    let (lo, hi) = objectives
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    assert!(hi - lo < 1e-5, "{objectives:?}");
+}

@@ -204,27 +204,53 @@ impl<'m> Simulation<'m> {
     }
 
     /// Solve the run-time unknowns block by block (damped Newton, as `interp` does),
-    /// from the last solution and, if that fails, once more from zero.
+    /// from the last solution and, if that fails, from the last one that converged (the
+    /// last call may have been a rejected trial far from here, and left its failed
+    /// iterate), then from zero. A block that fails everywhere is left at its last good
+    /// solution, so that the integrator's retry with a shorter step starts from there.
     fn solve(&mut self, t: f64, x: &[f64]) -> Result<(), RhsError> {
         let model = self.model;
         for (bi, block) in model.ss.blocks.iter().enumerate() {
-            if self.newton(bi, t, x).is_err() {
-                let mut start = std::mem::take(&mut self.work[bi].start);
+            let first = match self.newton(bi, t, x) {
+                Ok(()) => {
+                    self.keep_good(bi);
+                    continue;
+                }
+                Err(e) => e,
+            };
+            let good = std::mem::take(&mut self.work[bi].good);
+            let mut solved = false;
+            for from_zero in [false, true] {
                 for (a, &k) in block.unknowns.iter().enumerate() {
-                    start[a] = self.z[k as usize];
-                    self.z[k as usize] = 0.0;
+                    self.z[k as usize] = if from_zero { 0.0 } else { good[a] };
                 }
-                let second = self.newton(bi, t, x);
-                if second.is_err() {
-                    for (a, &k) in block.unknowns.iter().enumerate() {
-                        self.z[k as usize] = start[a];
-                    }
+                if from_zero && good.iter().all(|&v| v == 0.0) {
+                    break;
                 }
-                self.work[bi].start = start;
-                second?;
+                if self.newton(bi, t, x).is_ok() {
+                    solved = true;
+                    break;
+                }
             }
+            if !solved {
+                for (a, &k) in block.unknowns.iter().enumerate() {
+                    self.z[k as usize] = good[a];
+                }
+            }
+            self.work[bi].good = good;
+            if !solved {
+                return Err(first);
+            }
+            self.keep_good(bi);
         }
         Ok(())
+    }
+
+    fn keep_good(&mut self, bi: usize) {
+        let block = &self.model.ss.blocks[bi];
+        for (a, &k) in block.unknowns.iter().enumerate() {
+            self.work[bi].good[a] = self.z[k as usize];
+        }
     }
 
     /// The negated residuals of block `bi` into its `step`; with `factor`, its Jacobian
@@ -457,7 +483,9 @@ struct BlockWork {
     step: DVector<f64>,
     d: DVector<f64>,
     wts: Vec<f64>,
-    start: Vec<f64>,
+    /// The block's unknowns as last solved (a start for Newton when the last call's
+    /// failed).
+    good: Vec<f64>,
     /// The block's residuals, then its ∂r/∂z, as its functions write them.
     buf: Vec<f64>,
     /// Each unknown's typical size (`UnknownInfo::typical`), for the Newton weights.
@@ -474,7 +502,7 @@ impl BlockWork {
             step: DVector::zeros(n),
             d: DVector::zeros(n),
             wts: vec![0.0; n],
-            start: vec![0.0; n],
+            good: vec![0.0; n],
             buf: vec![0.0; n + n * n],
         }
     }

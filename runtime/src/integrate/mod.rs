@@ -306,10 +306,19 @@ pub fn integrate(
                     }
                     // Up to the crossing smoothly, if that part meets the tolerance …
                     if lo > 0.0 {
+                        // A trial the right-hand side could not evaluate counts as crossed
+                        // in the bisection, so `lo` may sit at the edge of where this
+                        // long a step still evaluates: if the step there fails, it was
+                        // the step's length, not the state; shorten it, as for any step.
                         if let Err(why) =
                             stepper.step(sys, t, lo * hs, x, &mut xm, &mut em, &mut stats)
                         {
-                            return fail(FailureKind::Rhs(why), t, None, stats);
+                            if lo * hs < 1e3 * h_min {
+                                return fail(FailureKind::Rhs(why), t, None, stats);
+                            }
+                            stats.rejected += 1;
+                            h = 0.5 * lo * hs;
+                            continue;
                         }
                         let (e_lo, _) = error_norm(&em, x, &xm, o, tol.as_deref());
                         if !(e_lo <= 1.0) {

@@ -443,3 +443,71 @@ fn quadratures_solve_by_substitution_as_the_full_matrix_would() {
     let exact = a0 * (1.0 - (-5005.0f64).exp()) / 1001.0 + c * (1.0 - (-10.0f64).exp()) / 2.0;
     assert!((b[3] - exact).abs() <= 1e-6 * exact, "{} vs {exact}", b[3]);
 }
+
+/// x' = 1 up to a switch at x = 0.5, 2 after it, with a right-hand side that fails every
+/// other time it is asked for a time in `flaky` — as a stiff model's fails or not at a
+/// trial stage depending on where its Newton iteration last stopped. The bisection for
+/// the switch counts a failed trial as crossed; the step up to the crossing it located,
+/// taken again, may then fail: it is shortened like any rejected step (it used to end
+/// the run).
+struct Flaky {
+    flaky: (f64, f64),
+    asked: usize,
+    failed: usize,
+}
+
+impl System for Flaky {
+    fn len(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, t: f64, x: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+        if t > self.flaky.0 && t < self.flaky.1 {
+            self.asked += 1;
+            if self.asked % 2 == 1 {
+                self.failed += 1;
+                return Err(RhsError {
+                    message: "no solution from here".into(),
+                });
+            }
+        }
+        d[0] = if x[0] < 0.5 { 1.0 } else { 2.0 };
+        Ok(())
+    }
+    fn jacobian(&mut self, _t: f64, _x: &[f64], j: &mut [f64]) -> Result<(), RhsError> {
+        j[0] = 0.0;
+        Ok(())
+    }
+    fn conditions_len(&self) -> usize {
+        1
+    }
+    fn conditions(&mut self, _t: f64, x: &[f64], g: &mut [f64]) -> Result<(), RhsError> {
+        g[0] = x[0] - 0.5;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_step_to_a_crossing_that_fails_is_shortened() {
+    let o = Options {
+        method: Method::Rodas4,
+        rtol: 1e-8,
+        atol: 1e-12,
+        ..Options::default()
+    };
+    // The window holds the stages of the steps the bisection tries last (found by
+    // recording the times asked for: the step from 0.39 to the switch at 0.5).
+    let mut sys = Flaky {
+        flaky: (0.4595, 0.4596),
+        asked: 0,
+        failed: 0,
+    };
+    let mut x = [0.0];
+    let s = run(&mut sys, 1.0, &mut x, &o);
+    assert!(
+        sys.failed >= 2,
+        "the window was not reached: {}",
+        sys.failed
+    );
+    assert_eq!(s.events, 1);
+    assert!((x[0] - 1.5).abs() < 1e-9, "{}", x[0]);
+}
