@@ -111,13 +111,18 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
         }
     }
     let mut out = String::new();
+    let over = if s.cycle.is_empty() {
+        String::new()
+    } else {
+        format!(" of {}", s.cycle)
+    };
+    let n = p.vars.len();
     out.push_str(&format!(
-        "{}: {} over {} s of {}, {} design variables\n",
+        "{}: {} over {} s{over}, {n} design variable{}\n",
         ss.name,
         p.objective,
         p.t_end,
-        s.cycle,
-        p.vars.len()
+        if n == 1 { "" } else { "s" }
     ));
     if let Some(m) = &p.mass {
         out.push_str(&format!(
@@ -165,8 +170,8 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
         let outcome = bfgs::minimise(&ev, &x0, &o, &mut |it| eprintln!("{}", report::line(p, it)));
         let wall = t.elapsed().as_secs_f64();
         timing.push_str(&format!(
-            "BFGS: {}; {} evaluations (objective and gradient), {:.1} s\n",
-            outcome.reason, outcome.evaluations, wall
+            "BFGS: {}; {} evaluations (objective and gradient) and {} line-search trials of the objective alone, {:.1} s\n",
+            outcome.reason, outcome.evaluations, outcome.trials, wall
         ));
         out.push_str("\nBFGS iterations\n");
         out.push_str(&report::history(p, &outcome.history));
@@ -215,15 +220,15 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
         crate::simulate::write_atomic(path, &svg).map_err(failed)?;
     }
     if let (Some(path), Some(hist)) = (&req.history, &best_hist) {
-        let mut csv = String::from("iteration,evaluations,merit,eta_EE,miss_rms");
+        let mut csv = String::from("iteration,evaluations,trials,merit,eta_EE,miss_rms");
         for v in &p.vars {
             csv.push_str(&format!(",{} [SI]", v.name));
         }
         csv.push('\n');
         for it in hist {
             csv.push_str(&format!(
-                "{},{},{},{},{}",
-                it.iteration, it.evaluations, it.merit, it.eval.eta, it.eval.miss_rms
+                "{},{},{},{},{},{}",
+                it.iteration, it.evaluations, it.trials, it.merit, it.eval.eta, it.eval.miss_rms
             ));
             for x in &it.eval.design {
                 csv.push_str(&format!(",{x}"));

@@ -6,10 +6,18 @@
 //! direction is −H·g over the free ones; trial points are projected onto the box and
 //! accepted by the Armijo condition on the projected step. The trace miss enters as a
 //! quadratic penalty (its gradient is exact). The limits (peak pressure, accumulator
-//! volume) are handled by gradient projection: a limit within 1 % of its bound is active,
+//! volume) are handled by gradient projection: a limit within 0.1 % of its bound is active,
 //! the direction loses its component into it (its gradient is the output's sensitivity at
 //! the extreme); a feasible point only moves to feasible points, and an infeasible one
 //! descends the exact penalty f + ρ·Σ violations.
+//!
+//! Every comparison is between plain runs (the objective and the limits, no
+//! sensitivities: a fifth to an eighth of the cost), and only the point a line search
+//! accepts is run again with sensitivities, for its gradient. (A plain run and one with
+//! sensitivities take different steps, so their peak pressures differ by a few kPa: on
+//! the relief-valve limit's knife edge, comparing one kind with the other would decide
+//! feasibility by integration error.) From four starts this reached the same ends as
+//! running every trial with sensitivities, in a fifth to a third of the time.
 
 use super::evaluate::{Evaluation, Evaluator};
 use nalgebra::{DMatrix, DVector};
@@ -20,7 +28,9 @@ pub struct Options {
     /// Stop when the projected gradient (unit coordinates) is below this.
     pub gtol: f64,
     /// Stop when two iterations in a row improve the objective by less than this
-    /// (relative).
+    /// (relative). The default, 1e-5, is 0.001 points of η_EE: fifty times the objective's
+    /// noise between designs a hair apart at rtol 1e-6 (2e-7), and a thousandth of how
+    /// much η varies along the valley the hybrid's optimum lies in.
     pub ftol: f64,
     /// Weight of the trace-miss penalty: μ·max(0, rms/bound − 1)².
     pub penalty: f64,
@@ -31,7 +41,7 @@ impl Default for Options {
         Options {
             max_evaluations: 60,
             gtol: 1e-5,
-            ftol: 1e-7,
+            ftol: 1e-5,
             penalty: 1.0,
         }
     }
@@ -43,6 +53,8 @@ pub struct Iterate {
     pub iteration: usize,
     /// Evaluations (objective and gradient) used so far.
     pub evaluations: usize,
+    /// Line-search trials of the objective alone (no gradient) so far.
+    pub trials: usize,
     /// The penalised objective.
     pub merit: f64,
     pub eval: Evaluation,
@@ -51,7 +63,9 @@ pub struct Iterate {
 
 pub struct Outcome {
     pub history: Vec<Iterate>,
+    /// Evaluations with gradients, and of the objective alone.
     pub evaluations: usize,
+    pub trials: usize,
     pub reason: String,
 }
 
@@ -142,8 +156,11 @@ fn violation(c: &[f64]) -> f64 {
     c.iter().map(|v| v.max(0.0)).sum()
 }
 
-/// Limits closer than this (relative) to their bound are treated as active.
-const NEAR: f64 = 0.01;
+/// Limits closer than this (relative) to their bound are treated as active. At 1 % the
+/// search stopped 1 % short of a limit (on `tests/models/divider.shhs`), and from two of
+/// four starts of the hybrid (oil quasi-static) it stopped 12 points below the valley;
+/// at 0.1 % all four reach the valley (85.0–85.8 %).
+const NEAR: f64 = 0.001;
 /// Weight of the relative violation in the merit an infeasible point descends.
 const RHO: f64 = 10.0;
 
@@ -167,24 +184,29 @@ pub fn minimise(
             .zip(start)
             .map(|(v, x)| ((x - v.lo) / (v.hi - v.lo)).clamp(0.0, 1.0)),
     );
-    let mut evaluations = 1;
-    let e0 = ev.evaluate(&to_x(&u), true, false);
-    let (mut f, g0) = merit(ev, &e0, o.penalty);
-    let mut g = DVector::from_vec(g0.unwrap_or_else(|| vec![0.0; n]));
+    // The start: its objective and limits from a plain run, its gradient from one with
+    // sensitivities.
+    let (mut evaluations, mut trials) = (1, 1);
+    let e0 = ev.evaluate(&to_x(&u), false, false);
+    let eg = ev.evaluate(&to_x(&u), true, false);
+    let mut f = merit(ev, &e0, o.penalty).0;
+    let mut g = DVector::from_vec(merit(ev, &eg, o.penalty).1.unwrap_or_else(|| vec![0.0; n]));
     let mut c = margins(ev, &e0);
-    let mut a = margin_gradients(ev, &e0);
+    let mut a = margin_gradients(ev, &eg);
     let mut history = vec![Iterate {
         iteration: 0,
         evaluations,
+        trials,
         merit: f,
         projected_gradient: projected(&u, &g),
         eval: e0,
     }];
     progress(&history[0]);
-    if !f.is_finite() {
+    if !f.is_finite() || eg.failure.is_some() {
         return Outcome {
             history,
             evaluations,
+            trials,
             reason: "the starting design does not simulate".into(),
         };
     }
@@ -243,17 +265,14 @@ pub fn minimise(
         let mut alpha = if updated { 1.0 } else { (0.25 / dmax).min(1.0) };
         let mut accepted = None;
         for _ in 0..12 {
-            if evaluations >= o.max_evaluations {
-                break;
-            }
             let ut = (&u + alpha * &d).map(|v| v.clamp(0.0, 1.0));
             let s = &ut - &u;
             if s.amax() <= 1e-12 {
                 break;
             }
-            evaluations += 1;
-            let et = ev.evaluate(&to_x(&ut), true, false);
-            let (ft, gt) = merit(ev, &et, o.penalty);
+            trials += 1;
+            let et = ev.evaluate(&to_x(&ut), false, false);
+            let ft = merit(ev, &et, o.penalty).0;
             let ct = margins(ev, &et);
             let (v0, vt) = (violation(&c), violation(&ct));
             // Feasible points stay feasible; infeasible ones must gain feasibility, or
@@ -267,7 +286,7 @@ pub fn minimise(
                     ft + RHO * vt < f + RHO * v0
                 };
             if ok {
-                accepted = Some((ut, ft, gt, ct, et));
+                accepted = Some((ut, ft, ct, et));
                 break;
             }
             // Back off to where a limit that held is crossed (linearly), else halve.
@@ -279,7 +298,14 @@ pub fn minimise(
             }
             alpha *= next;
         }
-        let Some((ut, ft, gt, ct, et)) = accepted else {
+        // The gradient where the line search ended, from a run with sensitivities.
+        let accepted = accepted.and_then(|(ut, ft, ct, et)| {
+            evaluations += 1;
+            let eg = ev.evaluate(&to_x(&ut), true, false);
+            let gt = merit(ev, &eg, o.penalty).1;
+            (eg.failure.is_none()).then(|| (ut, ft, gt, ct, et, margin_gradients(ev, &eg)))
+        });
+        let Some((ut, ft, gt, ct, et, at)) = accepted else {
             // The quasi-Newton direction led nowhere: once more along the (projected)
             // gradient before giving up.
             if updated && evaluations < o.max_evaluations {
@@ -317,7 +343,7 @@ pub fn minimise(
         } else {
             0
         };
-        a = margin_gradients(ev, &et);
+        a = at;
         u = ut;
         f = ft;
         g = gt;
@@ -325,6 +351,7 @@ pub fn minimise(
         history.push(Iterate {
             iteration: history.len(),
             evaluations,
+            trials,
             merit: f,
             projected_gradient: projected(&u, &g),
             eval: et,
@@ -345,6 +372,7 @@ pub fn minimise(
     Outcome {
         history,
         evaluations,
+        trials,
         reason,
     }
 }

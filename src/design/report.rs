@@ -41,10 +41,17 @@ pub fn table(problem: &Problem, columns: &[(&str, &Evaluation)]) -> String {
         s.push('\n');
     }
     let rows: [(&str, &dyn Fn(&Evaluation) -> String); 6] = [
-        ("E_in", &|e| format!("{:.0} kJ", e.e_in / 1e3)),
-        ("E_out", &|e| format!("{:.0} kJ", e.e_out / 1e3)),
+        ("E_in", &|e| energy(e.e_in)),
+        ("E_out", &|e| energy(e.e_out)),
         ("η_EE", &|e| format!("{:.2} %", 100.0 * e.eta)),
-        ("RMS trace miss", &|e| format!("{:.3} m/s", e.miss_rms)),
+        // A model without `miss_sq` has no trace miss.
+        ("RMS trace miss", &|e| {
+            if e.miss_rms.is_nan() {
+                "—".into()
+            } else {
+                format!("{:.3} m/s", e.miss_rms)
+            }
+        }),
         ("feasible", &|e| {
             if e.feasible() {
                 "yes".into()
@@ -72,13 +79,22 @@ pub fn table(problem: &Problem, columns: &[(&str, &Evaluation)]) -> String {
     s
 }
 
+/// An energy in kJ, or in J when it is below a kilojoule (a small test model's).
+fn energy(joules: f64) -> String {
+    if joules.abs() >= 1e3 || !joules.is_finite() {
+        format!("{:.0} kJ", joules / 1e3)
+    } else {
+        format!("{joules:.3} J")
+    }
+}
+
 /// One line per accepted iterate.
 pub fn history(problem: &Problem, hist: &[Iterate]) -> String {
     let mut s = String::new();
     let _ = write!(
         s,
-        "{:>4} {:>5} {:>12} {:>8} {:>9}",
-        "iter", "evals", "merit", "η_EE %", "miss m/s"
+        "{:>4} {:>5} {:>6} {:>12} {:>8} {:>9}",
+        "iter", "evals", "trials", "merit", "η_EE %", "miss m/s"
     );
     for v in &problem.vars {
         let _ = write!(s, " {:>12}", v.name);
@@ -93,13 +109,18 @@ pub fn history(problem: &Problem, hist: &[Iterate]) -> String {
 
 pub fn line(problem: &Problem, it: &Iterate) -> String {
     let e = &it.eval;
+    let miss = if e.miss_rms.is_nan() {
+        "—".to_string()
+    } else {
+        format!("{:.3}", e.miss_rms)
+    };
     let mut s = format!(
-        "{:>4} {:>5} {:>12.6} {:>8.3} {:>9.3}",
+        "{:>4} {:>5} {:>6} {:>12.6} {:>8.3} {miss:>9}",
         it.iteration,
         it.evaluations,
+        it.trials,
         it.merit,
         100.0 * e.eta,
-        e.miss_rms
     );
     for (k, v) in problem.vars.iter().enumerate() {
         let _ = write!(s, " {:>12}", v.show(e.design[k]));

@@ -55,6 +55,7 @@ impl CostFunction for Cost<'_, '_> {
             let it = Iterate {
                 iteration: h.len(),
                 evaluations: *count,
+                trials: 0,
                 merit: f,
                 projected_gradient: f64::NAN,
                 eval: e,

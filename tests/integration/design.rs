@@ -444,7 +444,7 @@ fn optimize_improves_the_design_and_reports_infeasible_ones() {
     assert!(svg.contains("Figure 10") && svg.contains("Figure 11"));
     let csv = std::fs::read_to_string(&hist).unwrap();
     assert!(
-        csv.starts_with("iteration,evaluations,merit,eta_EE"),
+        csv.starts_with("iteration,evaluations,trials,merit,eta_EE"),
         "{csv}"
     );
     assert!(csv.lines().count() >= 3, "{csv}");
@@ -609,4 +609,49 @@ fn designs_a_hair_apart_all_simulate_and_agree() {
             (a.min(v), b.max(v))
         });
     assert!(hi - lo < 1e-5, "{objectives:?}");
+}
+
+/// BFGS on a problem solved by hand (`tests/models/divider.shhs`): η = R2/(R1 + R2)
+/// grows as R1 shrinks until the current limit holds it, at R1* = V/I_max − R2 = 3 Ω. It
+/// ends on the limit (within 0.1 %), feasible, in a handful of evaluations, with the
+/// objective-only trials of its line searches counted beside them.
+#[test]
+fn bfgs_finds_a_constrained_optimum_known_by_hand() {
+    let (code, out, err) = shhs(&[
+        "optimize",
+        "tests/models/divider.shhs",
+        "--t-end",
+        "1s",
+        "--limit",
+        "max(i) <= 2.5 A",
+        "--acc-mass",
+        "0",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let row = out
+        .lines()
+        .find(|l| l.starts_with("R1 "))
+        .expect("an R1 row");
+    let r1: f64 = row
+        .split_whitespace()
+        .rev()
+        .nth(1)
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("{row}"));
+    assert!((r1 - 3.0).abs() <= 3e-3, "R1 = {r1}: {out}");
+    assert!(r1 >= 3.0 - 1e-6, "beyond the limit: {r1}");
+    let feasible = out.lines().find(|l| l.starts_with("feasible")).unwrap();
+    assert!(feasible.trim_end().ends_with("yes"), "{feasible}");
+    let summary = out.lines().find(|l| l.starts_with("BFGS:")).unwrap();
+    let evals: usize = summary
+        .split("; ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert!(evals <= 10, "{summary}");
+    assert!(
+        summary.contains("line-search trials of the objective alone"),
+        "{summary}"
+    );
 }
