@@ -129,6 +129,10 @@ enum Command {
         /// compare like with like) or `bdf` (diffsol's, faster at rtol 1e-6 here).
         #[arg(long, value_enum, default_value = "rodas4")]
         method: SweepMethod,
+        /// With `--quasi-static`: simulate the N best designs again with the model as
+        /// written (no storage held), and report both verdicts (at most 5).
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        verify: usize,
     },
     /// Simulate several models over the same cycles; one table and one SVG across them.
     Compare {
@@ -474,7 +478,13 @@ pub fn run() -> i32 {
             shard,
             threads,
             method,
+            verify,
         } => {
+            let held = study.set.quasi_static.iter().any(|n| !n.trim().is_empty());
+            if verify > 0 && !held {
+                eprintln!("error: --verify re-scores the best designs with the full model: it needs --quasi-static");
+                return EXIT_USAGE;
+            }
             let parsed = study.common(&file).and_then(|mut c| {
                 c.options.method = match method {
                     SweepMethod::Rodas4 => shhs_runtime::Method::Rodas4,
@@ -505,14 +515,33 @@ pub fn run() -> i32 {
                 threads,
                 model_path: file.clone(),
             };
-            with_model(&file, &study.set, |r| match derive(r) {
+            let mut best = Vec::new();
+            let code = with_model(&file, &study.set, |r| match derive(r) {
                 Ok(ss) => {
                     let cycle = req.common.cycle.as_deref();
                     match refuse_sources(r, &ss, cycle, &[Some(&req.out)]) {
-                        Ok(()) => report(crate::study::run_sweep(&ss, &req)),
+                        Ok(()) => report(crate::study::run_sweep(&ss, &req).map(|(text, b)| {
+                            best = b;
+                            text
+                        })),
                         Err(code) => code,
                     }
                 }
+                Err(code) => code,
+            });
+            if code != 0 || verify == 0 || best.is_empty() {
+                return code;
+            }
+            // The same study on the model as written.
+            let full = SetArgs {
+                set: study.set.set.clone(),
+                params: study.set.params.clone(),
+                quasi_static: Vec::new(),
+                quasi_static_optional: false,
+            };
+            best.truncate(verify);
+            with_model(&file, &full, |r| match derive(r) {
+                Ok(ss) => report(crate::study::verify(&ss, &req, &best)),
                 Err(code) => code,
             })
         }

@@ -240,7 +240,8 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
     Ok(out)
 }
 
-pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<String, Failed> {
+/// A sweep's report, and its best feasible designs (SI values, best first).
+pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Best>), Failed> {
     let s = setup(ss, &req.common).map_err(usage)?;
     let p = &s.problem;
     if let Some(v) = p.vars.iter().find(|v| v.step.is_none()) {
@@ -295,6 +296,68 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<String, Failed> 
         req.out
     );
     out.push_str(&best_table(p, &sum.best));
+    let best = (sum.best.iter())
+        .map(|(obj, i, row)| {
+            let f: Vec<&str> = row.split(',').collect();
+            let design = (1..=p.vars.len())
+                .map(|k| f.get(k).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN))
+                .collect();
+            Best {
+                index: *i,
+                objective: *obj,
+                design,
+            }
+        })
+        .collect();
+    Ok((out, best))
+}
+
+/// A design a sweep found among its best.
+#[derive(Clone, Debug)]
+pub struct Best {
+    pub index: u64,
+    pub objective: f64,
+    pub design: Vec<f64>,
+}
+
+/// `sweep --quasi-static … --verify N`: the best designs simulated again with the model as
+/// written (`ss`: no storage held), beside the reduced model's objective. The reduced
+/// model is for the search, the full one for the verdict.
+pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<String, Failed> {
+    let s = setup(ss, &req.common).map_err(usage)?;
+    let p = &s.problem;
+    let model =
+        CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| failed(e.to_string()))?;
+    let ev = Evaluator {
+        problem: p,
+        model: &model,
+        series: &s.series,
+    };
+    let mut out = format!(
+        "the {} best designs again with the model as written (no storage quasi-static):\n",
+        best.len()
+    );
+    for b in best {
+        eprintln!("verify: design #{}", b.index);
+        let e = ev.evaluate(&b.design, false, false);
+        let mut line = format!(
+            "  #{:<8} quasi-static {:.6}  full {:.6}  ({:+.2e})",
+            b.index,
+            b.objective,
+            e.objective,
+            e.objective - b.objective
+        );
+        if e.feasible() {
+            line.push_str("  feasible");
+        } else {
+            let why: Vec<&str> = (e.violations.iter().map(String::as_str))
+                .chain(e.failure.as_deref())
+                .collect();
+            line.push_str(&format!("  infeasible: {}", why.join("; ")));
+        }
+        out.push_str(&line);
+        out.push('\n');
+    }
     Ok(out)
 }
 

@@ -655,3 +655,69 @@ fn bfgs_finds_a_constrained_optimum_known_by_hand() {
         "{summary}"
     );
 }
+
+/// `sweep --quasi-static … --verify N` simulates the N best designs again with the model
+/// as written: each line has the reduced model's objective (the sweep's) and the full
+/// model's, which is what a full sweep of that design gives; without `--quasi-static`
+/// there is nothing to verify (exit 2).
+#[test]
+fn a_quasi_static_sweep_verifies_its_best_with_the_full_model() {
+    let grid = [
+        "--var",
+        "V_a=11L..12L:1L",
+        "--t-end",
+        "60s",
+        "--method",
+        "bdf",
+    ];
+    let reduced = temp("verify-qs.csv");
+    let mut args = vec!["sweep", "models/shhs.shhs", "-o", &reduced];
+    args.extend(grid);
+    args.extend(["--quasi-static", "*.oil", "--verify", "2"]);
+    let (code, out, err) = shhs(&args);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = out.lines().filter(|l| l.contains(" full ")).collect();
+    assert_eq!(lines.len(), 2, "{out}");
+    let full = temp("verify-full.csv");
+    let mut args = vec!["sweep", "models/shhs.shhs", "-o", &full];
+    args.extend(grid);
+    let (code, _, err) = shhs(&args);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&full).unwrap();
+    for line in lines {
+        let index: usize = line
+            .trim_start_matches([' ', '#'])
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let said: f64 = line
+            .split(" full ")
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let row = text
+            .lines()
+            .find(|r| r.starts_with(&format!("{index},")))
+            .unwrap_or_else(|| panic!("no row {index}: {text}"));
+        let simulated: f64 = row.split(',').nth(3).unwrap().parse().unwrap();
+        assert!((said - simulated).abs() <= 1e-6, "{line} vs {row}");
+    }
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "-o",
+        &temp("verify-none.csv"),
+        "--var",
+        "V_a=11L..12L:1L",
+        "--verify",
+        "1",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("needs --quasi-static"), "{err}");
+}
