@@ -85,13 +85,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
     let s = setup(ss, &req.common).map_err(usage)?;
     let p = &s.problem;
     let t0 = Instant::now();
-    let model = CompiledModel::new(
-        ss,
-        &CompileOptions {
-            sensitivities: p.sensitivity_params(),
-        },
-    )
-    .map_err(|e| failed(e.to_string()))?;
+    let model = compile(ss, p.sensitivity_params())?;
     let ev = Evaluator {
         problem: p,
         model: &model,
@@ -240,6 +234,11 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
     Ok(out)
 }
 
+/// The model compiled, with the sensitivities to these parameters.
+fn compile(ss: &StateSpace, sensitivities: Vec<usize>) -> Result<CompiledModel, Failed> {
+    CompiledModel::new(ss, &CompileOptions { sensitivities }).map_err(|e| failed(e.to_string()))
+}
+
 /// A sweep's report, and its best feasible designs (SI values, best first).
 pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Best>), Failed> {
     let s = setup(ss, &req.common).map_err(usage)?;
@@ -250,8 +249,7 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Bes
             v.name
         )));
     }
-    let model =
-        CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| failed(e.to_string()))?;
+    let model = compile(ss, Vec::new())?;
     let ev = Evaluator {
         problem: p,
         model: &model,
@@ -326,8 +324,7 @@ pub struct Best {
 pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<String, Failed> {
     let s = setup(ss, &req.common).map_err(usage)?;
     let p = &s.problem;
-    let model =
-        CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| failed(e.to_string()))?;
+    let model = compile(ss, Vec::new())?;
     let ev = Evaluator {
         problem: p,
         model: &model,

@@ -6,6 +6,16 @@ use crate::ast::{CtrlStmt, Stmt};
 use crate::diagnostic::did_you_mean;
 use crate::source::FileId;
 
+/// `name` given twice in one argument list.
+pub(super) fn given_twice(name: &ast::Ident, first: Span) -> Diagnostic {
+    Diagnostic::new(
+        Code::DuplicateName,
+        format!("`{}` is given twice", name.name),
+    )
+    .label(name.span, "given again here")
+    .label(first, "first given here")
+}
+
 /// Components nest at most this deep (a guard against runaway recursion).
 const MAX_DEPTH: usize = 64;
 
@@ -92,14 +102,7 @@ impl<'a> Resolver<'a> {
             let mut seen: BTreeMap<&str, Span> = BTreeMap::new();
             for a in &inst.args {
                 if let Some(first) = seen.insert(&a.name.name, a.name.span) {
-                    self.error(
-                        Diagnostic::new(
-                            Code::DuplicateName,
-                            format!("`{}` is given twice", a.name.name),
-                        )
-                        .label(a.name.span, "given again here")
-                        .label(first, "first given here"),
-                    );
+                    self.error(given_twice(&a.name, first));
                 }
                 if !comp.params.iter().any(|p| p.name.name == a.name.name) {
                     let mut d = Diagnostic::new(

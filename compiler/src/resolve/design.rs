@@ -99,14 +99,7 @@ impl<'a> Resolver<'a> {
                 continue;
             };
             if let Some((_, first)) = got[k] {
-                self.error(
-                    Diagnostic::new(
-                        Code::DuplicateName,
-                        format!("`{}` is given twice", a.name.name),
-                    )
-                    .label(a.name.span, "given again here")
-                    .label(first, "first given here"),
-                );
+                self.error(super::declare::given_twice(&a.name, first));
                 sound = false;
                 continue;
             }
