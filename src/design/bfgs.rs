@@ -28,9 +28,10 @@ pub struct Options {
     /// Stop when the projected gradient (unit coordinates) is below this.
     pub gtol: f64,
     /// Stop when two iterations in a row improve the objective by less than this
-    /// (relative). The default, 1e-5, is 0.001 points of η_EE: fifty times the objective's
-    /// noise between designs a hair apart at rtol 1e-6 (2e-7), and a thousandth of how
-    /// much η varies along the valley the hybrid's optimum lies in.
+    /// (relative). The default, 1e-5, is 0.001 points of η_EE: about twenty times the
+    /// objective's noise at rtol 1e-6 with Rodas4 (its spread over 30 designs 1 ppm apart:
+    /// 6e-7 relative; BDF's is ten times that), and a thousandth of how much η varies
+    /// along the valley the hybrid's optimum lies in.
     pub ftol: f64,
     /// Weight of the trace-miss penalty: μ·max(0, rms/bound − 1)².
     pub penalty: f64,
