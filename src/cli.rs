@@ -101,6 +101,10 @@ enum Command {
         /// The most simulations the optimiser may run.
         #[arg(long, default_value_t = 60)]
         max_evals: usize,
+        /// BFGS from this many starts, on all cores: the model's design, then points of a
+        /// Halton sequence over the box; the best feasible end is the optimum.
+        #[arg(long, default_value_t = 1)]
+        starts: usize,
         /// Draw the convergence (Figure 10) and energies before/after (Figure 11) as SVG.
         #[arg(long, value_name = "SVG")]
         plot: Option<String>,
@@ -437,6 +441,7 @@ pub fn run() -> i32 {
             study,
             method,
             max_evals,
+            starts,
             plot,
             history,
         } => {
@@ -455,6 +460,7 @@ pub fn run() -> i32 {
                     OptMethod::Both => crate::study::Method::Both,
                 },
                 max_evaluations: max_evals.max(1),
+                starts: starts.max(1),
                 plot,
                 history,
             };

@@ -2,6 +2,7 @@
 
 use crate::design::problem::{Problem, Spec};
 use crate::design::{bfgs, report, simplex, sweep, Evaluator};
+use rayon::prelude::*;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel};
 use shhs_compiler::equations::StateSpace;
 use std::time::{Duration, Instant};
@@ -36,6 +37,8 @@ pub struct OptimizeRequest {
     pub common: Common,
     pub method: Method,
     pub max_evaluations: usize,
+    /// BFGS runs from this many starts (the model's design first).
+    pub starts: usize,
     pub plot: Option<String>,
     pub history: Option<String>,
 }
@@ -79,6 +82,30 @@ fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, String> {
 /// The model's current values of the design variables (the start).
 fn start(ss: &StateSpace, p: &Problem) -> Vec<f64> {
     p.vars.iter().map(|v| ss.params[v.param].value).collect()
+}
+
+/// `n` starts: `x0`, then the points 1, 2, … of a Halton sequence (one prime base per
+/// variable) over the box: spread evenly, and the same on every run.
+fn starts(p: &Problem, x0: &[f64], n: usize) -> Vec<Vec<f64>> {
+    const PRIMES: [u64; 12] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37];
+    let radical_inverse = |mut i: u64, base: u64| {
+        let (mut f, mut r) = (1.0, 0.0);
+        while i > 0 {
+            f /= base as f64;
+            r += f * (i % base) as f64;
+            i /= base;
+        }
+        r
+    };
+    let mut out = vec![x0.to_vec()];
+    for i in 1..n as u64 {
+        out.push(
+            (p.vars.iter().enumerate())
+                .map(|(k, v)| v.lo + radical_inverse(i, PRIMES[k % PRIMES.len()]) * (v.hi - v.lo))
+                .collect(),
+        );
+    }
+    out
 }
 
 pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed> {
@@ -161,12 +188,54 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
             max_evaluations: req.max_evaluations,
             ..Default::default()
         };
-        let outcome = bfgs::minimise(&ev, &x0, &o, &mut |it| eprintln!("{}", report::line(p, it)));
+        let starts = starts(p, &x0, req.starts);
+        let several = starts.len() > 1;
+        // One search per start, on all cores; each line says which start it is from.
+        let outcomes: Vec<bfgs::Outcome> = starts
+            .par_iter()
+            .enumerate()
+            .map(|(k, x)| {
+                bfgs::minimise(&ev, x, &o, &mut |it| {
+                    let line = report::line(p, it);
+                    if several {
+                        eprintln!("[start {}] {line}", k + 1);
+                    } else {
+                        eprintln!("{line}");
+                    }
+                })
+            })
+            .collect();
         let wall = t.elapsed().as_secs_f64();
-        timing.push_str(&format!(
-            "BFGS: {}; {} evaluations (objective and gradient) and {} line-search trials of the objective alone, {:.1} s\n",
-            outcome.reason, outcome.evaluations, outcome.trials, wall
-        ));
+        // The best feasible end (an infeasible one only if no search ended feasible).
+        let rank = |o: &bfgs::Outcome| {
+            let b = o.best();
+            (!b.eval.feasible(), b.merit)
+        };
+        let k_best = (0..outcomes.len())
+            .min_by(|&a, &b| {
+                rank(&outcomes[a])
+                    .partial_cmp(&rank(&outcomes[b]))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .expect("one start at least");
+        let (evals, trials): (usize, usize) =
+            (outcomes.iter()).fold((0, 0), |(e, t), o| (e + o.evaluations, t + o.trials));
+        if several {
+            out.push_str(&format!("\nBFGS from {} starts\n", starts.len()));
+            out.push_str(&report::starts(p, &starts, &outcomes, k_best));
+            timing.push_str(&format!(
+                "BFGS, {} starts: {evals} evaluations (objective and gradient) and {trials} line-search trials of the objective alone, {wall:.1} s on {} threads\n",
+                starts.len(),
+                rayon::current_num_threads()
+            ));
+        }
+        let outcome = outcomes.into_iter().nth(k_best).expect("in range");
+        if !several {
+            timing.push_str(&format!(
+                "BFGS: {}; {} evaluations (objective and gradient) and {} line-search trials of the objective alone, {:.1} s\n",
+                outcome.reason, outcome.evaluations, outcome.trials, wall
+            ));
+        }
         out.push_str("\nBFGS iterations\n");
         out.push_str(&report::history(p, &outcome.history));
         let best = outcome.best().eval.clone();

@@ -16,8 +16,10 @@
 //! accepts is run again with sensitivities, for its gradient. (A plain run and one with
 //! sensitivities take different steps, so their peak pressures differ by a few kPa: on
 //! the relief-valve limit's knife edge, comparing one kind with the other would decide
-//! feasibility by integration error.) From four starts this reached the same ends as
-//! running every trial with sensitivities, in a fifth to a third of the time.
+//! feasibility by integration error.) From four starts of the hybrid (oil quasi-static)
+//! this took a fifth to a half of the time of running every trial with sensitivities; it
+//! ended at the same points from two, lower from one (85.6 against 86.2 %) and feasible
+//! where that ended infeasible from the fourth.
 
 use super::evaluate::{Evaluation, Evaluator};
 use nalgebra::{DMatrix, DVector};
@@ -222,26 +224,35 @@ pub fn minimise(
             reason = format!("converged: projected gradient {pg:.2e} ≤ {:.0e}", o.gtol);
             break;
         }
+        // Where limits are violated, the direction descends the merit the line search
+        // judges by, f + ρ·Σ violations (its gradient adds ρ·∇c of each violated limit);
+        // along the objective's alone an infeasible point can only get worse.
+        let mut gm = g.clone();
+        for (cl, al) in c.iter().zip(&a) {
+            if *cl > 0.0 {
+                gm += al * RHO;
+            }
+        }
         let free: Vec<bool> = (0..n)
-            .map(|i| !((u[i] <= 0.0 && g[i] > 0.0) || (u[i] >= 1.0 && g[i] < 0.0)))
+            .map(|i| !((u[i] <= 0.0 && gm[i] > 0.0) || (u[i] >= 1.0 && gm[i] < 0.0)))
             .collect();
         let mut d = DVector::zeros(n);
         for i in (0..n).filter(|&i| free[i]) {
             d[i] = -(0..n)
                 .filter(|&j| free[j])
-                .map(|j| h[(i, j)] * g[j])
+                .map(|j| h[(i, j)] * gm[j])
                 .sum::<f64>();
         }
-        if g.dot(&d) >= 0.0 {
+        if gm.dot(&d) >= 0.0 {
             h = DMatrix::identity(n, n);
             updated = false;
-            d = DVector::from_iterator(n, (0..n).map(|i| if free[i] { -g[i] } else { 0.0 }));
+            d = DVector::from_iterator(n, (0..n).map(|i| if free[i] { -gm[i] } else { 0.0 }));
         }
         // Limits that hold but are near their bound: no motion further into them (the
         // gradient of a peak is the output's sensitivity at the peak). A violated limit
         // gets no linearised step back: a pressure capped by the relief valve has a
-        // gradient near zero there, and the step would be wild; the merit below makes
-        // the line search trade objective for feasibility instead.
+        // gradient near zero there, and the step would be wild; the merit makes the line
+        // search trade objective for feasibility instead.
         for (cl, al) in c.iter().zip(&a) {
             let aa = al.dot(al);
             if *cl <= 0.0 && *cl > -NEAR && aa > 0.0 {

@@ -88,6 +88,44 @@ fn energy(joules: f64) -> String {
     }
 }
 
+/// One line per start of a multi-start search: where it began, where it ended, why, and
+/// what it cost; `*` marks the optimum.
+pub fn starts(
+    problem: &Problem,
+    starts: &[Vec<f64>],
+    outcomes: &[super::bfgs::Outcome],
+    best: usize,
+) -> String {
+    let mut s = String::new();
+    for (k, (x, o)) in starts.iter().zip(outcomes).enumerate() {
+        let end = o.best();
+        let from: Vec<String> = (problem.vars.iter().zip(x))
+            .map(|(v, x)| v.show(*x))
+            .collect();
+        let to: Vec<String> = (problem.vars.iter().zip(&end.eval.design))
+            .map(|(v, x)| v.show(*x))
+            .collect();
+        let _ = writeln!(
+            s,
+            "{} {:>2}  from ({})  to ({})  η_EE {:.2} %{}  {} + {} runs: {}",
+            if k == best { '*' } else { ' ' },
+            k + 1,
+            from.join(", "),
+            to.join(", "),
+            100.0 * end.eval.eta,
+            if end.eval.feasible() {
+                ""
+            } else {
+                " (infeasible)"
+            },
+            o.evaluations,
+            o.trials,
+            o.reason
+        );
+    }
+    s
+}
+
 /// One line per accepted iterate.
 pub fn history(problem: &Problem, hist: &[Iterate]) -> String {
     let mut s = String::new();

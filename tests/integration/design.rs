@@ -721,3 +721,38 @@ fn a_quasi_static_sweep_verifies_its_best_with_the_full_model() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("needs --quasi-static"), "{err}");
 }
+
+/// `optimize --starts 4` on the divider: the model's design, then Halton points over the
+/// box, one of them (2.875 Ω) beyond the current limit; every search ends on the limit,
+/// the infeasible one too (its direction descends the merit with the violation, not the
+/// objective alone, which there points further out), and the table marks the optimum.
+#[test]
+fn every_start_ends_on_the_divider_s_limit() {
+    let (code, out, err) = shhs(&[
+        "optimize",
+        "tests/models/divider.shhs",
+        "--t-end",
+        "1s",
+        "--limit",
+        "max(i) <= 2.5 A",
+        "--acc-mass",
+        "0",
+        "--starts",
+        "4",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<&str> = out.lines().filter(|l| l.contains("  from (")).collect();
+    assert_eq!(rows.len(), 4, "{out}");
+    assert!(rows.iter().any(|r| r.contains("from (2.875 ohm)")), "{out}");
+    for r in &rows {
+        let to = r.split("to (").nth(1).unwrap();
+        let r1: f64 = to.split_whitespace().next().unwrap().parse().unwrap();
+        assert!((r1 - 3.0).abs() <= 3e-3 && !r.contains("infeasible"), "{r}");
+    }
+    assert_eq!(
+        rows.iter().filter(|r| r.starts_with('*')).count(),
+        1,
+        "{out}"
+    );
+    assert!(out.contains("BFGS, 4 starts:"), "{out}");
+}
