@@ -486,7 +486,7 @@ pub fn run() -> i32 {
             method,
             verify,
         } => {
-            let held = study.set.quasi_static.iter().any(|n| !n.trim().is_empty());
+            let held = !storage_names(&study.set.quasi_static).is_empty();
             if verify > 0 && !held {
                 eprintln!("error: --verify re-scores the best designs with the full model: it needs --quasi-static");
                 return EXIT_USAGE;
@@ -748,15 +748,21 @@ fn compare(
     }
 }
 
+/// The `--quasi-static` names as given, trimmed; a stray comma (`tm.oil,`) names nothing.
+fn storage_names(names: &[String]) -> Vec<String> {
+    (names.iter().map(|n| n.trim()))
+        .filter(|n| !n.is_empty())
+        .map(str::to_string)
+        .collect()
+}
+
 /// Every `--quasi-static` name of `compare` selects a storage in one of the models at
 /// least (a typo is not silently nothing); what each model holds is said.
 fn quasi_static_somewhere(
     names: &[String],
     models: &[(String, shhs_compiler::equations::StateSpace)],
 ) -> Result<(), String> {
-    let names: Vec<&str> = (names.iter().map(|n| n.trim()))
-        .filter(|n| !n.is_empty())
-        .collect();
+    let names = storage_names(names);
     if names.is_empty() {
         return Ok(());
     }
@@ -922,12 +928,8 @@ fn with_model(
     let from_file = items.len();
     items.extend(set.set.iter().cloned());
     let overrides = match parse_overrides(&items, from_file) {
-        // A stray comma (`--quasi-static tm.oil,`) names nothing.
         Ok(o) => Overrides {
-            quasi_static: (set.quasi_static.iter())
-                .filter(|n| !n.trim().is_empty())
-                .map(|n| n.trim().to_string())
-                .collect(),
+            quasi_static: storage_names(&set.quasi_static),
             quasi_static_optional: set.quasi_static_optional,
             ..o
         },

@@ -362,20 +362,19 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Bes
         sum.total,
         req.out
     );
-    out.push_str(&best_table(p, &sum.best));
-    let best = (sum.best.iter())
+    let best: Vec<Best> = (sum.best.iter())
         .map(|(obj, i, row)| {
             let f: Vec<&str> = row.split(',').collect();
-            let design = (1..=p.vars.len())
-                .map(|k| f.get(k).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN))
-                .collect();
+            let field = |k: usize| f.get(k).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN);
             Best {
                 index: *i,
                 objective: *obj,
-                design,
+                design: (1..=p.vars.len()).map(field).collect(),
+                eta: field(3 + p.vars.len()),
             }
         })
         .collect();
+    out.push_str(&best_table(p, &best));
     Ok((out, best))
 }
 
@@ -385,6 +384,7 @@ pub struct Best {
     pub index: u64,
     pub objective: f64,
     pub design: Vec<f64>,
+    pub eta: f64,
 }
 
 /// `sweep --quasi-static … --verify N`: the best designs simulated again with the model as
@@ -427,21 +427,20 @@ pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Stri
     Ok(out)
 }
 
-fn best_table(p: &Problem, best: &[(f64, u64, String)]) -> String {
+fn best_table(p: &Problem, best: &[Best]) -> String {
     if best.is_empty() {
         return "no feasible design\n".into();
     }
     let mut s = String::from("best designs:\n");
-    for (obj, i, r) in best {
-        let f: Vec<&str> = r.split(',').collect();
-        let mut line = format!("  #{i:<8} objective {obj:.6}");
-        for (k, v) in p.vars.iter().enumerate() {
-            if let Some(x) = f.get(1 + k).and_then(|x| x.parse::<f64>().ok()) {
+    for b in best {
+        let mut line = format!("  #{:<8} objective {:.6}", b.index, b.objective);
+        for (v, &x) in p.vars.iter().zip(&b.design) {
+            if !x.is_nan() {
                 line.push_str(&format!("  {} = {}", v.name, v.show(x)));
             }
         }
-        if let Some(eta) = f.get(3 + p.vars.len()).and_then(|x| x.parse::<f64>().ok()) {
-            line.push_str(&format!("  η_EE {:.2} %", 100.0 * eta));
+        if !b.eta.is_nan() {
+            line.push_str(&format!("  η_EE {:.2} %", 100.0 * b.eta));
         }
         s.push_str(&line);
         s.push('\n');
