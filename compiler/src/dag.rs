@@ -405,6 +405,63 @@ impl Dag {
         false
     }
 
+    /// Whether every root is affine in the leaves `pred` accepts, decided by structure:
+    /// sums, negations, products with one factor free of those leaves, quotients by a
+    /// free denominator, and `if` with a free condition. Anything else that reaches such a
+    /// leaf (`sign`, `abs`, `min`, a power, a comparison, a map) is not, even where its
+    /// derivative happens not to depend on them: `sign(z)`'s derivative is zero, and
+    /// evaluating it at z = 0 is what made a Coulomb friction vanish.
+    pub fn affine_in(&self, roots: &[Id], pred: impl Fn(Node) -> bool) -> bool {
+        let order = self.reachable(roots);
+        // Per reachable node: (depends on the leaves, affine in them).
+        let mut info: HashMap<Id, (bool, bool)> =
+            HashMap::with_capacity_and_hasher(order.len(), Default::default());
+        for id in order {
+            let n = self.node(id);
+            let get = |x: Id| info[&x];
+            let (dep, aff) = match n {
+                Node::Un(op, a) => {
+                    let (d, af) = get(a);
+                    (d, !d || (op == Un::Neg && af))
+                }
+                Node::Bin(op, a, b) => {
+                    let ((da, fa), (db, fb)) = (get(a), get(b));
+                    let dep = da || db;
+                    let aff = match op {
+                        _ if !dep => true,
+                        Bin::Add => fa && fb,
+                        Bin::Mul => (!da && fb) || (fa && !db),
+                        Bin::Div => fa && !db,
+                        _ => false,
+                    };
+                    (dep, aff)
+                }
+                Node::Select(c, a, b) => {
+                    let ((dc, _), (da, fa), (db, fb)) = (get(c), get(a), get(b));
+                    let dep = dc || da || db;
+                    (dep, !dep || (!dc && fa && fb))
+                }
+                leaf => (pred(leaf), true),
+            };
+            info.insert(id, (dep, aff));
+        }
+        roots.iter().all(|r| info[r].1)
+    }
+
+    /// Whether a root jumps in the leaves `pred` accepts: `sign`, `step` or a comparison
+    /// of an expression of them, anywhere below the roots.
+    pub fn jumps_in(&self, roots: &[Id], pred: impl Fn(Node) -> bool + Copy) -> bool {
+        self.reachable(roots)
+            .into_iter()
+            .any(|id| match self.node(id) {
+                Node::Un(Un::Sign | Un::Step, a) => self.depends(a, pred),
+                Node::Bin(Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne, a, b) => {
+                    self.depends(a, pred) || self.depends(b, pred)
+                }
+                _ => false,
+            })
+    }
+
     /// Every node reachable from `roots`, in increasing (topological) order.
     pub fn reachable(&self, roots: &[Id]) -> Vec<Id> {
         let mut seen = vec![false; self.len()];

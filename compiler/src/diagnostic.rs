@@ -172,6 +172,9 @@ pub fn render(
     out
 }
 
+/// Labels that end past this column of their line are named by place, not drawn.
+const MAX_SNIPPET_COLUMN: usize = 4096;
+
 /// A diagnostic seen through miette: one source file per view; labels that point into
 /// other files become related views of their own.
 #[derive(Debug)]
@@ -194,8 +197,19 @@ impl MietteView {
             labels: Vec::new(),
             related: Vec::new(),
         };
-        let primary = d.labels.first().map(|l| l.span.file);
-        for (i, l) in d.labels.iter().enumerate() {
+        // miette draws a label with a width argument, which panics past 65,535 columns;
+        // and a snippet that wide is read by nobody. Such labels are given as places.
+        let (wide, labels): (Vec<&Label>, Vec<&Label>) = d.labels.iter().partition(|l| {
+            let (_, start) = sources.line_col(l.span.file, l.span.start);
+            let (_, end) = sources.line_col(l.span.file, l.span.end);
+            start.max(end) > MAX_SNIPPET_COLUMN
+        });
+        for l in wide {
+            view.message
+                .push_str(&format!("\n  at {}: {}", sources.locate(l.span), l.text));
+        }
+        let primary = labels.first().map(|l| l.span.file);
+        for (i, l) in labels.into_iter().enumerate() {
             let ls = miette::LabeledSpan::new_with_span(
                 Some(l.text.clone()),
                 (l.span.start as usize, l.span.len()),

@@ -155,8 +155,8 @@ pub struct Element {
     pub bonds: Vec<u32>,
     /// The common domain of a 1-port or junction; two-ports take theirs from the bonds.
     pub domain: Option<Domain>,
-    /// Initial value of the state of a C (q) or I (p), SI.
-    pub initial: Option<Expr>,
+    /// Initial value of the state of a C (q) or I (p), SI, and the `initial` statement.
+    pub initial: Option<(Expr, Span)>,
     /// Where it was declared (inside its component, for an instance's element).
     pub span: Span,
     /// The statement in the model that brought it in (`mp = Pump(…)`); `None` for
@@ -568,7 +568,7 @@ impl fmt::Display for BondGraph {
                 Law::Flow(x) => write!(f, " f = {}", self.show(x))?,
                 Law::Ratio(x) => write!(f, " ratio = {}", self.show(x))?,
             }
-            if let Some(x) = &e.initial {
+            if let Some((x, _)) = &e.initial {
                 write!(
                     f,
                     "; initial {} = {}",

@@ -13,13 +13,39 @@ use shhs_grammar::{Parser, Rule, ShhsParser};
 /// descent (and every stage after it) would otherwise overflow the stack.
 pub const MAX_NESTING: usize = 100;
 
-/// The first bracket nested deeper than `MAX_NESTING`, outside comments and strings; a
-/// run of prefix minus signs or a line of `^` counts as nesting too (each is a level of
-/// the parser's recursion).
+/// Words that begin a statement: an `if` or `not` before one belongs to another.
+const STATEMENT_WORDS: &[&str] = &[
+    "param",
+    "signal",
+    "output",
+    "energy",
+    "element",
+    "input",
+    "state",
+    "der",
+    "initial",
+    "design",
+    "map",
+    "junction",
+    "bond",
+    "use",
+    "component",
+    "model",
+    "port",
+    "controller",
+];
+
+/// The first place nested deeper than `MAX_NESTING`, outside comments and strings:
+/// brackets, and inside them `if` and `not` (each opens a level of the parser's
+/// recursion until its statement, bracket or argument ends); a run of prefix minus signs
+/// or a line of `^` counts as nesting too.
 fn too_nested(text: &str) -> Option<usize> {
     let b = text.as_bytes();
     let (mut depth, mut i) = (0usize, 0);
     let (mut minus_run, mut pow_run) = (0usize, 0usize);
+    // The `if`s and `not`s open in each bracket level, and their sum.
+    let mut words: Vec<usize> = vec![0];
+    let mut open_words = 0usize;
     while i < b.len() {
         match b[i] {
             b'-' if b.get(i + 1) != Some(&b'>') && b.get(i.wrapping_sub(1)) != Some(&b'<') => {
@@ -56,11 +82,40 @@ fn too_nested(text: &str) -> Option<usize> {
             }
             b'(' | b'{' | b'[' => {
                 depth += 1;
-                if depth > MAX_NESTING {
+                words.push(0);
+                if depth + open_words > MAX_NESTING {
                     return Some(i);
                 }
             }
-            b')' | b'}' | b']' => depth = depth.saturating_sub(1),
+            b')' | b'}' | b']' => {
+                depth = depth.saturating_sub(1);
+                if words.len() > 1 {
+                    open_words -= words.pop().unwrap_or(0);
+                }
+            }
+            b',' => {
+                let level = words.last_mut().expect("one level at least");
+                open_words -= std::mem::take(level);
+            }
+            c if c.is_ascii_alphabetic() || c == b'_' => {
+                let start = i;
+                while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                    i += 1;
+                }
+                let word = &text[start..i];
+                let level = words.last_mut().expect("one level at least");
+                if word == "if" || word == "not" {
+                    *level += 1;
+                    open_words += 1;
+                    if depth + open_words > MAX_NESTING {
+                        return Some(start);
+                    }
+                } else if STATEMENT_WORDS.contains(&word) {
+                    open_words -= std::mem::take(level);
+                }
+                minus_run = 0;
+                continue;
+            }
             _ => {}
         }
         i += 1;
@@ -88,7 +143,7 @@ pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
     if let Some(at) = too_nested(text) {
         return Err(Diagnostic::new(
             Code::Syntax,
-            format!("nested more than {MAX_NESTING} deep (brackets, prefix minus signs or powers)"),
+            format!("nested more than {MAX_NESTING} deep (brackets, `if`, `not`, prefix minus signs or powers)"),
         )
         .label(Span::new(file, at, at + 1), "this level is one too many")
         .help("split the expression: give parts of it names with `param` or `signal`"));

@@ -214,4 +214,55 @@ fn hostile_sizes_and_shapes_are_diagnosed() {
     }
     // A NUL byte is named, not printed.
     assert!(first("model N {\n    param R = 1\0 ohm\n}\n").contains("U+0000"));
+    // 2,500 nested `if … else`, one per line, and 100,000 `not` on one line: each level is
+    // a recursion of the parser, refused before it (the ifs overflowed the stack).
+    let ifs = format!(
+        "model I {{\n    param x = {}1 Pa\n}}\n",
+        "if 1 > 0 then 1 Pa else\n".repeat(2_500)
+    );
+    let nots = format!(
+        "model N {{\n    signal s = {}1 > 0\n}}\n",
+        "not ".repeat(100_000)
+    );
+    for deep in [ifs, nots] {
+        let message = first(&deep);
+        assert!(message.contains("nested more than 100 deep"), "{message}");
+    }
+    // An `if` chain in each of many statements is no nesting.
+    let lines: String = (0..300)
+        .map(|k| format!("    param p{k} = if 1 > 0 then 1 Pa else if 2 > 1 then 2 Pa else 3 Pa\n"))
+        .collect();
+    let many = format!("model F {{\n{lines}}}\n");
+    let loader = MemoryLoader::default().with("m.shhs", &many);
+    if let Err(f) = check("m.shhs", &loader, &Overrides::default()) {
+        panic!("{f:?}");
+    }
+}
+
+/// A mistake past column 65,535 of its line is rendered with its place (miette's
+/// snippet panicked there): an unknown name, a syntax error.
+#[test]
+fn mistakes_far_along_a_line_are_rendered_with_their_place() {
+    use shhs_compiler::MemoryLoader;
+    let pad = " ".repeat(70_000);
+    for (text, what) in [
+        (format!("model M {{\n    param a = 1{pad} + zz\n}}\n"), "zz"),
+        (
+            format!("model M {{\n    param a = 1{pad} + * 2\n}}\n"),
+            "expected",
+        ),
+    ] {
+        let loader = MemoryLoader::default().with("m.shhs", &text);
+        let Err(f) = check("m.shhs", &loader, &Overrides::default()) else {
+            panic!("should not check");
+        };
+        let out = shhs_compiler::diagnostic::render(&f.sources, &f.diagnostics, false, 100);
+        assert!(out.contains("at m.shhs:2:"), "{out}");
+        assert!(out.contains(what), "{out}");
+        assert!(
+            out.len() < 10_000,
+            "no 70,000-column snippet: {} bytes",
+            out.len()
+        );
+    }
 }

@@ -183,6 +183,63 @@ fn rc_decays_as_the_exponential() {
     }
 }
 
+/// A spring against viscous and Coulomb friction, no mass: the friction law, inverted for
+/// the velocity, holds sign(f) and must be solved by Newton, never "symbolically" with the
+/// sign at zero, which lost the Coulomb force (the spring ran to 0.0067 m, not 0.205 m).
+#[test]
+fn coulomb_friction_keeps_its_force_when_its_law_is_inverted() {
+    let path = "tests/regressions/coulomb-slides.shhs";
+    let ss = state_space(path);
+    assert_eq!(ss.blocks.len(), 1, "{ss}");
+    assert!(!ss.blocks[0].linear && ss.blocks[0].jumps, "{ss}");
+    assert!(
+        ss.to_string().contains("nonlinear, Newton iteration"),
+        "{ss}"
+    );
+    for m in [Method::Rodas4, Method::Dopri5, Method::Bdf] {
+        let (model, x) = run(path, 0.5, m, 1e-8);
+        let exact = 0.2 + 0.8 * (-5.0f64).exp();
+        let q = x[state(&model, "k.q")];
+        assert!(rel(q, exact) <= 1e-5, "{m:?}: x(0.5) = {q}, exact {exact}");
+    }
+}
+
+/// Structural linearity: the terms that made the old test (∂r/∂z free of z) say "linear".
+#[test]
+fn linearity_in_an_unknown_is_decided_by_structure() {
+    use shhs_compiler::dag::{Bin, Dag, Node, Un};
+    use shhs_compiler::units::Dim;
+    let mut dag = Dag::default();
+    let z = dag.leaf(Node::Unknown(0), Dim::NONE);
+    let p = dag.leaf(Node::Param(0), Dim::NONE);
+    let is_z = |n: Node| n == Node::Unknown(0);
+    let pz = dag.mul(p, z);
+    let lin = dag.add(pz, p);
+    assert!(dag.affine_in(&[lin], is_z));
+    let sp = dag.un(Un::Sign, p);
+    let free = dag.mul(z, sp);
+    assert!(
+        dag.affine_in(&[free], is_z),
+        "a sign of a parameter is a factor"
+    );
+    for op in [Un::Sign, Un::Step, Un::Abs, Un::Sqrt, Un::Exp] {
+        let f = dag.un(op, z);
+        let r = dag.add(pz, f);
+        assert!(!dag.affine_in(&[r], is_z), "{op:?}(z)");
+    }
+    for op in [Bin::Min, Bin::Max, Bin::Lt, Bin::Mul, Bin::Div] {
+        let f = dag.bin(op, z, pz);
+        assert!(!dag.affine_in(&[f], is_z), "{op:?}(z, p·z)");
+    }
+    let c = dag.bin(Bin::Lt, z, p);
+    let s = dag.select(c, p, pz);
+    assert!(!dag.affine_in(&[s], is_z), "if z < p …");
+    let q = dag.leaf(Node::Param(1), Dim::NONE);
+    let c = dag.bin(Bin::Lt, p, q);
+    let s = dag.select(c, z, pz);
+    assert!(dag.affine_in(&[s], is_z), "if p < q then z else p·z");
+}
+
 /// Maps: a 1-D flow map (linear, so the tank's pressure decays as the exponential) and a
 /// 2-D map integrated in an energy (bilinear, so E(t) = 7t + 5t² exactly).
 #[test]

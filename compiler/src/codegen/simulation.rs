@@ -282,11 +282,16 @@ impl<'m> Simulation<'m> {
     fn newton(&mut self, bi: usize, t: f64, x: &[f64]) -> Result<(), RhsError> {
         let model = self.model;
         let block = &model.ss.blocks[bi];
-        let fail = |it: usize| RhsError {
-            message: format!(
-                "the algebraic loop in `{}` did not solve ({it} Newton iterations)",
-                model.ss.unknowns[block.unknowns[0] as usize].name
-            ),
+        let fail = |it: usize| {
+            let name = &model.ss.unknowns[block.unknowns[0] as usize].name;
+            let mut message =
+                format!("the algebraic loop in `{name}` did not solve ({it} Newton iterations)");
+            if block.jumps {
+                message.push_str(&format!(
+                    "; its law jumps in `{name}` (sign, step or a comparison of it), and may have no solution here, as a Coulomb friction that sticks: regularise the jump (`tanh(f / 1 mm/s)` for `sign(f)`, `smooth_step` for `step`), or give the element a state of its own (a mass or a compliance beside it) so that its law is not inverted"
+                ));
+            }
+            RhsError { message }
         };
         for it in 0..MAX_NEWTON {
             if !self.block_system(bi, t, x, true) {

@@ -7,6 +7,7 @@ use crate::dag::{Bin, Un};
 use crate::diagnostic::{Code, Diagnostic};
 use crate::expr::{Expr, Func, Ref, Var};
 use crate::graph::{Domain, InputSource, Kind, Law};
+use crate::source::Span;
 
 /// Derive the state equations of a checked bond graph.
 pub fn derive(g: &BondGraph) -> Result<StateSpace, Vec<Diagnostic>> {
@@ -228,7 +229,7 @@ impl<'g> Builder<'g> {
             let init = match self.states[k].kind.clone() {
                 StateKind::Displacement { element } | StateKind::Momentum { element } => {
                     match &g.elements[element as usize].initial {
-                        Some(e) => self.conv(e, None),
+                        Some((e, _)) => self.conv(e, None),
                         None => self.dag.num(0.0),
                     }
                 }
@@ -316,6 +317,9 @@ impl<'g> Builder<'g> {
                 }
                 coupled.sort();
                 coupled.dedup();
+                if let Some((_, at)) = &el.initial {
+                    self.dependent_initial(i as u32, *at, &coupled);
+                }
                 self.eliminated.push(EliminatedInfo {
                     element: i as u32,
                     coupled,
@@ -739,6 +743,44 @@ impl<'g> Builder<'g> {
         let bond = &self.g.bonds[b];
         let other = if bond.from == e { bond.to } else { bond.from };
         self.g.elements[other as usize].name.clone()
+    }
+
+    /// An initial value given to a storage in derivative causality: its stored quantity is
+    /// no state but follows from `coupled`, so the value would be dropped (or, beside one
+    /// given to a coupled storage, contradict it). Refused, naming who holds the state.
+    fn dependent_initial(&mut self, s: u32, at: Span, coupled: &[String]) {
+        let el = &self.g.elements[s as usize];
+        let (what, var, fix) = if el.kind == Kind::C {
+            ("stored quantity", "q", "a resistance")
+        } else {
+            ("momentum", "p", "a compliance")
+        };
+        let holders = if coupled.is_empty() {
+            "the storages it is coupled to".to_string()
+        } else {
+            coupled
+                .iter()
+                .map(|c| format!("`{c}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        self.diags.push(
+            Diagnostic::new(
+                Code::DerivativeCausality,
+                format!(
+                    "`{}` is in derivative causality: its {what} `{var}` is not a state, so an initial value cannot be given to it",
+                    el.name
+                ),
+            )
+            .label(at, "this initial value would be ignored")
+            .label(el.span, "its state follows from the coupled storages")
+            .help(format!(
+                "give the initial value to the state that holds it: {holders} (`shhs equations` lists how `{}` follows from it); or add {fix} between `{}` and `{}` so that it keeps a state of its own",
+                el.name,
+                el.name,
+                self.neighbour(s)
+            )),
+        );
     }
 
     fn nonlinear_dependent(&mut self, s: u32) {

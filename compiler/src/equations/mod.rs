@@ -92,6 +92,9 @@ pub struct Block {
     pub unknowns: Vec<u32>,
     /// Affine in its unknowns: one Newton step solves it.
     pub linear: bool,
+    /// Its residuals jump in its unknowns (`sign`, `step`, a comparison of one): it may
+    /// have no solution (a Coulomb friction that sticks), which a failure says.
+    pub jumps: bool,
 }
 
 /// How a zero-order causal loop was solved.

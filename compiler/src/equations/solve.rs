@@ -19,7 +19,8 @@ impl Builder<'_> {
         let blocks = components(&self.dag, &residual);
 
         let mut subst: HashMap<Node, Id> = HashMap::default();
-        let mut numeric: Vec<(Vec<u32>, bool)> = Vec::new();
+        // (unknowns, linear, jumps)
+        let mut numeric: Vec<(Vec<u32>, bool, bool)> = Vec::new();
         let mut solution: Vec<Option<LoopSolution>> = vec![None; n];
         let mut current = residual.clone();
         for block in blocks {
@@ -30,21 +31,19 @@ impl Builder<'_> {
                 current[u as usize] = m[r];
             }
             let res: Vec<Id> = block.iter().map(|&u| current[u as usize]).collect();
-            let jac: Vec<Vec<Id>> = {
-                let cols: Vec<Vec<Id>> = block
-                    .iter()
-                    .map(|&u| self.dag.derivative(&res, Node::Unknown(u)))
-                    .collect();
-                (0..block.len())
-                    .map(|i| cols.iter().map(|c| c[i]).collect())
-                    .collect()
-            };
             let in_block = |n: Node| matches!(n, Node::Unknown(u) if block.contains(&u));
-            let linear = jac
-                .iter()
-                .flatten()
-                .all(|&j| !self.dag.depends(j, in_block));
+            // Decided by structure: a Jacobian free of z also comes from sign(z) or step(z).
+            let linear = self.dag.affine_in(&res, in_block);
             let solved = if linear && block.len() <= SYMBOLIC_LIMIT {
+                let jac: Vec<Vec<Id>> = {
+                    let cols: Vec<Vec<Id>> = block
+                        .iter()
+                        .map(|&u| self.dag.derivative(&res, Node::Unknown(u)))
+                        .collect();
+                    (0..block.len())
+                        .map(|i| cols.iter().map(|c| c[i]).collect())
+                        .collect()
+                };
                 // r(z) = J z + r(0) = 0  ⇒  J z = -r(0).
                 let zero: HashMap<Node, Id> = block
                     .iter()
@@ -67,14 +66,12 @@ impl Builder<'_> {
                     let block = self.peel(block, &mut current, &mut subst, &mut solution);
                     let res: Vec<Id> = block.iter().map(|&u| current[u as usize]).collect();
                     let in_block = |n: Node| matches!(n, Node::Unknown(u) if block.contains(&u));
-                    let linear = block.iter().all(|&u| {
-                        let d = self.dag.derivative(&res, Node::Unknown(u));
-                        d.iter().all(|&j| !self.dag.depends(j, in_block))
-                    });
+                    let linear = self.dag.affine_in(&res, in_block);
+                    let jumps = self.dag.jumps_in(&res, in_block);
                     for &u in &block {
                         solution[u as usize] = Some(LoopSolution::Newton { linear });
                     }
-                    numeric.push((block, linear));
+                    numeric.push((block, linear, jumps));
                 }
             }
         }
@@ -86,7 +83,7 @@ impl Builder<'_> {
         roots.extend(
             numeric
                 .iter()
-                .flat_map(|(b, _)| b.iter().map(|&u| current[u as usize])),
+                .flat_map(|(b, ..)| b.iter().map(|&u| current[u as usize])),
         );
         let m = self.dag.substitute(&roots, &subst);
 
@@ -95,7 +92,7 @@ impl Builder<'_> {
         let mut unknowns = Vec::new();
         let mut blocks = Vec::new();
         let mut order: Vec<u32> = Vec::new();
-        for (b, linear) in &numeric {
+        for (b, linear, jumps) in &numeric {
             let mut ids = Vec::new();
             for &u in b {
                 let k = order.len() as u32;
@@ -111,6 +108,7 @@ impl Builder<'_> {
             blocks.push(Block {
                 unknowns: ids,
                 linear: *linear,
+                jumps: *jumps,
             });
         }
         let roots2: Vec<Id> = roots.iter().map(|r| m[r]).collect();
@@ -244,6 +242,9 @@ impl Builder<'_> {
     ) -> Vec<u32> {
         loop {
             let solvable = |dag: &mut Dag, r: Id, u: u32| {
+                if !dag.affine_in(&[r], |n| n == Node::Unknown(u)) {
+                    return false;
+                }
                 let d = dag.derivative(&[r], Node::Unknown(u))[0];
                 dag.constant(d).is_some_and(|c| c != 0.0 && c.is_finite())
             };

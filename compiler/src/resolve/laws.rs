@@ -400,7 +400,7 @@ impl<'a> Resolver<'a> {
                 law: e.law.clone(),
                 bonds: e.bonds.clone(),
                 domain: e.domain,
-                initial: e.initial.as_ref().map(|(x, _)| x.clone()),
+                initial: e.initial.clone(),
                 span: e.span,
                 instance: e.instance,
                 quasi_static: false,
