@@ -434,7 +434,7 @@ pub fn run() -> i32 {
                 csv: output,
                 json: format == Format::Json,
             };
-            with_model(&file, &set, |r| simulate(r, &req))
+            with_model(&file, &set, |r| simulate(r, &req, set.params.as_deref()))
         }
         Command::Optimize {
             file,
@@ -468,7 +468,8 @@ pub fn run() -> i32 {
                 Ok(ss) => {
                     let outs = [req.plot.as_deref(), req.history.as_deref()];
                     let cycle = req.common.cycle.as_deref();
-                    match refuse_sources(r, &ss, cycle, &outs) {
+                    let reads = [cycle, study.set.params.as_deref()];
+                    match refuse_sources(r, &ss, &reads, &outs) {
                         Ok(()) => report(crate::study::optimize(&ss, &req)),
                         Err(code) => code,
                     }
@@ -525,7 +526,8 @@ pub fn run() -> i32 {
             let code = with_model(&file, &study.set, |r| match derive(r) {
                 Ok(ss) => {
                     let cycle = req.common.cycle.as_deref();
-                    match refuse_sources(r, &ss, cycle, &[Some(&req.out)]) {
+                    let reads = [cycle, study.set.params.as_deref()];
+                    match refuse_sources(r, &ss, &reads, &[Some(&req.out)]) {
                         Ok(()) => report(crate::study::run_sweep(&ss, &req).map(|(text, b)| {
                             best = b;
                             text
@@ -585,34 +587,57 @@ pub fn run() -> i32 {
     }
 }
 
-/// An output path that names a file the run reads (the model, an import, a table, the
-/// `--cycle` file) is refused before anything is written: results never overwrite their
-/// sources. `Err` holds the exit code, the message printed.
+/// An output path that names a file the run reads (the model, an import, a table, a
+/// map, the `--cycle` or `--params` file) or another output of the same run is refused
+/// before anything is written: results never overwrite their sources or each other.
+/// `Err` holds the exit code, the message printed.
 fn refuse_sources(
     r: &shhs_compiler::Resolved,
     ss: &shhs_compiler::equations::StateSpace,
-    cycle: Option<&str>,
+    reads: &[Option<&str>],
     outputs: &[Option<&str>],
 ) -> Result<(), i32> {
-    let same = |a: &str, b: &str| match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
-    };
     let sources: Vec<&str> = r
         .sources
         .paths()
         .chain(ss.inputs.iter().map(|u| u.path.as_str()))
-        .chain(cycle)
+        .chain(ss.graph.maps.iter().map(|m| m.path.as_str()))
+        .chain(reads.iter().flatten().copied())
         .collect();
-    for out in outputs.iter().flatten() {
-        if let Some(src) = sources.iter().find(|src| same(out, src)) {
+    let outs: Vec<&str> = outputs.iter().flatten().copied().collect();
+    for (k, out) in outs.iter().enumerate() {
+        if let Some(src) = sources.iter().find(|src| same_file(out, src)) {
             eprintln!(
                 "error: `{out}` is a file this run reads (`{src}`): write the results to another file"
             );
             return Err(EXIT_USAGE);
         }
+        if let Some(other) = outs[..k].iter().find(|o| same_file(out, o)) {
+            eprintln!(
+                "error: `{out}` and `{other}` are one file: give each output a path of its own"
+            );
+            return Err(EXIT_USAGE);
+        }
     }
     Ok(())
+}
+
+/// Whether two paths name one file, existing or to be written (then by its folder).
+fn same_file(a: &str, b: &str) -> bool {
+    let identity = |p: &str| {
+        let p = std::path::Path::new(p);
+        std::fs::canonicalize(p).ok().or_else(|| {
+            let parent = match p.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => std::path::Path::new("."),
+            };
+            Some(std::fs::canonicalize(parent).ok()?.join(p.file_name()?))
+        })
+    };
+    match (identity(a), identity(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => false,
+    }
 }
 
 /// Print a study's report, or its error with its exit code.
@@ -656,7 +681,7 @@ fn compare(
         let code = with_model(file, &set, |r| match derive(r) {
             Ok(ss) => {
                 if let Some(out) = plot {
-                    if let Err(code) = refuse_sources(r, &ss, None, &[Some(out)]) {
+                    if let Err(code) = refuse_sources(r, &ss, &[], &[Some(out)]) {
                         return code;
                     }
                 }
@@ -801,13 +826,17 @@ fn quasi_static_somewhere(
     Ok(())
 }
 
-fn simulate(r: &shhs_compiler::Resolved, req: &crate::simulate::Request) -> i32 {
+fn simulate(
+    r: &shhs_compiler::Resolved,
+    req: &crate::simulate::Request,
+    params: Option<&str>,
+) -> i32 {
     let ss = match derive_with(r, req.audit) {
         Ok(ss) => ss,
         Err(code) => return code,
     };
     let outs = [req.csv.as_deref(), req.plot.as_deref()];
-    if let Err(code) = refuse_sources(r, &ss, req.cycle.as_deref(), &outs) {
+    if let Err(code) = refuse_sources(r, &ss, &[req.cycle.as_deref(), params], &outs) {
         return code;
     }
     let (outcome, csv, svg) = match crate::simulate::run(&ss, req) {

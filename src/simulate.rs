@@ -236,15 +236,14 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     // An output that stops being a number (an over-filled accumulator's pressure, a law
     // outside its domain) ends the results there, as a failure: the states alone may
     // not show it when nothing reads that value back.
+    // From the first row on: an output that is NaN from the start (`0/0`, a zero
+    // resistance in a model without states) is as wrong as one that becomes NaN.
     let was_finite = |o: &[f64]| o.iter().all(|v| v.is_finite());
-    let mut finite_so_far = true;
     let mut cut = rows.len();
     for (r, (t, x)) in rows.iter().enumerate() {
         let res = sim.outputs(*t, x, &mut out);
         let ok = res.is_ok();
-        if r == 0 {
-            finite_so_far = ok && was_finite(&out);
-        } else if finite_so_far && !(ok && was_finite(&out)) {
+        if !(ok && was_finite(&out)) {
             let k = out.iter().position(|v| !v.is_finite()).unwrap_or(0);
             let what = match (res, ss.outputs.get(k)) {
                 (Err(e), _) => format!("the outputs could not be evaluated: {}", e.message),

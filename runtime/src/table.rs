@@ -85,6 +85,13 @@ impl Table {
                 columns[c].push(v);
             }
         }
+        if rows.is_empty() {
+            // A header alone would read as a table of zeros.
+            return Err(TableError {
+                line: 0,
+                message: "the file has a header but no rows of numbers".into(),
+            });
+        }
         Ok(Table {
             headers,
             columns,
@@ -118,5 +125,13 @@ mod tests {
         assert!(e.message.contains("`x`"));
         let e = Table::parse("a,b\n0,1,2\n").unwrap_err();
         assert_eq!(e.line, 2);
+    }
+
+    #[test]
+    fn a_header_alone_is_no_table() {
+        for text in ["a,b\n", "a,b\n# only a comment\n\n"] {
+            let e = Table::parse(text).unwrap_err();
+            assert!(e.message.contains("no rows"), "{e}");
+        }
     }
 }

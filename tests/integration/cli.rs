@@ -600,3 +600,74 @@ fn compare_tabulates_what_simulate_computes() {
     let (code, _, err) = shhs(&["compare", "models/phhs.shhs", "--cycle", "nedc"]);
     assert_eq!(code, 2, "{err}");
 }
+
+/// A `--params` file, a map's table and a second output of the same run are not written
+/// over either (issue 16, item 12): exit 2, every file as it was.
+#[test]
+fn outputs_never_overwrite_the_parameter_file_a_map_or_each_other() {
+    let params = temp("own.params");
+    std::fs::write(&params, "V_a = 12 L\n").unwrap();
+    let map = "models/maps/si65-fuel.csv";
+    let before = std::fs::read_to_string(map).unwrap();
+    for args in [
+        vec![
+            "simulate",
+            "models/shhs.shhs",
+            "--params",
+            &params,
+            "--t-end",
+            "1s",
+            "-o",
+            &params,
+        ],
+        vec!["simulate", "models/shhs.shhs", "--t-end", "1s", "-o", map],
+    ] {
+        let (code, _, err) = shhs(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains("a file this run reads"), "{err}");
+    }
+    assert_eq!(std::fs::read_to_string(&params).unwrap(), "V_a = 12 L\n");
+    assert_eq!(std::fs::read_to_string(map).unwrap(), before);
+    let both = temp("both.out");
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/rc.shhs",
+        "-o",
+        &both,
+        "--plot",
+        &both,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("are one file"), "{err}");
+    assert!(std::fs::metadata(&both).is_err(), "nothing written");
+}
+
+/// A cycle file with a header and no rows is refused (it read as zeros, and `compare`
+/// printed 146 billion L/100 km); a cycle of one sample runs no time with every method.
+#[test]
+fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
+    let empty = temp("header-only.csv");
+    std::fs::write(&empty, "cycSecs,cycMps\n").unwrap();
+    let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--cycle", &empty]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("no rows"), "{err}");
+    let one = temp("one-row.csv");
+    std::fs::write(&one, "cycSecs,cycMps\n0,0\n").unwrap();
+    for method in ["bdf", "rodas4", "dopri5"] {
+        let csv = temp(&format!("one-row-{method}.csv"));
+        let (code, out, err) = shhs(&[
+            "simulate",
+            "models/shhs.shhs",
+            "--cycle",
+            &one,
+            "--method",
+            method,
+            "-o",
+            &csv,
+        ]);
+        assert_eq!(code, 0, "{method}: {err}");
+        assert!(out.contains("simulated to t = 0 s"), "{method}: {out}");
+        let rows = std::fs::read_to_string(&csv).unwrap().lines().count();
+        assert_eq!(rows, 2, "{method}: the header and the start");
+    }
+}

@@ -74,6 +74,12 @@ pub(crate) fn integrate(
         );
     }
     let (stops, grid) = super::stops(sys, t0, t1, o);
+    if t1 <= t0 {
+        // A span of no time (a cycle of one sample): the start is the result, as with the
+        // one-step methods; diffsol refuses a stop at its current time.
+        observe(t0, x);
+        return Ok(stats);
+    }
     if n == 0 {
         // Nothing to integrate (diffsol's solvers need a state).
         observe(t0, x);

@@ -196,6 +196,11 @@ pub fn integrate(
     if o.method == Method::Bdf {
         return bdf::integrate(sys, t0, t1, x, o, observe);
     }
+    if t1 <= t0 {
+        // A span of no time (a cycle of one sample): the start is the result.
+        observe(t0, x);
+        return Ok(Stats::default());
+    }
     let n = x.len();
     let mut stats = Stats::default();
     // Copied so that `sys` can be borrowed mutably in the loop.
