@@ -355,7 +355,8 @@ pub fn run() -> i32 {
                     count(g.elements.len() - g.junction_count(), "element"),
                     count(g.bonds.len(), "bond"),
                     count(g.junction_count(), "junction"),
-                    count(g.storage_count(), "state") + " to be"
+                    count(g.storage_count(), "storage")
+                        + " (`shhs equations` says which keep a state)"
                 ),
             }
             0
@@ -939,9 +940,16 @@ fn with_model(
     set: &SetArgs,
     then: impl FnOnce(&shhs_compiler::Resolved) -> i32,
 ) -> i32 {
-    if let Err(e) = std::fs::metadata(file) {
-        eprintln!("error: cannot read `{file}`: {}", io_reason(&e));
-        return EXIT_USAGE;
+    match std::fs::metadata(file) {
+        Err(e) => {
+            eprintln!("error: cannot read `{file}`: {}", io_reason(&e));
+            return EXIT_USAGE;
+        }
+        Ok(m) if m.is_dir() => {
+            eprintln!("error: `{file}` is a folder: name a `.shhs` file");
+            return EXIT_USAGE;
+        }
+        Ok(_) => {}
     }
     let mut items = Vec::new();
     if let Some(path) = &set.params {
@@ -977,7 +985,17 @@ fn with_model(
             );
             let n = f.diagnostics.len();
             eprintln!("{n} error{} in {file}", if n == 1 { "" } else { "s" });
-            EXIT_MODEL
+            // Mistakes in the command line's values alone (`--set`, `--params`,
+            // `--quasi-static`) are usage errors: the model itself is sound.
+            let usage = f
+                .diagnostics
+                .iter()
+                .all(|d| d.code == diagnostic::Code::BadOverride);
+            if usage {
+                EXIT_USAGE
+            } else {
+                EXIT_MODEL
+            }
         }
     }
 }
@@ -987,6 +1005,8 @@ fn read_params(path: &str) -> Result<Vec<String>, String> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("--params: cannot read `{path}`: {}", io_reason(&e)))?;
     let mut out = Vec::new();
+    // A byte-order mark would become part of the first name, invisibly.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     for (k, line) in text.lines().enumerate() {
         let body = line.split("//").next().unwrap_or("").trim();
         if body.is_empty() {
@@ -1024,6 +1044,11 @@ fn parse_overrides(items: &[String], from_file: usize) -> Result<Overrides, Stri
         let name = name.trim();
         let (si, dim) = parse_value(value).map_err(|e| format!("{what}: {e}"))?;
         let twice = o.values.insert(name.to_string(), (si, dim)).is_some();
+        let origin = match place {
+            Some(p) => format!("{p}: `{}`", item.trim()),
+            None => format!("`--set {}`", item.trim()),
+        };
+        o.origins.insert(name.to_string(), origin);
         if n >= from_file && !from_set.insert(name.to_string()) {
             return Err(format!("`--set {name}` is given twice"));
         }

@@ -65,6 +65,12 @@ impl Dim {
     pub fn same(self, o: Dim) -> bool {
         self.0[..ANGLE] == o.0[..ANGLE]
     }
+    /// Equal with the angle too: how a value given for a parameter from outside the
+    /// model (`--set`, `--params`, `--var`) must match it, since `14cc` for a
+    /// displacement in `cc/rev` is off by 2π and no dimension would notice.
+    pub fn same_with_angle(self, o: Dim) -> bool {
+        self.0 == o.0
+    }
     pub fn is_none(self) -> bool {
         self.same(Dim::NONE)
     }

@@ -468,10 +468,16 @@ fn parse_var(ss: &StateSpace, text: &str) -> Result<Var, String> {
     let mut value = |t: &str| -> Result<f64, String> {
         let (v, d) = parse_value(t).map_err(|e| bad(&e))?;
         if let Some(d) = d {
-            if !d.same(dim) {
+            // With the angle: `6cc` for a displacement in cc/rev is off by 2π.
+            if !d.same_with_angle(dim) {
                 return Err(bad(&format!(
-                    "`{name}` is in {dim}, `{}` is in {d}",
-                    t.trim()
+                    "`{name}` is in {dim}, `{}` is in {d}{}",
+                    t.trim(),
+                    if d.same(dim) {
+                        ": write the unit with its angle (`cc/rev`, `rpm`)"
+                    } else {
+                        ""
+                    }
                 )));
             }
             let u = t.trim().trim_start_matches(|c: char| {

@@ -9,7 +9,7 @@ fn check_prints_a_one_line_summary() {
     assert_eq!(code, 0);
     assert_eq!(
         out.trim(),
-        "ok: models/examples/hydrostatic.shhs — model Hydrostatic: 8 elements, 9 bonds, 2 junctions, 3 states to be"
+        "ok: models/examples/hydrostatic.shhs — model Hydrostatic: 8 elements, 9 bonds, 2 junctions, 3 storages (`shhs equations` says which keep a state)"
     );
 }
 
@@ -28,11 +28,54 @@ fn exit_codes_tell_model_errors_from_usage_errors() {
     let (code, _, err) = shhs(&["check", "models/examples/rc.shhs", "--set", "R=2 furlongs"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("unknown unit `furlongs`"), "{err}");
+    // A value the model's parameter does not take is a usage error (exit 2), as the
+    // command line's own mistakes are.
     let (code, _, err) = shhs(&["check", "models/examples/rc.shhs", "--set", "Rx=2ohm"]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains("did you mean `R`"), "{err}");
     let (code, _, err) = shhs(&["check", "models/examples/rc.shhs", "--set", "R=2V"]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
+    // A folder given as the model: usage, as a missing file is.
+    let (code, _, err) = shhs(&["check", "models"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("is a folder"), "{err}");
+}
+
+/// A displacement without its angle (`14cc` for cc/rev, off by 2π) is refused wherever a
+/// value gets in: `--set`, a `--params` file (named by its line, a byte-order mark
+/// ignored) and `--var` (issue 16, items 5 and 16).
+#[test]
+fn values_from_outside_the_model_keep_their_angle() {
+    let (code, _, err) = shhs(&["check", "models/shhs.shhs", "--set", "D_mp=14cc"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("`--set D_mp=14cc`") && err.contains("off by 2π"),
+        "{err}"
+    );
+    let (code, _, err) = shhs(&["check", "models/shhs.shhs", "--set", "D_mp=14cc/rev"]);
+    assert_eq!(code, 0, "{err}");
+    let params = temp("bom.params");
+    std::fs::write(&params, "\u{feff}// sizes\nD_mp = 14 cc\n").unwrap();
+    let (code, _, err) = shhs(&["check", "models/shhs.shhs", "--params", &params]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains(&format!("{params}:2: `D_mp = 14 cc`")),
+        "{err}"
+    );
+    std::fs::write(&params, "\u{feff}D_mp = 14 cc/rev\n").unwrap();
+    let (code, _, err) = shhs(&["check", "models/shhs.shhs", "--params", &params]);
+    assert_eq!(code, 0, "the mark is no part of the name: {err}");
+    let grid = temp("angle-grid.csv");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "--var",
+        "D_mp=6cc..8cc:1cc",
+        "-o",
+        &grid,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("with its angle"), "{err}");
 }
 
 #[test]
@@ -97,7 +140,7 @@ fn simulate_summary_as_json_and_parameters_with_units() {
     assert!(v["steps"].as_u64().unwrap() > 0);
     assert!(v["final_integrals_SI"]["E_heat"].as_f64().unwrap() > 0.4);
     let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "--set", "R=4V"]);
-    assert_eq!(code, 1, "a voltage is not a resistance: {err}");
+    assert_eq!(code, 2, "a voltage is not a resistance: {err}");
     let (code, _, _) = shhs(&["simulate", "models/examples/rc.shhs", "--t-end", "-1"]);
     assert_eq!(code, 2);
     let (code, _, _) = shhs(&["simulate", "models/examples/rc.shhs", "--t-end", "3 m"]);
@@ -234,9 +277,9 @@ fn quasi_static_oil_keeps_the_hybrids_figures() {
         steps(&qs),
         steps(&full)
     );
-    // A pattern that selects nothing is a usage of the model's names: a diagnostic.
+    // A pattern that selects nothing: a diagnostic, and a usage error.
     let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--quasi-static", "tm.oli"]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("`--quasi-static tm.oli`") && err.contains("did you mean `tm.oil`"),
         "{err}"

@@ -597,7 +597,10 @@ impl<'a> Resolver<'a> {
                 let names = self.params.iter().map(|p| p.name.as_str());
                 let mut d = Diagnostic::new(
                     Code::BadOverride,
-                    format!("`--set {name}`: the model has no parameter `{name}`"),
+                    format!(
+                        "{}: the model has no parameter `{name}`",
+                        self.overrides.origin(name)
+                    ),
                 );
                 d = match did_you_mean(name, names) {
                     Some(s) => d.help(format!("did you mean `{s}`?")),

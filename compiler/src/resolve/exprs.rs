@@ -45,6 +45,7 @@ pub(super) fn describe(ty: Ty) -> String {
     match ty {
         Ty::Dim(d) if d.is_none() => "dimensionless".into(),
         Ty::Dim(d) => match d.quantity() {
+            Some(q) if q.starts_with(['a', 'e', 'i', 'o', 'u']) => format!("an {q} ({d})"),
             Some(q) => format!("a {q} ({d})"),
             None => format!("a quantity in {d}"),
         },
@@ -758,16 +759,29 @@ impl<'a> Resolver<'a> {
         if let Some((v, dim)) = over {
             let natural = result.1;
             if let (Some(d), Ty::Dim(n)) = (dim, natural) {
+                let origin = self.overrides.origin(&self.params[i].name);
                 if !d.same(n) {
                     self.error(Diagnostic::new(
                         Code::BadOverride,
                         format!(
-                            "`--set {}`: the value is {} but the parameter is {}",
-                            self.params[i].name,
+                            "{origin}: the value is {} but the parameter is {}",
                             describe_dim(d),
                             describe(natural)
                         ),
                     ));
+                } else if !d.same_with_angle(n) {
+                    // The language refuses `11 cc` for a displacement: so does `--set`.
+                    self.error(
+                        Diagnostic::new(
+                            Code::BadOverride,
+                            format!(
+                                "{origin}: the value is in {d} but the parameter is in {n}",
+                            ),
+                        )
+                        .help(format!(
+                            "write the unit with its angle as the parameter has it (e.g. `cc/rev`, `rpm`, `rad/s`): `{d}` for `{n}` would be off by 2π"
+                        )),
+                    );
                 }
             }
             let ty = match (natural, dim) {

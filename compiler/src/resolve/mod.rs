@@ -29,6 +29,9 @@ use std::collections::{BTreeMap, HashMap};
 pub struct Overrides {
     /// SI value and, where a unit was given, its dimension.
     pub values: BTreeMap<String, (f64, Option<Dim>)>,
+    /// Where a value came from, for messages (`` `--set V_a=8L` ``, `` p.params:3: `V_a = 8 L` ``);
+    /// a name without one reads `` `--set NAME` ``.
+    pub origins: BTreeMap<String, String>,
     /// Storages to hold in equilibrium (`--quasi-static`): element names, a name standing
     /// for everything inside an instance (`mp` for `mp.oil`), `*` matching any run of
     /// characters (`*.oil`).
@@ -36,6 +39,16 @@ pub struct Overrides {
     /// A `quasi_static` name that selects nothing is no error (`shhs compare` gives the
     /// same names to every model; the command checks each selects something somewhere).
     pub quasi_static_optional: bool,
+}
+
+impl Overrides {
+    /// How the value of `name` was given, for a message.
+    pub fn origin(&self, name: &str) -> String {
+        self.origins
+            .get(name)
+            .cloned()
+            .unwrap_or_else(|| format!("`--set {name}`"))
+    }
 }
 
 /// A checked model and the sources its spans point into.
