@@ -41,7 +41,9 @@ impl Domain {
     pub fn dim(self, v: Var) -> Dim {
         let (e, f) = match self {
             Domain::Hydraulic => (Dim::new(-1, 1, -2, 0), Dim::new(3, 0, -1, 0)),
-            Domain::Rotational => (Dim::new(2, 1, -2, 0), Dim::new(0, 0, -1, 0).with_angle(1)),
+            // A torque is energy per radian, so that torque × speed is a power with no
+            // angle left over (`units::TORQUE`).
+            Domain::Rotational => (crate::units::TORQUE, Dim::new(0, 0, -1, 0).with_angle(1)),
             Domain::Translational => (Dim::new(1, 1, -2, 0), Dim::new(1, 0, -1, 0)),
             Domain::Electrical => (Dim::new(2, 1, -3, -1), Dim::new(0, 0, 0, 1)),
         };

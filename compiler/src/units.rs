@@ -122,12 +122,23 @@ impl fmt::Display for Dim {
     /// The SI form: a named unit where one fits (`Pa`), else base units (`kg*m^2/s`).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let angle = self.angle();
-        // Torque × angle is energy, torque × angular speed is power: SI names them so.
-        if angle == 1 && self.same(Dim::new(2, 1, -2, 0)) {
-            return write!(f, "J");
+        // A torque is energy per radian, shown as SI writes it; energy and power are J
+        // and W whatever angle the bookkeeping left on them (a kinetic energy ½·J·ω²
+        // of an inertia written in kg·m², a power of a torque written in J), since SI
+        // counts the radian as one.
+        if self.same(J) {
+            return write!(f, "{}", if angle < 0 { "N*m" } else { "J" });
         }
-        if angle == 1 && self.same(Dim::new(2, 1, -3, 0)) {
+        if self.same(W) {
             return write!(f, "W");
+        }
+        if angle < 0 && self.same(Dim::new(2, 1, -1, 0)) {
+            return write!(f, "N*m*s"); // angular momentum, a shaft's damping
+        }
+        // A ratio of quantities whose bookkeeping differs by an angle (a force over a
+        // force computed through a displacement per radian) is a number: SI's rad is 1.
+        if self.is_none() {
+            return write!(f, "1");
         }
         let named = NAMED
             .iter()
@@ -190,6 +201,9 @@ const J: Dim = Dim::new(2, 1, -2, 0);
 const W: Dim = Dim::new(2, 1, -3, 0);
 const V: Dim = Dim::new(2, 1, -3, -1);
 const RAD: Dim = Dim::NONE.with_angle(1);
+const M: Dim = Dim::new(1, 0, 0, 0);
+/// Energy per radian: what a shaft's effort is.
+pub const TORQUE: Dim = Dim::new(2, 1, -2, 0).with_angle(-1);
 
 /// Units by name; `true` where SI prefixes apply.
 const UNITS: &[(&str, f64, Dim, bool)] = &[
@@ -297,7 +311,16 @@ pub fn eval(u: &UnitExpr) -> Result<Unit, Diagnostic> {
         }
         UnitExpr::Mul(a, b) => {
             let (a, b) = (eval(a)?, eval(b)?);
-            Unit::new(a.factor * b.factor, a.dim.mul(b.dim))
+            let dim = a.dim.mul(b.dim);
+            // A force times a lever arm is a torque, energy per radian of turn (SI writes
+            // torques N·m and energies J): so a shaft's power, torque × rad/s, is W.
+            let lever = |x: Dim, y: Dim| x.same_with_angle(N) && y.same_with_angle(M);
+            let dim = if lever(a.dim, b.dim) || lever(b.dim, a.dim) {
+                TORQUE
+            } else {
+                dim
+            };
+            Unit::new(a.factor * b.factor, dim)
         }
         UnitExpr::Div(a, b) => {
             let (a, b) = (eval(a)?, eval(b)?);
@@ -349,7 +372,12 @@ mod tests {
         assert!(close(unit("psi").factor, 6894.757293168361));
         assert!(close(unit("km/h").factor, 1.0 / 3.6));
         assert!(unit("N*m/(rad/s)").dim.same(Dim::new(2, 1, -1, 0)));
-        assert_eq!(unit("N*m/(rad/s)").dim.angle(), -1);
+        // A torque is energy per radian: a rotational damping is per radian squared.
+        assert_eq!(unit("N*m/(rad/s)").dim.angle(), -2);
+        assert_eq!(unit("N*m").dim, TORQUE);
+        assert_eq!(unit("kN*mm").dim, TORQUE);
+        assert_eq!(unit("J").dim.angle(), 0);
+        assert_eq!(unit("N*m").dim.mul(unit("rad/s").dim), unit("W").dim);
         assert!(close(unit("s^-1").factor, 1.0));
         assert!(unit("m/s^2").dim.same(Dim::new(1, 0, -2, 0)));
     }

@@ -714,3 +714,43 @@ fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
         assert_eq!(rows, 2, "{method}: the header and the start");
     }
 }
+
+/// A shaft's power and energy are W and J and a ratio of energies is a number: the
+/// angle of the bookkeeping cancels in display as in SI (issue 16, item 6).
+#[test]
+fn units_in_the_csv_header_are_the_ones_an_engineer_writes() {
+    let csv = temp("units.csv");
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/shhs.shhs",
+        "--t-end",
+        "1s",
+        "--audit",
+        "-o",
+        &csv,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    for column in [
+        "eta_RE [1]",
+        "eta_EE [1]",
+        "E_in [J]",
+        "B_E [J]",
+        "audit.tm.friction [J]",
+        "car.E_kinetic [J]",
+        "acc.E_gas [J]",
+        "tm.torque [N*m]",
+        "P_in [W]",
+        "omega_pm [rad/s]",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == column),
+            "{column} in {header}"
+        );
+    }
+    assert!(
+        !header.contains("rad]") && !header.contains("rad^"),
+        "{header}"
+    );
+}
