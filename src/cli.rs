@@ -757,7 +757,7 @@ fn compare(
     if let Some(path) = plot {
         let names: Vec<String> = models.iter().map(|(_, ss)| ss.name.clone()).collect();
         let svg = crate::compare::svg(&rows, &names, cycles);
-        if let Err(e) = crate::simulate::write_atomic(path, &svg) {
+        if let Err(e) = crate::output::write(path, &svg) {
             eprintln!("error: {e}");
             return EXIT_USAGE;
         }
@@ -849,7 +849,7 @@ fn simulate(
     };
     for (path, text) in [(&req.csv, Some(&csv)), (&req.plot, svg.as_ref())] {
         if let (Some(path), Some(text)) = (path, text) {
-            if let Err(e) = crate::simulate::write_atomic(path, text) {
+            if let Err(e) = crate::output::write(path, text) {
                 eprintln!("error: {e}");
                 return EXIT_USAGE;
             }

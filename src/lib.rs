@@ -5,6 +5,7 @@ pub mod cli;
 pub mod compare;
 pub mod design;
 pub mod generate;
+pub mod output;
 pub mod plot;
 pub mod simulate;
 pub mod study;

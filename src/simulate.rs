@@ -370,16 +370,6 @@ pub fn describe_failure(ss: &StateSpace, f: &Failure) -> String {
     s
 }
 
-/// Write a file atomically: to a temporary beside it, then rename.
-pub fn write_atomic(path: &str, text: &str) -> Result<(), String> {
-    let tmp = format!("{path}.tmp-{}", std::process::id());
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write `{tmp}`: {e}"))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write `{path}`: {e}")
-    })
-}
-
 /// Fuel over a run, from a model's `fuel` integral (a mass) and `distance` (a length).
 /// The fuel's density and CO2 per mass are the parameters `rho_fuel` and `co2_fuel` if the
 /// model has them, else gasoline's: 0.745 kg/L, and 3.17 kg CO2 per kg (86.5 % carbon by

@@ -280,7 +280,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
     if let (Some(path), Some(hist)) = (&req.plot, &best_hist) {
         let after = columns.last().map(|c| &c.1).unwrap_or(&columns[0].1);
         let svg = report::svg(p, hist, &columns[0].1, after);
-        crate::simulate::write_atomic(path, &svg).map_err(failed)?;
+        crate::output::write(path, &svg).map_err(failed)?;
     }
     if let (Some(path), Some(hist)) = (&req.history, &best_hist) {
         let mut csv = String::from("iteration,evaluations,trials,merit,eta_EE,miss_rms");
@@ -298,7 +298,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
             }
             csv.push('\n');
         }
-        crate::simulate::write_atomic(path, &csv).map_err(failed)?;
+        crate::output::write(path, &csv).map_err(failed)?;
     }
     Ok(out)
 }
@@ -346,7 +346,8 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Bes
         shard: req.shard,
         log_every: Duration::from_secs(10),
     };
-    let sum = sweep::run(&ev, &signature, &o, &pool).map_err(failed)?;
+    // Its failures are of files and sizes the command line named: usage, not the model.
+    let sum = sweep::run(&ev, &signature, &o, &pool).map_err(usage)?;
     let mut out = format!(
         "{}: {} designs simulated in {:.1} s ({:.2} designs/s){}; {} of {} feasible; results in {}\n",
         ss.name,

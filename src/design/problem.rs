@@ -362,6 +362,18 @@ impl Problem {
         self.vars.iter().map(|v| v.levels() as u64).product()
     }
 
+    /// The number of grid points, as a float that does not overflow (a step of 1e-12 L
+    /// over 12 L is 1.2e13 points): what a sweep checks before it sets out.
+    pub fn grid_size(&self) -> f64 {
+        self.vars
+            .iter()
+            .map(|v| match v.step {
+                Some(s) => ((v.hi - v.lo) / s + 1e-9).floor() + 1.0,
+                None => 1.0,
+            })
+            .product()
+    }
+
     /// Grid point `index` (the last variable varies fastest).
     pub fn grid_point(&self, mut index: u64) -> Vec<f64> {
         let mut x = vec![0.0; self.vars.len()];
@@ -496,7 +508,8 @@ fn parse_var(ss: &StateSpace, text: &str) -> Result<Var, String> {
         return Err(bad("the lower bound must be below the upper one"));
     }
     if let Some(s) = step {
-        if !(s > 0.0) || s > hi - lo {
+        // Within rounding: 11 L − 10 L is 0.999…9 mL in binary, and a step of 1 L fits.
+        if !(s > 0.0) || s > (hi - lo) * (1.0 + 1e-9) {
             return Err(bad("the step must be positive and at most HI − LO"));
         }
     }

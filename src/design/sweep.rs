@@ -116,6 +116,24 @@ pub struct Summary {
     pub total: usize,
 }
 
+/// The most designs a sweep sets out to simulate.
+const MAX_GRID: f64 = 1e9;
+
+/// Whether row `r`, of index `i`, is a design of this grid and shard: the index within
+/// both, and the design values those of the index.
+fn belongs(problem: &Problem, shard: Shard, i: u64, r: &str) -> bool {
+    if i >= problem.grid_len() || i % shard.n != shard.k {
+        return false;
+    }
+    let values = r.split(',').skip(1);
+    let want = problem.grid_point(i);
+    want.len() <= r.split(',').count() - 1
+        && want
+            .iter()
+            .zip(values)
+            .all(|(w, v)| v.parse::<f64>().is_ok_and(|v| v == *w))
+}
+
 fn partial_path(out: &str) -> String {
     format!("{out}.partial")
 }
@@ -128,6 +146,15 @@ pub fn run(
     pool: &rayon::ThreadPool,
 ) -> Result<Summary, String> {
     let problem = ev.problem;
+    // Refused before any file is touched: a grid that cannot finish would fill memory
+    // or run for years, and leave a `.partial` that blocks the next run.
+    let size = problem.grid_size();
+    if size > MAX_GRID {
+        return Err(format!(
+            "the grid has {size:.3e} designs, more than the {MAX_GRID:.0e} a sweep takes (at 1,000 designs a second, {:.0} days): widen the steps or narrow the ranges",
+            size / 1000.0 / 86400.0
+        ));
+    }
     let head = header(problem, signature, o.shard);
     let partial = partial_path(&o.out);
     let mut done: HashSet<u64> = HashSet::new();
@@ -145,9 +172,17 @@ pub fn run(
                 "`{partial}` is a sweep of another study or shard: its header differs; delete it or pick another -o"
             ));
         }
-        // Keep the complete rows only (a run killed mid-write leaves half a line).
+        // Keep the complete rows only (a run killed mid-write leaves half a line), and
+        // only those of this grid and shard whose design is the one their index names: a
+        // row from elsewhere would stand in for a design never simulated.
         let mut kept = head.clone();
-        for (i, r) in rows {
+        for (line, (i, r)) in rows.into_iter().enumerate() {
+            if !belongs(problem, o.shard, i, &r) {
+                return Err(format!(
+                    "`{partial}`: row {} (index {i}) is no design of this grid and shard, or its values are not those of its index; delete the file to start again",
+                    line + 1
+                ));
+            }
             if done.insert(i) {
                 kept.push_str(&r);
                 kept.push('\n');
@@ -164,20 +199,22 @@ pub fn run(
         std::fs::write(&partial, &head).map_err(|e| format!("cannot write `{partial}`: {e}"))?;
     }
     let total = problem.grid_len();
-    let todo: Vec<u64> = (o.shard.k..total)
+    // Streamed, not collected: the shard's indices not yet done.
+    let shard_len = total.saturating_sub(o.shard.k).div_ceil(o.shard.n);
+    let todo_len = shard_len - done.len() as u64;
+    let todo = (o.shard.k..total)
         .step_by(o.shard.n as usize)
-        .filter(|i| !done.contains(i))
-        .collect();
+        .filter(|i| !done.contains(i));
     let file = std::fs::OpenOptions::new()
         .append(true)
         .open(&partial)
         .map_err(|e| format!("cannot open `{partial}`: {e}"))?;
     let writer = Mutex::new(std::io::BufWriter::new(file));
-    let progress = Progress::new(todo.len() as u64, done.len() as u64, o.log_every);
+    let progress = Progress::new(todo_len, done.len() as u64, o.log_every);
     let failed_write: Mutex<Option<String>> = Mutex::new(None);
     let start = Instant::now();
     pool.install(|| {
-        todo.par_iter().for_each(|&i| {
+        todo.par_bridge().for_each(|i| {
             let e = ev.evaluate(&problem.grid_point(i), false, false);
             let line = row(i, &e);
             let mut w = writer.lock().unwrap_or_else(|p| p.into_inner());
@@ -205,11 +242,11 @@ pub fn run(
         out.push_str(r);
         out.push('\n');
     }
-    crate::simulate::write_atomic(&o.out, &out)?;
+    crate::output::write(&o.out, &out)?;
     let _ = std::fs::remove_file(&partial);
     let (best, feasible) = best_rows(&sorted, problem.vars.len(), 5);
     Ok(Summary {
-        simulated: todo.len(),
+        simulated: todo_len as usize,
         resumed: done.len(),
         wall,
         best,
@@ -226,7 +263,8 @@ fn split(text: &str, path: &str) -> Result<(String, Vec<(u64, String)>), String>
         let l = lines
             .next()
             .ok_or_else(|| format!("`{path}` is not a sweep file (its header is cut short)"))?;
-        head.push_str(l);
+        // A file that went through an editor or another system may end its lines CRLF.
+        head.push_str(&l.replace("\r\n", "\n"));
     }
     if !head.starts_with(MAGIC) {
         return Err(format!("`{path}` is not a sweep file (no `{MAGIC}` line)"));
@@ -237,6 +275,7 @@ fn split(text: &str, path: &str) -> Result<(String, Vec<(u64, String)>), String>
         let Some(body) = l.strip_suffix('\n') else {
             continue; // a half-written last line
         };
+        let body = body.strip_suffix('\r').unwrap_or(body);
         if body.split(',').count() != columns {
             continue;
         }
@@ -334,7 +373,7 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
         text.push_str(r);
         text.push('\n');
     }
-    crate::simulate::write_atomic(out, &text)?;
+    crate::output::write(out, &text)?;
     // Columns: index, the variables, `feasible`, …
     let nvars = columns
         .split(',')

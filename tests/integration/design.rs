@@ -376,7 +376,7 @@ fn an_interrupted_sweep_resumes_to_the_same_file() {
     let out = temp("resumed.csv");
     std::fs::write(format!("{out}.partial"), &partial).unwrap();
     let (code, _, err) = sweep(&out, &[]);
-    assert_eq!(code, 1, "an existing partial file needs --resume: {err}");
+    assert_eq!(code, 2, "an existing partial file needs --resume: {err}");
     assert!(err.contains("--resume"), "{err}");
     let (code, stdout, err) = sweep(&out, &["--resume"]);
     assert_eq!(code, 0, "{err}");
@@ -394,7 +394,7 @@ fn an_interrupted_sweep_resumes_to_the_same_file() {
     )
     .unwrap();
     let (code, _, err) = sweep(&out, &["--resume"]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains("another study"), "{err}");
     // So is one resumed with the model changed: a parameter set otherwise, or storages
     // held quasi-static, changes every design's result.
@@ -403,9 +403,33 @@ fn an_interrupted_sweep_resumes_to_the_same_file() {
         let mut args = vec!["--resume"];
         args.extend(other);
         let (code, _, err) = sweep(&out, &args);
-        assert_eq!(code, 1, "{other:?}: {err}");
+        assert_eq!(code, 2, "{other:?}: {err}");
         assert!(err.contains("another study"), "{other:?}: {err}");
     }
+    // Rows that are no design of this grid (an index past its end, values that are not
+    // those of the index) are refused, not kept in place of designs never simulated.
+    let (first, _) = rows[4].split_once(',').unwrap();
+    for bad in [rows[4].replacen(first, "999", 1), {
+        let mut f: Vec<&str> = rows[4].split(',').collect();
+        let wrong = format!("{}1", f[1]);
+        f[1] = &wrong;
+        f.join(",")
+    }] {
+        std::fs::write(
+            format!("{out}.partial"),
+            format!("{}\n{bad}\n", head.join("\n")),
+        )
+        .unwrap();
+        let (code, _, err) = sweep(&out, &["--resume"]);
+        assert_eq!(code, 2, "{bad}: {err}");
+        assert!(err.contains("no design of this grid"), "{err}");
+    }
+    // A partial file with CRLF line ends is the same study.
+    std::fs::write(format!("{out}.partial"), partial.replace('\n', "\r\n")).unwrap();
+    let (code, stdout, err) = sweep(&out, &["--resume"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("2 resumed"), "{stdout}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
 }
 
 #[test]
@@ -755,4 +779,50 @@ fn every_start_ends_on_the_divider_s_limit() {
         "{out}"
     );
     assert!(out.contains("BFGS, 4 starts:"), "{out}");
+}
+
+/// A grid that cannot finish is refused by its size before any file is written (1.2e13
+/// designs filled memory and left a `.partial` that blocked the next run); a step that
+/// equals HI − LO within rounding is taken; an unwritable result file is a usage error.
+#[test]
+fn sweeps_refuse_what_cannot_finish_and_take_what_rounding_hides() {
+    let out = temp("huge.csv");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "--var",
+        "V_a=8L..20L:1e-12L",
+        "--t-end",
+        "1s",
+        "-o",
+        &out,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("1.200e13 designs"), "{err}");
+    assert!(!std::path::Path::new(&format!("{out}.partial")).exists());
+    let out = temp("rounding.csv");
+    let (code, stdout, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "--var",
+        "V_a=10L..11L:1L",
+        "--t-end",
+        "1s",
+        "-o",
+        &out,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("2 designs simulated"), "{stdout}");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "--var",
+        "V_a=10L..11L:1L",
+        "--t-end",
+        "1s",
+        "-o",
+        "/no/such/folder/grid.csv",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("/no/such/folder/grid.csv"), "{err}");
 }

@@ -168,7 +168,8 @@ impl<'a> Resolver<'a> {
         }
         let step = got[2].map(|(s, _)| s);
         if let Some((s, span)) = got[2] {
-            if !(s > 0.0 && s <= hi - lo) {
+            // Within rounding: 11 L − 10 L falls short of 1 L in binary.
+            if !(s > 0.0 && s <= (hi - lo) * (1.0 + 1e-9)) {
                 self.error(
                     Diagnostic::new(
                         Code::BadDesign,
