@@ -844,7 +844,10 @@ fn simulate(
         Ok(x) => x,
         Err(e) => {
             eprintln!("error: {e}");
-            return EXIT_MODEL;
+            return match e {
+                crate::simulate::Refused::Model(_) => EXIT_MODEL,
+                crate::simulate::Refused::Usage(_) => EXIT_USAGE,
+            };
         }
     };
     for (path, text) in [(&req.csv, Some(&csv)), (&req.plot, svg.as_ref())] {
@@ -895,6 +898,11 @@ pub(crate) fn parse_value(value: &str) -> Result<(f64, Option<units::Dim>), Stri
         })
         .map_or(value.len(), |(i, _)| i);
     let (num, unit) = value.split_at(split);
+    if num.trim().is_empty() {
+        return Err(format!(
+            "`{value}` is not a number: write a number and its unit, e.g. `20 s`, `10 L`"
+        ));
+    }
     let v: f64 = num
         .trim()
         .parse()

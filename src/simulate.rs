@@ -6,7 +6,7 @@ use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
 use shhs_compiler::equations::{StateKind, StateSpace};
 use shhs_compiler::units::Dim;
 use shhs_runtime::table::Table;
-use shhs_runtime::{integrate, Failure, Method, Options, Stats};
+use shhs_runtime::{integrate, Failure, Method, Options, Stats, Time};
 use std::fmt::Write as _;
 use std::time::Instant;
 
@@ -210,14 +210,46 @@ pub struct Outcome {
     pub states: Vec<Vec<f64>>,
 }
 
+/// The most values (rows × columns) a run keeps for its CSV, plots and summary: 1.6 GB.
+pub const MAX_VALUES: f64 = 2e8;
+
+/// Why a run did not start: the model or its tables (`Model`), or a request that cannot
+/// be carried out (`Usage`: an output grid too fine to keep).
+#[derive(Debug)]
+pub enum Refused {
+    Model(String),
+    Usage(String),
+}
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Refused::Model(m) | Refused::Usage(m) => f.write_str(m),
+        }
+    }
+}
+
 /// Simulate; the outcome, the CSV text (empty unless `req.csv` asks for one) and the SVG.
-pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), String> {
+pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), Refused> {
     let t0 = Instant::now();
-    let model = CompiledModel::new(ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
+    let model = CompiledModel::new(ss, &CompileOptions::default())
+        .map_err(|e| Refused::Model(e.to_string()))?;
     let compile = t0.elapsed().as_secs_f64();
-    let series = load_series_with(ss, req.cycle.as_deref())?;
+    let series = load_series_with(ss, req.cycle.as_deref()).map_err(Refused::Model)?;
     let t_end = req.t_end.unwrap_or_else(|| default_t_end(&series));
-    let mut sim = Simulation::new(&model, series)?;
+    // Refused before it runs: a grid of 1e15 rows grew to 16 GB before writing one.
+    if let Some(dt) = req.options.every {
+        let rows = (t_end / dt).floor() + 1.0;
+        let columns = (1 + ss.states.len() + ss.outputs.len()) as f64;
+        if rows * columns > MAX_VALUES {
+            return Err(Refused::Usage(format!(
+                "--every {} s over {} s is {rows:.3e} rows of {columns} values, more than the {MAX_VALUES:.0e} values a run keeps: take a coarser --every or a shorter --t-end",
+                shhs_compiler::graph::fmt_num(dt),
+                shhs_compiler::graph::fmt_num(t_end)
+            )));
+        }
+    }
+    let mut sim = Simulation::new(&model, series).map_err(Refused::Model)?;
     let mut x = sim.initial();
     let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
     let start = Instant::now();
@@ -494,7 +526,7 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 s,
                 "{}: simulated to t = {} s with {} ({status})",
                 ss.name,
-                o.t_end,
+                Time(o.t_end),
                 method.name()
             );
         }
@@ -503,8 +535,8 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 s,
                 "{}: stopped at t = {} s of {} s with {} ({status})",
                 ss.name,
-                f.t,
-                o.t_end,
+                Time(f.t),
+                Time(o.t_end),
                 method.name()
             );
         }

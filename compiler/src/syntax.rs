@@ -139,6 +139,97 @@ fn too_deep(e: Expr) -> Result<Expr, Diagnostic> {
     .help("split it: give parts of it names with `param` or `signal`"))
 }
 
+/// A number or unit written in a way pest would only trip over a token later, on the
+/// next line maybe: `5e ohm` (an exponent without digits) and `5 mm2` (a power without
+/// `^`). Found by a scan outside comments and strings, and named where they are.
+fn malformed_quantity(text: &str, file: FileId) -> Option<Diagnostic> {
+    let b = text.as_bytes();
+    let word_at = |i: usize| {
+        b.get(i)
+            .is_some_and(|c| c.is_ascii_alphanumeric() || *c == b'_')
+    };
+    let mut i = 0;
+    while i < b.len() {
+        match b[i] {
+            b'/' if b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'"' => {
+                i += 1;
+                while i < b.len() && b[i] != b'"' && b[i] != b'\n' {
+                    i += 1;
+                }
+                i += 1;
+            }
+            c if c.is_ascii_alphabetic() || c == b'_' => {
+                while word_at(i) {
+                    i += 1;
+                }
+            }
+            c if c.is_ascii_digit() => {
+                let start = i;
+                while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.') {
+                    i += 1;
+                }
+                if matches!(b.get(i), Some(b'e' | b'E')) {
+                    let mut j = i + 1;
+                    if matches!(b.get(j), Some(b'+' | b'-')) {
+                        j += 1;
+                    }
+                    if !b.get(j).is_some_and(u8::is_ascii_digit) && !word_at(i + 1) {
+                        return Some(
+                            Diagnostic::new(
+                                Code::Syntax,
+                                format!(
+                                    "`{}` is not a number: its exponent has no digits",
+                                    &text[start..j]
+                                ),
+                            )
+                            .label(Span::new(file, start, j), "an exponent needs digits")
+                            .help("write the exponent, e.g. `5e3`, or leave the `e` out"),
+                        );
+                    }
+                    i = j;
+                    continue;
+                }
+                // Spaces, then a unit whose last letters are followed by a digit: `mm2`.
+                let mut j = i;
+                while matches!(b.get(j), Some(b' ' | b'\t')) {
+                    j += 1;
+                }
+                let unit = j;
+                while b.get(j).is_some_and(u8::is_ascii_alphabetic) {
+                    j += 1;
+                }
+                if j > unit && b.get(j).is_some_and(u8::is_ascii_digit) {
+                    let mut k = j;
+                    while b.get(k).is_some_and(u8::is_ascii_digit) {
+                        k += 1;
+                    }
+                    if !word_at(k) {
+                        let (u, p) = (&text[unit..j], &text[j..k]);
+                        return Some(
+                            Diagnostic::new(
+                                Code::Syntax,
+                                format!("`{u}{p}` is not a unit: a power is written with `^`"),
+                            )
+                            .label(Span::new(file, unit, k), "here")
+                            .help(format!("write `{u}^{p}`")),
+                        );
+                    }
+                }
+                i = j.max(i);
+                continue;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
 pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
     if let Some(at) = too_nested(text) {
         return Err(Diagnostic::new(
@@ -147,6 +238,9 @@ pub fn parse_file(text: &str, file: FileId) -> Result<File, Diagnostic> {
         )
         .label(Span::new(file, at, at + 1), "this level is one too many")
         .help("split the expression: give parts of it names with `param` or `signal`"));
+    }
+    if let Some(d) = malformed_quantity(text, file) {
+        return Err(d);
     }
     let mut pairs = ShhsParser::parse(Rule::file, text).map_err(|_| {
         // Parse again, asking pest to record the literal tokens it expected (a bracket, a

@@ -754,3 +754,15 @@ fn units_in_the_csv_header_are_the_ones_an_engineer_writes() {
         "{header}"
     );
 }
+
+/// Times and values as a person reads them: `--t-end NaN` names what is wrong, and a
+/// time of 1e300 s prints as such, not as three hundred digits (issue 16, item 16).
+#[test]
+fn times_and_bad_numbers_read_as_a_person_writes_them() {
+    let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "--t-end", "NaN"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("`NaN` is not a number"), "{err}");
+    let (code, out, err) = shhs(&["simulate", "models/examples/rc.shhs", "--t-end", "1e300s"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("simulated to t = 1e300 s"), "{out}");
+}

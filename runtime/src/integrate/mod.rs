@@ -97,6 +97,21 @@ pub enum FailureKind {
 }
 
 /// Why an integration stopped early: when, and which state is to blame.
+/// A time in seconds as a person reads it: shortest decimal from 1e-4 s to 1e7 s,
+/// else in exponent form (`1e300`, not three hundred digits).
+pub struct Time(pub f64);
+
+impl fmt::Display for Time {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let t = self.0;
+        if t == 0.0 || (1e-4..1e7).contains(&t.abs()) || !t.is_finite() {
+            write!(f, "{t}")
+        } else {
+            write!(f, "{t:e}")
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Failure {
     pub kind: FailureKind,
@@ -110,22 +125,22 @@ impl fmt::Display for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match &self.kind {
             FailureKind::StepSizeUnderflow => {
-                write!(f, "the step size underflowed at t = {} s", self.t)
+                write!(f, "the step size underflowed at t = {} s", Time(self.t))
             }
             FailureKind::NonFinite => {
-                write!(f, "a state became NaN or infinite at t = {} s", self.t)
+                write!(f, "a state became NaN or infinite at t = {} s", Time(self.t))
             }
-            FailureKind::Rhs(e) => write!(f, "the right-hand side failed at t = {} s: {e}", self.t),
+            FailureKind::Rhs(e) => write!(f, "the right-hand side failed at t = {} s: {e}", Time(self.t)),
             FailureKind::TooManySteps => write!(
                 f,
                 "more than the allowed number of steps by t = {} s",
-                self.t
+                Time(self.t)
             ),
-            FailureKind::Invalid(what) => write!(f, "{what} at t = {} s", self.t),
+            FailureKind::Invalid(what) => write!(f, "{what} at t = {} s", Time(self.t)),
             FailureKind::Chattering(k) => write!(
                 f,
                 "condition {k} switches back and forth at t = {} s (chattering); give the switch hysteresis or a smooth_step",
-                self.t
+                Time(self.t)
             ),
         }
     }
