@@ -75,6 +75,7 @@ pub enum Stmt {
     Output(OutputDecl),
     Energy(EnergyDecl),
     Design(DesignDecl),
+    Require(RequireDecl),
     Instance(InstanceDecl),
 }
 
@@ -226,6 +227,14 @@ pub struct EnergyDecl {
 pub struct DesignDecl {
     pub name: Ident,
     pub args: Vec<NamedArg>,
+    pub span: Span,
+}
+
+/// `require V_a > 0 L, "…"`: a condition every parameter set must meet.
+#[derive(Clone, Debug)]
+pub struct RequireDecl {
+    pub cond: Expr,
+    pub message: Option<String>,
     pub span: Span,
 }
 

@@ -289,6 +289,24 @@ pub struct BondGraph {
     pub energies: Vec<Output>,
     /// The model's `design` statements, in the order written.
     pub designs: Vec<Design>,
+    /// Every `require` statement of the model and its instances.
+    pub requirements: Vec<Requirement>,
+}
+
+/// `require V_a > 0 L, "…"`: a condition on parameters that every parameter set must
+/// meet; `equations` checks it with the values in force (`--set`, `--params`).
+#[derive(Clone, Debug)]
+pub struct Requirement {
+    /// A condition of parameters and numbers.
+    pub cond: Expr,
+    /// The condition as written, and the author's reason, for messages.
+    pub text: String,
+    pub message: Option<String>,
+    /// The scope's prefix (`acc.`), empty in the model.
+    pub prefix: String,
+    pub span: Span,
+    /// The instance statement in the model that brought it in.
+    pub instance: Option<Span>,
 }
 
 /// `design V_a(min = 8 L, max = 20 L, step = 1 L)`: a parameter the design studies vary
@@ -466,6 +484,12 @@ impl fmt::Display for BondGraph {
                     )?,
                     None => writeln!(f, "  {} = {} [{}]", p.name, self.show(&p.value), p.dim)?,
                 }
+            }
+        }
+        if !self.requirements.is_empty() {
+            writeln!(f, "requirements")?;
+            for q in &self.requirements {
+                writeln!(f, "  {}", self.show(&q.cond))?;
             }
         }
         if !self.designs.is_empty() {

@@ -16,6 +16,7 @@ pub const MAX_NESTING: usize = 100;
 /// Words that begin a statement: an `if` or `not` before one belongs to another.
 const STATEMENT_WORDS: &[&str] = &[
     "param",
+    "require",
     "signal",
     "output",
     "energy",
@@ -368,6 +369,7 @@ fn is_keyword(r: Rule) -> bool {
             | kw_component
             | kw_model
             | kw_param
+            | kw_require
             | kw_port
             | kw_junction
             | kw_element
@@ -399,10 +401,9 @@ fn describe(r: Rule) -> String {
     match r {
         param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
         | map_decl | kw_map | controller | initial_decl | output_decl | energy_decl
-        | instance_decl | design_decl | kw_param | kw_port | kw_junction | kw_element | kw_bond
-        | kw_input | kw_controller | kw_initial | kw_output | kw_energy | kw_design => {
-            "a statement".into()
-        }
+        | instance_decl | design_decl | require_decl | kw_param | kw_port | kw_junction
+        | kw_element | kw_bond | kw_input | kw_controller | kw_initial | kw_output | kw_energy
+        | kw_design | kw_require => "a statement".into(),
         _ => r.describe().into(),
     }
 }
@@ -671,6 +672,15 @@ impl Lower<'_> {
                 let name = self.ident(child(&mut it));
                 let args = it.map(|a| self.named_arg(a)).collect::<Result<_, _>>()?;
                 Stmt::Design(DesignDecl { name, args, span })
+            }
+            Rule::require_decl => {
+                let cond = self.expr(child(&mut it))?;
+                let message = it.next().map(string_text);
+                Stmt::Require(RequireDecl {
+                    cond,
+                    message,
+                    span,
+                })
             }
             Rule::instance_decl => {
                 let name = self.ident(child(&mut it));

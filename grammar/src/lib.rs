@@ -53,6 +53,7 @@ impl Rule {
             energy_decl | kw_energy => "`energy`",
             kw_integral => "`integral(…)`",
             design_decl | kw_design => "`design NAME(min = …, max = …, step = …)`",
+            require_decl | kw_require => "`require CONDITION, \"why\"`",
             instance_decl => "a component instance `name = Component(…)`",
             expr | if_expr | or_expr | and_expr | not_expr | cmp_expr | add_expr | mul_expr
             | unary | pow_expr | atom => "an expression",

@@ -766,3 +766,16 @@ fn times_and_bad_numbers_read_as_a_person_writes_them() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("simulated to t = 1e300 s"), "{out}");
 }
+
+/// A parameter set that breaks what a component requires of it is refused wherever the
+/// value comes from (issue 16, item 4: `--set V_a=-1L` ran, η_RE −355,883 %).
+#[test]
+fn requirements_hold_for_values_given_on_the_command_line() {
+    let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--set", "V_a=-1L"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("`acc` requires `V_a > 0 m^3`"), "{err}");
+    assert!(err.contains("`acc.V_a` = -1e-3 m^3"), "{err}");
+    let (code, _, err) = shhs(&["equations", "models/shhs.shhs", "--set", "D_tm=0cc/rev"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("`tm` requires `D > 0 m^3/rad`"), "{err}");
+}

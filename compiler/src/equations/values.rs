@@ -12,6 +12,51 @@ use crate::graph::{fmt_num, BondGraph, Kind, Law};
 impl Builder<'_> {
     pub(super) fn check_values(&mut self) {
         let g = self.g;
+        // What the components and the model require of their parameters.
+        for q in &g.requirements {
+            if value(g, &q.cond) != Some(0.0) {
+                continue;
+            }
+            let mut refs = Vec::new();
+            q.cond.refs(&mut refs);
+            let mut values: Vec<String> = Vec::new();
+            for r in refs {
+                if let Ref::Param(i) = r {
+                    let p = &g.params[i as usize];
+                    let shown = match value(g, &p.value) {
+                        Some(v) => format!("`{}` = {} {}", p.name, fmt_num(v), p.dim),
+                        None => format!("`{}`", p.name),
+                    };
+                    if !values.contains(&shown) {
+                        values.push(shown);
+                    }
+                }
+            }
+            let whose = if q.prefix.is_empty() {
+                "the model".to_string()
+            } else {
+                format!("`{}`", q.prefix)
+            };
+            let mut d = Diagnostic::new(
+                Code::BadValue,
+                format!(
+                    "{whose} requires `{}`{}, which does not hold: {}",
+                    q.text,
+                    q.message
+                        .as_ref()
+                        .map(|m| format!(" ({m})"))
+                        .unwrap_or_default(),
+                    values.join(", ")
+                ),
+            )
+            .label(q.span, "required here");
+            if let Some(at) = q.instance {
+                d = d.label(at, "for this instance");
+            }
+            self.diags.push(d.help(
+                "give the parameter a value that meets it, in the model or with `--set`/`--params`",
+            ));
+        }
         for p in &g.params {
             if let Some(v) = value(g, &p.value) {
                 if !v.is_finite() {

@@ -307,6 +307,7 @@ impl<'a> Resolver<'a> {
                 self.energies.push(slot);
                 self.declare(scope, &o.name, Entity::Energy(id));
             }
+            Stmt::Require(q) => self.requires.push((q, scope)),
             Stmt::Design(d) => {
                 if comp.is_model {
                     self.designs.push(d);
@@ -390,7 +391,7 @@ impl<'a> Resolver<'a> {
     }
 
     /// The instance statement in the model that (through nesting) brought `scope` in.
-    fn outermost_instance(&self, scope: ScopeId) -> Option<Span> {
+    pub(super) fn outermost_instance(&self, scope: ScopeId) -> Option<Span> {
         let mut found = None;
         let mut s = Some(scope);
         while let Some(id) = s {

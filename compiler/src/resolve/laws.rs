@@ -447,8 +447,10 @@ impl<'a> Resolver<'a> {
             e.dim = e.dim.mul(Dim::new(0, 0, 1, 0));
         }
         let designs = self.design_vars();
+        let requirements = self.requirements();
         BondGraph {
             designs,
+            requirements,
             name: self.model_name.clone(),
             params,
             inputs,

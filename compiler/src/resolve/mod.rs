@@ -13,6 +13,7 @@ mod laws;
 mod load;
 mod maps;
 mod quasi_static;
+mod require;
 
 pub use quasi_static::selects as selects_storage;
 
@@ -299,6 +300,8 @@ pub(crate) struct Resolver<'a> {
     pub initials: Vec<(&'a ast::InitialDecl, ScopeId)>,
     /// The model's `design` statements (read in the model's scope, 0).
     pub designs: Vec<&'a ast::DesignDecl>,
+    /// Every `require` statement, with the scope (instance) it is read in.
+    pub requires: Vec<(&'a ast::RequireDecl, ScopeId)>,
     pub model_name: String,
 }
 
@@ -325,6 +328,7 @@ impl<'a> Resolver<'a> {
             energies: Vec::new(),
             initials: Vec::new(),
             designs: Vec::new(),
+            requires: Vec::new(),
             model_name: String::new(),
         }
     }
