@@ -119,6 +119,9 @@ fn statement() -> impl Strategy<Value = String> {
         1 => (pick(&NAMES), expression(), quantity(), quantity()).prop_map(|(n, lo, hi, step)| {
             format!("    design {n}(min = {lo}, max = {hi}, step = {step})\n")
         }),
+        1 => (expression(), pick(&[">", "<=", "=="]), quantity()).prop_map(|(e, op, q)| {
+            format!("    require {e} {op} {q}, \"a reason\"\n")
+        }),
         1 => expression().prop_map(|e| format!(
             "    controller k {{\n        state s = 0\n        der(s) = {e}\n        signal u = s\n    }}\n"
         )),
