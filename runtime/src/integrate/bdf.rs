@@ -182,18 +182,17 @@ pub(crate) fn integrate(
     let mut chatter = 0usize;
     let mut last_event = f64::NEG_INFINITY;
     let mut gi = 0;
-    let mut restarts = (0usize, 0usize, 0usize); // steps, failures, setups of earlier solvers
-    let count =
-        |solver: &diffsol::Bdf<'_, _, LS>, restarts: (usize, usize, usize), st: &mut Stats| {
-            let d = solver.get_statistics();
-            st.steps = restarts.0 + d.number_of_steps;
-            st.rejected =
-                restarts.1 + d.number_of_error_test_failures + d.number_of_nonlinear_solver_fails;
-            st.factorizations = restarts.2 + d.number_of_linear_solver_setups;
-        };
+    // One solver for the whole run (a restart resets its state, not its statistics,
+    // which are cumulative): its counts are the run's.
+    let count = |solver: &diffsol::Bdf<'_, _, LS>, st: &mut Stats| {
+        let d = solver.get_statistics();
+        st.steps = d.number_of_steps;
+        st.rejected = d.number_of_error_test_failures + d.number_of_nonlinear_solver_fails;
+        st.factorizations = d.number_of_linear_solver_setups;
+    };
     for &stop in &stops {
         if let Err(e) = solver.set_stop_time(stop) {
-            count(&solver, restarts, &mut stats);
+            count(&solver, &mut stats);
             return fail(diffsol_failure(&e), solver.state().t, None, stats);
         }
         loop {
@@ -211,7 +210,7 @@ pub(crate) fn integrate(
                 stats.jacobians = s.jacobians;
                 (solver.state().t, s.error.clone())
             };
-            count(&solver, restarts, &mut stats);
+            count(&solver, &mut stats);
             let reason = match reason {
                 Ok(r) => r,
                 Err(e) => {
@@ -317,12 +316,7 @@ pub(crate) fn integrate(
                     if o.every.is_none() {
                         observe(t, x);
                     }
-                    // A new solver from (t, x): order one, its history after the jump.
-                    let d = solver.get_statistics();
-                    restarts.0 += d.number_of_steps;
-                    restarts.1 +=
-                        d.number_of_error_test_failures + d.number_of_nonlinear_solver_fails;
-                    restarts.2 += d.number_of_linear_solver_setups;
+                    // The solver from (t, x): order one, its history after the jump.
                     {
                         let st = solver.state_mut();
                         *st.t = t;
@@ -385,15 +379,19 @@ fn write(v: &mut diffsol::NalgebraVec<f64>, x: &[f64]) {
     }
 }
 
+/// diffsol's error as ours: the step-size collapse and the step budget by kind, any
+/// other (40 rejected steps in a row, Newton failing within a step) in diffsol's words.
 fn diffsol_failure(e: &diffsol::error::DiffsolError) -> FailureKind {
-    let text = e.to_string();
-    if text.contains("too small") {
-        FailureKind::StepSizeUnderflow
-    } else if text.contains("maximum number") {
-        FailureKind::TooManySteps
-    } else {
-        FailureKind::Rhs(RhsError {
-            message: format!("diffsol BDF: {text}"),
-        })
+    use diffsol::error::{DiffsolError, OdeSolverError};
+    match e {
+        DiffsolError::OdeSolverError(OdeSolverError::StepSizeTooSmall { .. }) => {
+            FailureKind::StepSizeUnderflow
+        }
+        DiffsolError::OdeSolverError(OdeSolverError::TooManyTimesteps { .. }) => {
+            FailureKind::TooManySteps
+        }
+        _ => FailureKind::Rhs(RhsError {
+            message: format!("diffsol BDF: {e}"),
+        }),
     }
 }
