@@ -50,12 +50,19 @@ pub struct Shhs {
     v_wind: f64,
     v_eps: f64,
     fuel: Arc<Map>,
+    p_cavitation: f64,
 }
 
-/// A valve's smooth opening: conductance above the cracking pressure, leakage always.
+/// A valve's opening: nothing below the cracking pressure, the conductance coming in
+/// over the width along a smooth step that is exactly 0 and 1 outside it; leakage always.
 fn valve((g, p_c, leak, w): (f64, f64, f64, f64), dp: f64) -> f64 {
     let over = dp - p_c;
-    g * (over.max(0.0) + w * (1.0 + (-(over.abs() / w)).exp()).ln()) + leak * dp
+    let u = over / w;
+    let (a, b) = (
+        (-1.0 / u.max(1e-3)).exp(),
+        (-1.0 / (1.0 - u).max(1e-3)).exp(),
+    );
+    g * over * a / (a + b) + leak * dp
 }
 
 fn smooth_step(x: f64, w: f64) -> f64 {
@@ -99,7 +106,7 @@ impl Shhs {
             w_idle: q("w_idle"),
             nrv2: (q("G_nrv"), q("p_crack"), q("nrv2.G_leak"), q("nrv2.dp_w")),
             makeup: (
-                q("G_nrv"),
+                q("G_makeup"),
                 q("makeup.p_crack"),
                 q("makeup.G_leak"),
                 q("makeup.dp_w"),
@@ -122,6 +129,14 @@ impl Shhs {
             v_wind: q("car.v_wind"),
             v_eps: q("car.v_eps"),
             fuel: ss.dag.maps[0].data.clone(),
+            // Folded into the equations as a number: read from the graph.
+            p_cavitation: ss
+                .graph
+                .params
+                .iter()
+                .find(|p| p.name == "p_cavitation")
+                .and_then(|p| p.value.value_with(&|_| None))
+                .expect("the model's p_cavitation"),
         }
     }
 
@@ -193,5 +208,6 @@ impl Shhs {
             * smooth_step(w_pm - 0.5 * s.w_idle, 5.0);
         dx[14] = v;
         dx[15] = q_relief_open;
+        dx[16] = smooth_step(s.p_cavitation - p_mp.min(p_tm).min(p_rp), 0.01e5);
     }
 }

@@ -7,10 +7,12 @@ use shhs_runtime::{integrate, Stats, System};
 
 /// The factor on the tolerance of the forward sensitivities in a gradient run. Held to
 /// the states' own tolerance they decide the steps: over the hybrid's UDDS at rtol 1e-6,
-/// 89,500 steps against a plain run's 24,900. At 100× the gradient's components stay
-/// within 4e-4 of a run at rtol 1e-9 (measured: η_EE's gradient in V_a, D_mp, D_tm, P0)
-/// in 30,700 steps; out of error control altogether they drift by up to 3 %.
-pub const SENSITIVITY_TOLERANCE: f64 = 100.0;
+/// 89,500 steps against a plain run's 24,900; out of error control altogether they drift
+/// by up to 3 %. With check valves that pass nothing below cracking, 100× left dη/dV_a
+/// over the first 200 s 0.7 % from a run at rtol 1e-10, 30× 0.6 % or 0.07 % as the steps
+/// fell; 20× keeps every component within 7e-4 in 7,487 steps against a plain run's
+/// 3,935 (10×: 1e-4, in 8,751; the test asks for 1e-3 in under twice a plain run).
+pub const SENSITIVITY_TOLERANCE: f64 = 20.0;
 
 /// What one design scored. `objective` is minimised (η enters as −η).
 #[derive(Clone, Debug)]

@@ -182,13 +182,15 @@ pub struct Spec {
 }
 
 /// The series hybrid's constraints (used when its outputs exist): the relief valve stays
-/// shut, the accumulator is neither over its rating nor empty (1 mL of oil). (The smooth
+/// shut, the accumulator is neither over its rating nor empty (1 mL of oil), and no
+/// line falls below the oil's cavitation floor (0.3 bar absolute). (The smooth
 /// `relief_volume <= 1 mL`, an integral with an exact gradient, was tried in its place:
 /// BFGS stalled on it, infeasible, after 27 evaluations; it stays available to `--limit`.)
-pub const DEFAULT_LIMITS: [&str; 3] = [
+pub const DEFAULT_LIMITS: [&str; 4] = [
     "max(p_motor) <= 40 MPa",
     "max(p_acc) <= 40 MPa",
     "min(V_oil_acc) >= 1 mL",
+    "min(p_low) >= -0.7 bar",
 ];
 
 impl Problem {

@@ -779,3 +779,42 @@ fn requirements_hold_for_values_given_on_the_command_line() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("`tm` requires `D > 0 m^3/rad`"), "{err}");
 }
+
+/// Over the whole UDDS no line of the flagship falls below the oil's cavitation floor
+/// (0.3 bar absolute): its check valves pass nothing below cracking, and its make-up
+/// valve feeds the motor's suction (the pump side fell to −2.08 bar gauge, the motor
+/// inlet to −1.25 bar, below vacuum for 224 s; issue 16, item 3).
+#[test]
+fn the_flagship_never_pulls_its_oil_below_the_cavitation_floor() {
+    let csv = temp("cavitation.csv");
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "models/shhs.shhs",
+        "--method",
+        "rodas4",
+        "-o",
+        &csv,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h.starts_with(&format!("{name} [")))
+            .unwrap()
+    };
+    let (p_low, p_pump) = (col("p_low"), col("p_pump"));
+    let mut lowest = f64::INFINITY;
+    for l in lines.filter(|l| !l.starts_with('#')) {
+        let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
+        assert!(f[p_pump] >= f[p_low], "{l}");
+        lowest = lowest.min(f[p_low]);
+    }
+    assert!(
+        lowest >= -0.7e5 && lowest < 0.0,
+        "lowest gauge pressure {lowest} Pa"
+    );
+    assert!(out.contains("t_cavitation = "), "{out}");
+}

@@ -96,6 +96,16 @@ fn check_valve_passes_forwards_and_blocks_backwards() {
     let forward = x[r.state("V_passed")];
     let expect = 1e-10 * (40e5 - 2e5) + 1e-14 * 40e5; // fully open, plus the leakage, 1 s
     assert!(rel(forward, expect) < 1e-6, "{forward} vs {expect}");
+    // Below cracking only the stated leakage passes, and at no drop nothing at all.
+    for (p_a, leak) in [(11e5, 1e-14 * 1e5), (10e5, 0.0), (11.9e5, 1e-14 * 1.9e5)] {
+        let (x, _) = r.at(1.0, &[("p_a", p_a)]);
+        let passed = x[r.state("V_passed")];
+        assert!(
+            (passed - leak).abs() <= 1e-12 * leak.max(1e-20),
+            "Δp = {} bar: {passed} m^3, the leak alone is {leak}",
+            (p_a - 10e5) / 1e5
+        );
+    }
     let (x, _) = r.at(1.0, &[("p_a", 10e5), ("p_b", 50e5)]);
     let backward = x[r.state("V_passed")];
     // Backwards only the shut valve's leakage passes.
