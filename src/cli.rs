@@ -305,7 +305,8 @@ struct SetArgs {
     params: Option<String>,
     /// Hold storages in equilibrium: `--quasi-static '*.oil'` (names, an instance for all
     /// its storages, `*` patterns; comma-separated). Each loses its state: its pressure
-    /// (or force) follows from the flows at every instant, and the fast mode it made goes.
+    /// (or force) follows from the flows at every instant, so the fast mode it made is
+    /// gone.
     #[arg(long = "quasi-static", value_name = "STORAGES", value_delimiter = ',')]
     quasi_static: Vec<String>,
     /// A name that selects nothing in this model is no error (`compare`).

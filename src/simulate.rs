@@ -103,10 +103,10 @@ pub fn load_series_with(ss: &StateSpace, cycle: Option<&str>) -> Result<Vec<Seri
             .collect();
         if let Some(k) = times.windows(2).position(|w| w[1] <= w[0]) {
             return Err(format!(
-                "{}: the time column `{}` does not increase at row {}",
+                "{}:{}: the time column `{}` does not increase",
                 u.path,
-                u.time_column,
-                k + 2
+                t.lines[k + 1],
+                u.time_column
             ));
         }
         let values: Vec<f64> = col(&u.column)?.iter().map(|v| v * u.factor).collect();

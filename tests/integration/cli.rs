@@ -378,6 +378,17 @@ fn a_malformed_cycle_row_is_reported_by_its_line() {
     ]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("line 4") && err.contains("`fast`"), "{err}");
+    // A time that goes back is named by the file's line, comments counted (it said
+    // "row 3" for line 5).
+    std::fs::write(&bad, "cycSecs,cycMps\n# a comment\n0,0\n2,0.5\n1,0\n").unwrap();
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        &bad,
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains(&format!("{bad}:5: the time column")), "{err}");
 }
 
 #[test]

@@ -239,6 +239,29 @@ fn hostile_sizes_and_shapes_are_diagnosed() {
     }
 }
 
+/// Components nested past the limit are one diagnostic, not a false "port not bonded"
+/// before it and an unbonded source after it (issue 16, item 16).
+#[test]
+fn nesting_too_deep_is_one_diagnostic() {
+    use shhs_compiler::MemoryLoader;
+    let mut text = String::from(
+        "component C0 {\n    port a: hydraulic\n    element r: R(hydraulic, r = 1 Pa*s/m^3)\n    bond a -> r\n}\n",
+    );
+    for k in 1..70 {
+        text += &format!(
+            "component C{k} {{\n    port a: hydraulic\n    inner = C{}()\n    bond a -> inner.a\n}}\n",
+            k - 1
+        );
+    }
+    text += "model M {\n    element src: Sf(hydraulic, flow = 1 m^3/s)\n    top = C69()\n    bond src -> top.a\n}\n";
+    let loader = MemoryLoader::default().with("m.shhs", &text);
+    let Err(f) = check("m.shhs", &loader, &Overrides::default()) else {
+        panic!("should not check");
+    };
+    let messages: Vec<&str> = f.diagnostics.iter().map(|d| d.message.as_str()).collect();
+    assert_eq!(messages, ["components nest deeper than 64 levels"]);
+}
+
 /// A mistake past column 65,535 of its line is rendered with its place (miette's
 /// snippet panicked there): an unknown name, a syntax error.
 #[test]

@@ -39,6 +39,9 @@ impl<'a> Resolver<'a> {
                 .unwrap_or(&port.name)
                 .to_string();
             let (inside, outside) = (self.ports[p].inside.clone(), self.ports[p].outside.clone());
+            if self.ports[p].tainted {
+                continue; // its error is reported where it began
+            }
             let mut ok = true;
             if inside.is_empty() {
                 self.error(

@@ -242,6 +242,7 @@ impl<'a> Resolver<'a> {
                     inside: Vec::new(),
                     outside: Vec::new(),
                     bond: None,
+                    tainted: false,
                 });
                 self.declare(scope, &p.name, Entity::Port(id));
             }
@@ -661,24 +662,23 @@ impl<'a> Resolver<'a> {
     }
 
     /// Mark what a bond end touches as already in error.
+    /// Mark what an end touches as having an error reported already, through every
+    /// chain of ports it is on (an instance that failed leaves its callers' ports and
+    /// the elements bonded to them without a bond, which is no new mistake).
     pub(super) fn taint(&mut self, end: End) {
-        match end {
-            End::Node(e) => self.elements[e as usize].tainted = true,
-            End::Port(p) => {
-                let raw: Vec<u32> = self.ports[p as usize]
-                    .inside
-                    .iter()
-                    .chain(&self.ports[p as usize].outside)
-                    .copied()
-                    .collect();
-                for b in raw {
-                    for e in [
-                        self.raw_bonds[b as usize].from,
-                        self.raw_bonds[b as usize].to,
-                    ] {
-                        if let End::Node(n) = e {
-                            self.elements[n as usize].tainted = true;
-                        }
+        let mut work = vec![end];
+        while let Some(end) = work.pop() {
+            match end {
+                End::Node(e) => self.elements[e as usize].tainted = true,
+                End::Port(p) => {
+                    let port = &mut self.ports[p as usize];
+                    if std::mem::replace(&mut port.tainted, true) {
+                        continue;
+                    }
+                    let raw: Vec<u32> = port.inside.iter().chain(&port.outside).copied().collect();
+                    for b in raw {
+                        let rb = &self.raw_bonds[b as usize];
+                        work.extend([rb.from, rb.to].into_iter().filter(|&x| x != end));
                     }
                 }
             }

@@ -260,6 +260,9 @@ pub(crate) struct PortSlot {
     pub outside: Vec<u32>,
     /// The final bond it became part of.
     pub bond: Option<u32>,
+    /// On a path with an error already reported (a bond to an instance that failed):
+    /// no further diagnostic about how it is bonded.
+    pub tainted: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
