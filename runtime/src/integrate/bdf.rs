@@ -171,8 +171,9 @@ pub(crate) fn integrate(
             return fail(kind, t0, None, stats);
         }
     };
+    // Beyond the steps the stops force, as for the one-step methods.
     *diffsol::OdeSolverConfig::as_base_mut(solver.config_mut()).maximum_number_timesteps =
-        o.max_steps;
+        o.max_steps.saturating_add(stops.len());
     observe(t0, x);
 
     let mut g0 = vec![0.0; nc];

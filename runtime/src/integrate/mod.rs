@@ -50,6 +50,8 @@ pub struct Options {
     pub h_max: f64,
     /// Take steps of exactly this size with no error control (for convergence studies).
     pub fixed_step: Option<f64>,
+    /// Steps (accepted and rejected) a run may take beyond one per stop (output time,
+    /// table sample).
     pub max_steps: usize,
 }
 
@@ -263,9 +265,12 @@ pub fn integrate(
     // Events found in a row at nearly one time: a sliding mode, no longer located.
     let mut chatter = 0usize;
     let mut last_event = f64::NEG_INFINITY;
+    // The steps a run may take beyond the ones its stops force (every output time and
+    // table sample ends a step): a fine output grid is no runaway integration.
+    let budget = o.max_steps.saturating_add(stops.len());
     for &stop in &stops {
         while t < stop {
-            if stats.steps + stats.rejected >= o.max_steps {
+            if stats.steps + stats.rejected >= budget {
                 return fail(FailureKind::TooManySteps, t, None, stats);
             }
             let last = h >= stop - t;

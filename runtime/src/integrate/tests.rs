@@ -511,3 +511,53 @@ fn a_step_to_a_crossing_that_fails_is_shortened() {
     assert_eq!(s.events, 1);
     assert!((x[0] - 1.5).abs() < 1e-9, "{}", x[0]);
 }
+
+/// Output times end steps but do not spend the step budget: a grid of more points than
+/// `max_steps` completes with every method (the flagship at `--every 0.5ms` stopped at
+/// t = 999 s as "more than the allowed number of steps"), and a runaway still fails.
+#[test]
+fn an_output_grid_does_not_spend_the_step_budget() {
+    for method in [Method::Dopri5, Method::Rodas4, Method::Bdf] {
+        let o = Options {
+            method,
+            every: Some(1e-3),
+            max_steps: 100,
+            ..Options::default()
+        };
+        let mut x = [1.0];
+        let mut rows = 0usize;
+        integrate(
+            &mut ode(1, |_, x, d| d[0] = -x[0]),
+            0.0,
+            1.0,
+            &mut x,
+            &o,
+            &mut |_, _| rows += 1,
+        )
+        .unwrap_or_else(|f| panic!("{method:?}: {f}"));
+        assert!(rows >= 1001, "{method:?}: {rows} rows");
+        assert!(
+            ((x[0] - (-1.0f64).exp()) / x[0]).abs() < 1e-5,
+            "{method:?}: {}",
+            x[0]
+        );
+        // Without the grid, 100 steps do not reach a stiff decay's end at rtol 1e-12.
+        let tight = Options {
+            method,
+            rtol: 1e-12,
+            atol: 1e-16,
+            max_steps: 100,
+            ..Options::default()
+        };
+        let mut x = [1.0];
+        let r = integrate(
+            &mut ode(1, |t, _, d| d[0] = (50.0 * t).sin()),
+            0.0,
+            100.0,
+            &mut x,
+            &tight,
+            &mut |_, _| {},
+        );
+        assert!(r.is_err(), "{method:?}: 100 steps sufficed");
+    }
+}
