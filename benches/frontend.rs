@@ -1,11 +1,14 @@
-//! Front-end cost against model size: `shhs check` of generated RC ladders of 1,000 and
-//! 10,000 elements. The cost should grow linearly: the printed ratio should be near 10.
+//! Cost against model size: `shhs check` and the state equations of generated RC ladders
+//! of 1,000 and 10,000 elements, and the whole pipeline (text to native code) of chains
+//! of 1,000 and 10,000 component instances. The cost should grow linearly: the printed
+//! ratios should be near 10.
 
 use criterion::{criterion_group, BenchmarkId, Criterion};
 use shhs_compiler::equations::derive;
 use shhs_compiler::{check, MemoryLoader, Overrides};
 
-use shhs::generate::ladder;
+use shhs::generate::{chain, ladder};
+use shhs_compiler::codegen::{CompileOptions, CompiledModel};
 
 fn frontend(c: &mut Criterion) {
     let mut g = c.benchmark_group("check_ladder");
@@ -43,7 +46,32 @@ fn derivation(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, frontend, derivation);
+/// Text to native code: check, derive, compile (Jacobian and all), for chains of
+/// component instances (30,000 elements at 10,000 instances).
+fn pipeline(c: &mut Criterion) {
+    let mut g = c.benchmark_group("compile_chain");
+    g.sample_size(10);
+    for n in [1_000usize, 10_000] {
+        let text = chain(n);
+        let loader = MemoryLoader::default().with("chain.shhs", &text);
+        g.bench_with_input(BenchmarkId::from_parameter(n), &loader, |b, l| {
+            b.iter(|| {
+                let graph = check("chain.shhs", l, &Overrides::default())
+                    .expect("checks")
+                    .graph;
+                let ss = derive(&graph).expect("derives");
+                CompiledModel::new(&ss, &CompileOptions::default())
+                    .expect("compiles")
+                    .ss
+                    .states
+                    .len()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, frontend, derivation, pipeline);
 
 fn main() {
     benches();
@@ -55,7 +83,7 @@ fn main() {
 
 /// Read criterion's estimates back and print the 10k/1k ratios.
 fn report_ratio() {
-    for group in ["check_ladder", "derive_ladder"] {
+    for group in ["check_ladder", "derive_ladder", "compile_chain"] {
         if let (Some(a), Some(b)) = (mean(group, 1_000), mean(group, 10_000)) {
             println!(
                 "{group}: 10,000 / 1,000 elements = {:.2}× the time (linear would be 10×)",

@@ -960,6 +960,19 @@ fn with_model(
         }
         Ok(_) => {}
     }
+    // The file named on the command line must be text, as it must exist (exit 2 for
+    // both); an import that is not is the model's error.
+    if let Ok(bytes) = std::fs::read(file) {
+        if let Err(e) = std::str::from_utf8(&bytes) {
+            let before = &bytes[..e.valid_up_to()];
+            let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+            let col = before.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
+            eprintln!(
+                "error: `{file}` is not UTF-8 text: the first byte that is not is at line {line}, byte {col} of it"
+            );
+            return EXIT_USAGE;
+        }
+    }
     let mut items = Vec::new();
     if let Some(path) = &set.params {
         match read_params(path) {

@@ -495,13 +495,80 @@ impl Dag {
         roots.iter().map(|r| d[r]).collect()
     }
 
+    /// ∂root/∂leaf for every root and every leaf: one column per leaf, of (root index,
+    /// derivative) for the roots that depend on the leaf (every other is zero). Each
+    /// column is built over the leaf's forward cone alone (the nodes that depend on it),
+    /// so a model whose states each touch a few equations costs time and memory linear in
+    /// its size, where a pass over every node per leaf (`derivative`) costs its square.
+    pub fn derivatives(&mut self, roots: &[Id], leaves: &[Node]) -> Vec<Vec<(u32, Id)>> {
+        let zero = self.num(0.0);
+        let order = self.reachable(roots);
+        // Parents within the reachable part, by child.
+        let mut parents: HashMap<Id, Vec<Id>> =
+            HashMap::with_capacity_and_hasher(order.len(), Default::default());
+        for &id in &order {
+            let kids: &[Id] = match self.node(id) {
+                Node::Un(_, a) => &[a],
+                Node::Bin(_, a, b) => &[a, b],
+                Node::Select(c, a, b) => &[c, a, b],
+                _ => &[],
+            };
+            for &k in kids {
+                parents.entry(k).or_default().push(id);
+            }
+        }
+        let reach: HashMap<Id, ()> = order.iter().map(|&i| (i, ())).collect();
+        // Which roots a node is (a node may be several).
+        let mut root_at: HashMap<Id, Vec<u32>> = HashMap::default();
+        for (k, &r) in roots.iter().enumerate() {
+            root_at.entry(r).or_default().push(k as u32);
+        }
+        let mut columns = Vec::with_capacity(leaves.len());
+        let mut seen: HashMap<Id, ()> = HashMap::default();
+        for &leaf in leaves {
+            let Some(&lid) = self.index.get(&leaf).filter(|id| reach.contains_key(id)) else {
+                columns.push(Vec::new());
+                continue;
+            };
+            // The cone, in id (topological) order.
+            seen.clear();
+            let mut stack = vec![lid];
+            let mut cone = Vec::new();
+            while let Some(id) = stack.pop() {
+                if seen.insert(id, ()).is_some() {
+                    continue;
+                }
+                cone.push(id);
+                if let Some(ps) = parents.get(&id) {
+                    stack.extend(ps.iter().copied());
+                }
+            }
+            cone.sort_unstable();
+            let mut d: HashMap<Id, Id> =
+                HashMap::with_capacity_and_hasher(cone.len(), Default::default());
+            let mut column = Vec::new();
+            for id in cone {
+                let dv = self.derive_node(id, leaf, &d);
+                d.insert(id, dv);
+                if dv != zero {
+                    for &k in root_at.get(&id).map_or(&[][..], Vec::as_slice) {
+                        column.push((k, dv));
+                    }
+                }
+            }
+            columns.push(column);
+        }
+        columns
+    }
+
     fn derive_node(&mut self, id: Id, leaf: Node, d: &HashMap<Id, Id>) -> Id {
         let zero = self.num(0.0);
         let n = self.node(id);
         if n == leaf {
             return self.num(1.0);
         }
-        let dd = |x: Id| d[&x];
+        // A child outside the leaf's cone (see `derivatives`) does not depend on it.
+        let dd = |x: Id| d.get(&x).copied().unwrap_or(zero);
         match n {
             Node::Const(..)
             | Node::Time

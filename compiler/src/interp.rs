@@ -33,10 +33,9 @@ impl Interp {
         roots.extend(ss.outputs.iter().map(|o| o.value));
         roots.extend(ss.unknowns.iter().map(|u| u.residual));
         roots.extend(ss.states.iter().map(|s| s.initial));
-        roots.extend(parts.drdz.iter().flatten());
-        roots.extend(parts.dfdx.iter().flatten());
-        roots.extend(parts.dfdz.iter().flatten());
-        roots.extend(parts.drdx.iter().flatten());
+        for m in [&parts.drdz, &parts.dfdx, &parts.dfdz, &parts.drdx] {
+            roots.extend(m.nonzeros().map(|(_, _, e)| e));
+        }
         let order = ss.dag.reachable(&roots);
         let n = ss.dag.len();
         let z = vec![0.0; ss.unknowns.len()];
@@ -125,7 +124,7 @@ impl Interp {
         });
         let j = DMatrix::from_fn(n, n, |a, b| {
             let (ka, kb) = (block.unknowns[a] as usize, block.unknowns[b] as usize);
-            self.vals[self.parts.drdz[ka][kb] as usize]
+            self.vals[self.parts.drdz.get(ka, kb) as usize]
         });
         (r, j)
     }
@@ -292,13 +291,13 @@ impl Interp {
         let v = |id: Id| self.vals[id as usize];
         let nx = x.len();
         let nz = self.z.len();
-        let fx = DMatrix::from_fn(nx, nx, |i, j| v(self.parts.dfdx[i][j]));
+        let fx = DMatrix::from_fn(nx, nx, |i, j| v(self.parts.dfdx.get(i, j)));
         if nz == 0 {
             return Ok(fx);
         }
-        let fz = DMatrix::from_fn(nx, nz, |i, j| v(self.parts.dfdz[i][j]));
-        let rz = DMatrix::from_fn(nz, nz, |i, j| v(self.parts.drdz[i][j]));
-        let rx = DMatrix::from_fn(nz, nx, |i, j| v(self.parts.drdx[i][j]));
+        let fz = DMatrix::from_fn(nx, nz, |i, j| v(self.parts.dfdz.get(i, j)));
+        let rz = DMatrix::from_fn(nz, nz, |i, j| v(self.parts.drdz.get(i, j)));
+        let rx = DMatrix::from_fn(nz, nx, |i, j| v(self.parts.drdx.get(i, j)));
         let dzdx = rz.lu().solve(&rx).ok_or_else(|| self.failure(0, 0))?;
         Ok(fx - fz * dzdx)
     }

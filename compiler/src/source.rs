@@ -110,6 +110,27 @@ impl fmt::Display for Location<'_> {
     }
 }
 
+/// A file written with lone carriage returns for line ends (classic Mac OS) read as
+/// lines: each `\r` not followed by `\n` becomes `\n`, byte for byte, so that spans
+/// are still the file's offsets and a `//` comment ends where its line does.
+pub fn lone_cr_to_lf(text: String) -> String {
+    if !text.contains('\r') {
+        return text;
+    }
+    let b = text.as_bytes();
+    let out: Vec<u8> = (0..b.len())
+        .map(|i| {
+            if b[i] == b'\r' && b.get(i + 1) != Some(&b'\n') {
+                b'\n'
+            } else {
+                b[i]
+            }
+        })
+        .collect();
+    // Only ASCII bytes changed, for ASCII bytes: still UTF-8.
+    String::from_utf8(out).unwrap_or(text)
+}
+
 /// Where the compiler gets the text of files it is asked to read.
 pub trait Loader {
     /// The text of `path` (already joined to the importing file's folder).

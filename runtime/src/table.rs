@@ -35,10 +35,12 @@ pub struct Table {
 }
 
 fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    // A line ends at `\n`, `\r\n` or a lone `\r` (classic Mac OS).
     text.trim_start_matches('\u{feff}')
         .split('\n')
+        .flat_map(|l| l.strip_suffix('\r').unwrap_or(l).split('\r'))
         .enumerate()
-        .map(|(i, l)| (i + 1, l.trim_end_matches('\r').trim()))
+        .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
 }
 
@@ -125,6 +127,13 @@ mod tests {
         assert!(e.message.contains("`x`"));
         let e = Table::parse("a,b\n0,1,2\n").unwrap_err();
         assert_eq!(e.line, 2);
+    }
+
+    #[test]
+    fn lone_carriage_returns_end_lines() {
+        let t = Table::parse("time,speed\r# c\r0,0\r1,2.5\r").unwrap();
+        assert_eq!(t.column("speed").unwrap(), [0.0, 2.5]);
+        assert_eq!(t.lines, [3, 4]);
     }
 
     #[test]

@@ -829,3 +829,20 @@ fn the_flagship_never_pulls_its_oil_below_the_cavitation_floor() {
     );
     assert!(out.contains("t_cavitation = "), "{out}");
 }
+
+/// A model file that is not UTF-8 is a usage error naming the place, as a missing one
+/// is (it was exit 1, `import-missing`); lone carriage returns end lines, so a `//`
+/// comment does not swallow the model (a CR-only file "defined no model").
+#[test]
+fn model_files_not_utf8_or_with_cr_line_ends() {
+    let bad = temp("latin1.shhs");
+    std::fs::write(&bad, b"model M {\n    param R = 5 ohm \xff\n}\n").unwrap();
+    let (code, _, err) = shhs(&["check", &bad]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("not UTF-8") && err.contains("line 2"), "{err}");
+    let cr = temp("classic-mac.shhs");
+    std::fs::write(&cr, "// an RC circuit\rmodel M {\r    param R = 2 ohm\r    element c: C(electrical, c = 1 F)\r    element r: R(r = R)\r    junction j: 1\r    bond c -> j -> r\r}\r").unwrap();
+    let (code, out, err) = shhs(&["check", &cr]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("model M"), "{out}");
+}

@@ -49,6 +49,8 @@ pub struct Function {
     raw: RawFn,
     pub lens: Lens,
     pub outputs: usize,
+    /// Some results are constant zeros the code does not store: `call` fills them.
+    zeros: bool,
 }
 
 /// How many values each argument array holds.
@@ -66,10 +68,15 @@ impl Function {
     /// # Safety
     /// `code` must be generated code with the ABI above for these lengths, alive for as
     /// long as the `Function` is used.
-    pub(crate) unsafe fn new(code: *const u8, lens: Lens, outputs: usize) -> Function {
+    pub(crate) unsafe fn new(code: *const u8, lens: Lens, outputs: usize, zeros: bool) -> Function {
         // SAFETY: the caller promises `code` has the `RawFn` signature.
         let raw = unsafe { std::mem::transmute::<*const u8, RawFn>(code) };
-        Function { raw, lens, outputs }
+        Function {
+            raw,
+            lens,
+            outputs,
+            zeros,
+        }
     }
 
     /// Run it. Panics if a slice has the wrong length (a bug in the caller, never input).
@@ -83,6 +90,9 @@ impl Function {
         assert_eq!(u.len(), self.lens.u, "inputs");
         assert_eq!(z.len(), self.lens.z, "unknowns");
         assert_eq!(out.len(), self.outputs, "results");
+        if self.zeros {
+            out.fill(0.0);
+        }
         // SAFETY: the lengths match what the code was generated for (checked above), and
         // the code is alive (see the module's Safety section).
         unsafe {

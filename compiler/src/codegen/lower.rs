@@ -20,19 +20,23 @@ pub struct Derived {
     pub slot: HashMap<Id, u32>,
 }
 
-/// Emit code computing `roots` into `out[k]`; `args` are the function's parameters
-/// `(t, x, p, u, z, out)`.
+/// Emit code computing each `(k, root)` of `outs` into `out[k]`; `args` are the
+/// function's parameters `(t, x, p, u, z, out)`. A root that is the constant zero is not
+/// stored, nor is any index `outs` leaves out (a Jacobian is mostly zeros, and storing
+/// each made its code quadratic in the model's size): the caller zero-fills `out` first
+/// (`abi::Function` does, for a function that leaves any out).
 pub fn emit(
     b: &mut FunctionBuilder,
     dag: &Dag,
-    roots: &[Id],
+    outs: &[(u32, Id)],
     args: &[Value],
     imports: &Imports,
     derived: &Derived,
 ) {
     let (t, x, p, u, z, out) = (args[0], args[1], args[2], args[3], args[4], args[5]);
     let mf = MemFlagsData::trusted().with_readonly();
-    let order = reachable(dag, roots, derived);
+    let roots: Vec<Id> = outs.iter().map(|&(_, r)| r).collect();
+    let order = reachable(dag, &roots, derived);
     let mut v: HashMap<Id, Value> = HashMap::with_capacity(order.len());
     let zero = b.ins().f64const(0.0);
     let one = b.ins().f64const(1.0);
@@ -141,8 +145,10 @@ pub fn emit(
         v.insert(id, val);
     }
     let store = MemFlagsData::trusted();
-    for (k, r) in roots.iter().enumerate() {
-        b.ins().store(store, v[r], out, offset(k as u32));
+    for &(k, r) in outs {
+        if dag.constant(r) != Some(0.0) {
+            b.ins().store(store, v[&r], out, offset(k));
+        }
     }
 }
 

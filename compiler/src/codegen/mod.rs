@@ -16,7 +16,7 @@ pub use sensitivity::Sensitivity;
 pub use simulation::{Series, Simulation};
 
 use crate::dag::Id;
-use crate::equations::StateSpace;
+use crate::equations::{Sparse, StateSpace};
 use cranelift_codegen::ir::{types, AbiParam, InstBuilder};
 use cranelift_codegen::settings::{self, Configurable};
 use cranelift_frontend::{FunctionBuilder, FunctionBuilderContext};
@@ -92,16 +92,34 @@ pub struct CompiledModel {
     _module: abi::CodeOwner,
 }
 
-fn column_major(m: &[Vec<Id>]) -> Vec<Id> {
-    let rows = m.len();
-    let cols = m.first().map_or(0, |r| r.len());
-    let mut out = Vec::with_capacity(rows * cols);
-    for j in 0..cols {
-        for row in m {
-            out.push(row[j]);
+/// What a function stores: (index into `out`, node), and how long `out` is.
+struct Out {
+    len: usize,
+    at: Vec<(u32, Id)>,
+}
+
+impl Out {
+    /// `out[k] = roots[k]`.
+    fn dense(roots: Vec<Id>) -> Out {
+        Out {
+            len: roots.len(),
+            at: roots
+                .into_iter()
+                .enumerate()
+                .map(|(k, r)| (k as u32, r))
+                .collect(),
         }
     }
-    out
+    /// A matrix, column-major, its zeros not stored (the caller's buffer is zero-filled).
+    fn column_major(m: &Sparse) -> Out {
+        Out {
+            len: m.rows * m.cols,
+            at: m
+                .nonzeros()
+                .map(|(i, j, e)| ((i + m.rows * j) as u32, e))
+                .collect(),
+        }
+    }
 }
 
 impl CompiledModel {
@@ -113,28 +131,24 @@ impl CompiledModel {
         let initial: Vec<Id> = ss.states.iter().map(|s| s.initial).collect();
         let outputs: Vec<Id> = ss.outputs.iter().map(|o| o.value).collect();
         let has_z = !ss.unknowns.is_empty();
-        let zero = |id: &Id| ss.dag.constant(*id) == Some(0.0);
         let quadratures = (0..ss.states.len())
             .rev()
-            .take_while(|&j| {
-                parts.dfdx.iter().all(|row| zero(&row[j]))
-                    && parts.drdx.iter().all(|row| zero(&row[j]))
-            })
+            .take_while(|&j| parts.dfdx.column_is_zero(j) && parts.drdx.column_is_zero(j))
             .count();
         let conditions = ss.conditions();
-        let mut groups: Vec<(String, Vec<Id>)> = Vec::new();
-        let mut group = |name: &str, roots: Vec<Id>| groups.push((name.to_string(), roots));
+        let mut groups: Vec<(String, Out)> = Vec::new();
+        let mut group = |name: &str, out: Out| groups.push((name.to_string(), out));
         if !conditions.is_empty() {
-            group("conditions", conditions);
+            group("conditions", Out::dense(conditions));
         }
-        group("rhs", ss.dxdt.clone());
-        group("dfdx", column_major(&parts.dfdx));
-        group("outputs", outputs);
-        group("initial", initial);
+        group("rhs", Out::dense(ss.dxdt.clone()));
+        group("dfdx", Out::column_major(&parts.dfdx));
+        group("outputs", Out::dense(outputs));
+        group("initial", Out::dense(initial));
         if has_z {
-            group("dfdz", column_major(&parts.dfdz));
-            group("drdx", column_major(&parts.drdx));
-            group("drdz", column_major(&parts.drdz));
+            group("dfdz", Out::column_major(&parts.dfdz));
+            group("drdx", Out::column_major(&parts.drdx));
+            group("drdz", Out::column_major(&parts.drdz));
         }
         for (bi, block) in ss.blocks.iter().enumerate() {
             let r: Vec<Id> = block
@@ -145,20 +159,23 @@ impl CompiledModel {
             let mut system = r.clone();
             for &kb in &block.unknowns {
                 for &ka in &block.unknowns {
-                    system.push(parts.drdz[ka as usize][kb as usize]);
+                    system.push(parts.drdz.get(ka as usize, kb as usize));
                 }
             }
-            group(&format!("block{bi}_r"), r);
-            group(&format!("block{bi}_system"), system);
+            group(&format!("block{bi}_r"), Out::dense(r));
+            group(&format!("block{bi}_system"), Out::dense(system));
         }
         if !opts.sensitivities.is_empty() {
-            group("dfdp", column_major(&parts.dfdp));
-            group("dx0dp", column_major(&parts.dx0dp));
+            group("dfdp", Out::column_major(&parts.dfdp));
+            group("dx0dp", Out::column_major(&parts.dx0dp));
             if has_z {
-                group("drdp", column_major(&parts.drdp));
+                group("drdp", Out::column_major(&parts.drdp));
             }
         }
-        let all: Vec<Id> = groups.iter().flat_map(|(_, r)| r.iter().copied()).collect();
+        let all: Vec<Id> = groups
+            .iter()
+            .flat_map(|(_, o)| o.at.iter().map(|&(_, r)| r))
+            .collect();
         let hoisted = parameter_only(&ss.dag, &all);
         let derived = lower::Derived {
             np: ss.params.len() as u32,
@@ -178,6 +195,14 @@ impl CompiledModel {
 
         let mut flags = settings::builder();
         flags.set("opt_level", "speed").map_err(|e| err(&e))?;
+        // Cranelift checks its IR after every pass: a tenth of the compile time. The tests
+        // (a debug build) keep the check; a release build trusts the lowering they test.
+        let verify = if cfg!(debug_assertions) {
+            "true"
+        } else {
+            "false"
+        };
+        flags.set("enable_verifier", verify).map_err(|e| err(&e))?;
         flags
             .set("use_colocated_libcalls", "false")
             .map_err(|e| err(&e))?;
@@ -201,18 +226,23 @@ impl CompiledModel {
         };
 
         // The derived values are computed from the parameters alone, without derived values.
-        g.function("derived", &ss, &hoisted, &lower::Derived::default())?;
-        for (name, roots) in &groups {
-            g.function(name, &ss, roots, &derived)?;
+        g.function(
+            "derived",
+            &ss,
+            &Out::dense(hoisted.clone()),
+            &lower::Derived::default(),
+        )?;
+        for (name, out) in &groups {
+            g.function(name, &ss, out, &derived)?;
         }
         let pending = std::mem::take(&mut g.pending);
         module.finalize_definitions().map_err(|e| err(&e))?;
         let mut made: HashMap<String, Function> = HashMap::new();
-        for (name, id, n) in pending {
+        for (name, id, n, zeros) in pending {
             let code = module.get_finalized_function(id);
             // SAFETY: `code` was generated by `Gen::function` with the ABI of `abi` for
             // these lengths, and `module`, which owns it, is kept in the `CompiledModel`.
-            made.insert(name, unsafe { Function::new(code, lens, n) });
+            made.insert(name, unsafe { Function::new(code, lens, n, zeros) });
         }
         let fns = Functions {
             rhs: made["rhs"],
@@ -309,7 +339,8 @@ fn parameter_only(dag: &crate::dag::Dag, roots: &[Id]) -> Vec<Id> {
 struct Gen<'m> {
     module: &'m mut JITModule,
     ctx: FunctionBuilderContext,
-    pending: Vec<(String, cranelift_module::FuncId, usize)>,
+    /// (name, id, results, whether some results are zeros the code does not store)
+    pending: Vec<(String, cranelift_module::FuncId, usize, bool)>,
 }
 
 impl Gen<'_> {
@@ -318,7 +349,7 @@ impl Gen<'_> {
         &mut self,
         name: &str,
         ss: &StateSpace,
-        roots: &[Id],
+        out: &Out,
         derived: &lower::Derived,
     ) -> Result<(), CodegenError> {
         let err = |e: &dyn fmt::Display| CodegenError(format!("{name}: {e}"));
@@ -373,7 +404,7 @@ impl Gen<'_> {
             lower::emit(
                 &mut b,
                 &ss.dag,
-                roots,
+                &out.at,
                 &args,
                 &lower::Imports { by_name, maps },
                 derived,
@@ -389,7 +420,12 @@ impl Gen<'_> {
             .define_function(id, &mut ctx)
             .map_err(|e| err(&e))?;
         self.module.clear_context(&mut ctx);
-        self.pending.push((name.to_string(), id, roots.len()));
+        // Entries the code leaves alone: absent from a sparse matrix, or constant zeros.
+        let stored = (out.at.iter())
+            .filter(|(_, r)| ss.dag.constant(*r) != Some(0.0))
+            .count();
+        self.pending
+            .push((name.to_string(), id, out.len, stored < out.len));
         Ok(())
     }
 }

@@ -73,7 +73,7 @@ pub(super) struct Builder<'g> {
     pub inputs: Vec<InputInfo>,
     input_id: Vec<Vec<Option<Id>>>,
     pub states: Vec<StateInfo>,
-    state_of_element: Vec<Option<u32>>,
+    pub(super) state_of_element: Vec<Option<u32>>,
     state_of_controller: Vec<u32>,
     state_of_energy: Vec<u32>,
     effort: Vec<Slot>,

@@ -163,18 +163,70 @@ pub struct StateSpace {
 /// Symbolic partial derivatives for the code generator.
 #[derive(Clone, Debug)]
 pub struct Partials {
-    /// `dfdx[i][j]` = ∂(dx_i/dt)/∂x_j, holding the run-time unknowns fixed.
-    pub dfdx: Vec<Vec<Id>>,
-    /// `dfdp[i][k]` = ∂(dx_i/dt)/∂p_k for the k-th parameter asked for.
-    pub dfdp: Vec<Vec<Id>>,
-    /// `dx0dp[i][k]` = ∂x_i(0)/∂p_k: where the sensitivities start.
-    pub dx0dp: Vec<Vec<Id>>,
-    /// `dfdz[i][m]`, `drdx[m][j]`, `drdz[m][n]`, `drdp[m][k]`: the run-time unknowns'
-    /// part, combined by the implicit function theorem: dz/dx = -(∂r/∂z)⁻¹ ∂r/∂x.
-    pub dfdz: Vec<Vec<Id>>,
-    pub drdx: Vec<Vec<Id>>,
-    pub drdz: Vec<Vec<Id>>,
-    pub drdp: Vec<Vec<Id>>,
+    /// `dfdx.get(i, j)` = ∂(dx_i/dt)/∂x_j, holding the run-time unknowns fixed.
+    pub dfdx: Sparse,
+    /// ∂(dx_i/dt)/∂p_k for the k-th parameter asked for.
+    pub dfdp: Sparse,
+    /// ∂x_i(0)/∂p_k: where the sensitivities start.
+    pub dx0dp: Sparse,
+    /// ∂f/∂z, ∂r/∂x, ∂r/∂z, ∂r/∂p: the run-time unknowns' part, combined by the implicit
+    /// function theorem: dz/dx = -(∂r/∂z)⁻¹ ∂r/∂x.
+    pub dfdz: Sparse,
+    pub drdx: Sparse,
+    pub drdz: Sparse,
+    pub drdp: Sparse,
+}
+
+/// A matrix of DAG nodes that holds only the entries that are not the constant zero, in
+/// column-major order: a model of n states has a Jacobian of a few n entries, not n².
+#[derive(Clone, Debug)]
+pub struct Sparse {
+    pub rows: usize,
+    pub cols: usize,
+    /// The constant zero, what every entry not held is.
+    pub zero: Id,
+    /// (row, column, entry), sorted by column, then row.
+    entries: Vec<(u32, u32, Id)>,
+}
+
+impl Sparse {
+    /// From columns of (row, entry); entries that are `zero` are dropped.
+    fn from_columns(rows: usize, columns: Vec<Vec<(u32, Id)>>, zero: Id) -> Sparse {
+        let cols = columns.len();
+        let mut entries = Vec::new();
+        for (j, mut col) in columns.into_iter().enumerate() {
+            col.sort_unstable();
+            entries.extend(
+                col.into_iter()
+                    .filter(|&(_, e)| e != zero)
+                    .map(|(i, e)| (i, j as u32, e)),
+            );
+        }
+        Sparse {
+            rows,
+            cols,
+            zero,
+            entries,
+        }
+    }
+    pub fn get(&self, i: usize, j: usize) -> Id {
+        let key = (j as u32, i as u32);
+        match self.entries.binary_search_by(|&(r, c, _)| (c, r).cmp(&key)) {
+            Ok(k) => self.entries[k].2,
+            Err(_) => self.zero,
+        }
+    }
+    /// The entries held: (row, column, entry), column-major.
+    pub fn nonzeros(&self) -> impl Iterator<Item = (usize, usize, Id)> + '_ {
+        self.entries
+            .iter()
+            .map(|&(i, j, e)| (i as usize, j as usize, e))
+    }
+    pub fn column_is_zero(&self, j: usize) -> bool {
+        let j = j as u32;
+        let k = self.entries.partition_point(|&(_, c, _)| c < j);
+        self.entries.get(k).is_none_or(|&(_, c, _)| c != j)
+    }
 }
 
 impl UnknownInfo {
@@ -217,37 +269,22 @@ impl StateSpace {
         let f = self.dxdt.clone();
         let r: Vec<Id> = self.unknowns.iter().map(|u| u.residual).collect();
         let x0: Vec<Id> = self.states.iter().map(|s| s.initial).collect();
-        let by_param = |roots: &[Id], dag: &mut crate::dag::Dag| {
-            let c: Vec<Vec<Id>> = sens
-                .iter()
-                .map(|&k| dag.derivative(roots, Node::Param(k as u32)))
-                .collect();
-            (0..roots.len())
-                .map(|i| c.iter().map(|col| col[i]).collect())
-                .collect::<Vec<Vec<Id>>>()
+        let zero = self.dag.num(0.0);
+        let mut rows = |roots: &[Id], leaves: Vec<Node>| -> Sparse {
+            let c = self.dag.derivatives(roots, &leaves);
+            Sparse::from_columns(roots.len(), c, zero)
         };
-        let dfdp = by_param(&f, &mut self.dag);
-        let drdp = by_param(&r, &mut self.dag);
-        let dx0dp = by_param(&x0, &mut self.dag);
-        let mut by = |roots: &[Id], leaf: Node| self.dag.derivative(roots, leaf);
-        let cols = |n: usize,
-                    leaf: fn(u32) -> Node,
-                    roots: &[Id],
-                    by: &mut dyn FnMut(&[Id], Node) -> Vec<Id>| {
-            let c: Vec<Vec<Id>> = (0..n).map(|j| by(roots, leaf(j as u32))).collect();
-            // Transpose: row per root.
-            (0..roots.len())
-                .map(|i| c.iter().map(|col| col[i]).collect())
-                .collect::<Vec<Vec<Id>>>()
-        };
+        let params: Vec<Node> = sens.iter().map(|&k| Node::Param(k as u32)).collect();
+        let states: Vec<Node> = (0..nx as u32).map(Node::State).collect();
+        let unknowns: Vec<Node> = (0..nz as u32).map(Node::Unknown).collect();
         Partials {
-            dfdx: cols(nx, Node::State, &f, &mut by),
-            dfdp,
-            dx0dp,
-            dfdz: cols(nz, Node::Unknown, &f, &mut by),
-            drdx: cols(nx, Node::State, &r, &mut by),
-            drdz: cols(nz, Node::Unknown, &r, &mut by),
-            drdp,
+            dfdp: rows(&f, params.clone()),
+            drdp: rows(&r, params.clone()),
+            dx0dp: rows(&x0, params),
+            dfdx: rows(&f, states.clone()),
+            dfdz: rows(&f, unknowns.clone()),
+            drdx: rows(&r, states),
+            drdz: rows(&r, unknowns),
         }
     }
 

@@ -20,8 +20,7 @@ impl Builder<'_> {
             _ => None,
         };
         for (i, el) in g.elements.iter().enumerate() {
-            let has_state = self.states.iter().any(|s| element_of(s) == Some(i as u32));
-            if el.quasi_static && !has_state {
+            if el.quasi_static && self.state_of_element[i].is_none() {
                 self.diags.push(
                     Diagnostic::new(
                         Code::BadOverride,

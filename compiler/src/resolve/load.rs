@@ -117,7 +117,9 @@ fn visit(
             return None;
         }
     };
-    let id = p.sources.add(path.to_string(), text);
+    let id = p
+        .sources
+        .add(path.to_string(), crate::source::lone_cr_to_lf(text));
     p.files.push(None);
     let text = p.sources.get(id).text.clone();
     let file = match parse_file(&text, id) {
