@@ -250,6 +250,8 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         }
     }
     let mut sim = Simulation::new(&model, series).map_err(Refused::Model)?;
+    // The audit watches the run; it does not steer it.
+    sim.leave_out_audit();
     let mut x = sim.initial();
     let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
     let start = Instant::now();

@@ -233,6 +233,37 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
         "sampled {rms} vs integrated {exact}"
     );
     assert!(v["trace_miss_m_per_s"]["max"].as_f64().unwrap() >= rms);
+    // With Rodas4 the audit watches the run without steering it (its states are read by
+    // nothing): the same steps within 10 % and the same energies. (BDF keeps every state
+    // under error control: its steps double with the audit.)
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "models/shhs.shhs",
+            "--method",
+            "rodas4",
+            "--format",
+            "json",
+        ];
+        args.extend(extra);
+        let (code, out, err) = shhs(&args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).expect("json")
+    };
+    let (v, p) = (run(&["--audit"]), run(&[]));
+    let e_in = v["final_integrals_SI"]["E_in"].as_f64().unwrap();
+    let steps = |v: &serde_json::Value| v["steps"].as_f64().unwrap();
+    assert!(
+        (steps(&v) / steps(&p) - 1.0).abs() <= 0.1,
+        "{} steps audited, {} not",
+        steps(&v),
+        steps(&p)
+    );
+    let plain_in = p["final_integrals_SI"]["E_in"].as_f64().unwrap();
+    assert!(
+        (e_in / plain_in - 1.0).abs() <= 1e-4,
+        "E_in {e_in} audited, {plain_in} not"
+    );
 }
 
 /// The hybrid with its three machines' oil volumes held quasi-static (`--quasi-static

@@ -139,6 +139,18 @@ impl<'m> Simulation<'m> {
             .collect();
     }
 
+    /// Leave the energy audit's states out of the error control: they are read by
+    /// nothing, so the run with `--audit` takes the steps of the run without it.
+    pub fn leave_out_audit(&mut self) {
+        self.tolerance = (self.model.ss.states.iter())
+            .enumerate()
+            .map(|(i, s)| match s.kind {
+                crate::equations::StateKind::Audit { .. } => f64::INFINITY,
+                _ => self.tolerance.get(i).copied().unwrap_or(1.0),
+            })
+            .collect();
+    }
+
     /// The tolerance factor of state `i` (1 unless `watch_energies` left it out).
     pub fn tolerance_of(&self, i: usize) -> f64 {
         self.tolerance.get(i).copied().unwrap_or(1.0)

@@ -73,6 +73,9 @@ pub(crate) fn integrate(
             stats,
         );
     }
+    // Every state stays under error control (`System::tolerance_scale` is not read):
+    // left out, the energies no longer held BDF's steps short, and the flagship's
+    // lowest line pressure came out 1.3 bar too low in a sweep (Rodas4: within 1e-4).
     let (stops, grid) = super::stops(sys, t0, t1, o);
     if t1 <= t0 {
         // A span of no time (a cycle of one sample): the start is the result, as with the
