@@ -235,10 +235,8 @@ fn time_panels(s: &mut String, offset: f64, axis: (&str, &str), t: &[f64], panel
         for (c, (legend, values)) in p.series.iter().enumerate() {
             let color = COLORS[c % COLORS.len()];
             let mut pts = String::new();
-            for (tt, v) in t.iter().zip(values) {
-                if v.is_finite() {
-                    let _ = write!(pts, "{:.1},{:.1} ", x(*tt), y(*v));
-                }
+            for (px, v) in decimate(t, values, x) {
+                let _ = write!(pts, "{px:.1},{:.1} ", y(v));
             }
             let _ = writeln!(
                 *s,
@@ -269,4 +267,73 @@ fn time_panels(s: &mut String, offset: f64, axis: (&str, &str), t: &[f64], panel
         LEFT + pw,
         label(t1)
     );
+}
+
+/// The points of a series to draw, at most four per pixel column: where it enters the
+/// column, its lowest, its highest and where it leaves, in time order. Peaks survive,
+/// and a run of any length draws as a polyline of the plot's width (110,000 steps made a
+/// 1.4 MB polyline that some SVG readers refuse).
+fn decimate(t: &[f64], values: &[f64], x: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    // The current column's points: first, lowest, highest, last, as (order, x, v).
+    let mut column: Option<(i64, [(usize, f64, f64); 4])> = None;
+    let flush = |out: &mut Vec<(f64, f64)>, c: [(usize, f64, f64); 4]| {
+        let mut pts = c;
+        pts.sort_by_key(|p| p.0);
+        let mut last = usize::MAX;
+        for (k, px, v) in pts {
+            if k != last {
+                out.push((px, v));
+                last = k;
+            }
+        }
+    };
+    for (k, (&tt, &v)) in t.iter().zip(values).enumerate() {
+        if !v.is_finite() {
+            continue;
+        }
+        let px = x(tt);
+        let col = px.floor() as i64;
+        let p = (k, px, v);
+        match &mut column {
+            Some((c, pts)) if *c == col => {
+                if v < pts[1].2 {
+                    pts[1] = p;
+                }
+                if v > pts[2].2 {
+                    pts[2] = p;
+                }
+                pts[3] = p;
+            }
+            _ => {
+                if let Some((_, pts)) = column.take() {
+                    flush(&mut out, pts);
+                }
+                column = Some((col, [p; 4]));
+            }
+        }
+    }
+    if let Some((_, pts)) = column {
+        flush(&mut out, pts);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decimate;
+
+    #[test]
+    fn decimation_keeps_peaks_and_bounds_the_points() {
+        let n = 100_000;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 / n as f64).collect();
+        let mut v: Vec<f64> = t.iter().map(|x| (20.0 * x).sin()).collect();
+        v[54_321] = 7.0; // one sample's spike
+        let pts = decimate(&t, &v, |tt| 1000.0 * tt);
+        assert!(pts.len() <= 4 * 1001, "{} points", pts.len());
+        assert!(pts.iter().any(|&(_, y)| y == 7.0), "the spike survives");
+        assert!(pts.windows(2).all(|w| w[0].0 <= w[1].0), "in order");
+        let lo = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        assert!(lo <= -0.9999, "the troughs survive: {lo}");
+    }
 }
