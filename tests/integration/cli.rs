@@ -757,23 +757,30 @@ fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
     }
 }
 
+/// `simulate ARGS -o CSV` of the flagship, which must succeed: the summary, the CSV's
+/// header and its rows of numbers.
+fn flagship_csv(name: &str, args: &[&str]) -> (String, Vec<String>, Vec<Vec<f64>>) {
+    let csv = temp(name);
+    let mut all = vec!["simulate", "models/shhs.shhs", "-o", &csv];
+    all.extend(args);
+    let (code, out, err) = shhs(&all);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (out, header, rows)
+}
+
 /// A shaft's power and energy are W and J and a ratio of energies is a number: the
 /// angle of the bookkeeping cancels in display as in SI (issue 16, item 6).
 #[test]
 fn units_in_the_csv_header_are_the_ones_an_engineer_writes() {
-    let csv = temp("units.csv");
-    let (code, _, err) = shhs(&[
-        "simulate",
-        "models/shhs.shhs",
-        "--t-end",
-        "1s",
-        "--audit",
-        "-o",
-        &csv,
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let header = text.lines().next().unwrap();
+    let (_, header, _) = flagship_csv("units.csv", &["--t-end", "1s", "--audit"]);
+    let header = header.join(",");
     for column in [
         "eta_RE [1]",
         "eta_EE [1]",
@@ -828,31 +835,17 @@ fn requirements_hold_for_values_given_on_the_command_line() {
 /// inlet to −1.25 bar, below vacuum for 224 s; issue 16, item 3).
 #[test]
 fn the_flagship_never_pulls_its_oil_below_the_cavitation_floor() {
-    let csv = temp("cavitation.csv");
-    let (code, out, err) = shhs(&[
-        "simulate",
-        "models/shhs.shhs",
-        "--method",
-        "rodas4",
-        "-o",
-        &csv,
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (out, header, rows) = flagship_csv("cavitation.csv", &["--method", "rodas4"]);
     let col = |name: &str| {
-        header
-            .iter()
+        (header.iter())
             .position(|h| h.starts_with(&format!("{name} [")))
             .unwrap()
     };
     let (p_low, p_pump) = (col("p_low"), col("p_pump"));
     let mut lowest = f64::INFINITY;
-    for l in lines.filter(|l| !l.starts_with('#')) {
-        let f: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
-        assert!(f[p_pump] >= f[p_low], "{l}");
-        lowest = lowest.min(f[p_low]);
+    for r in &rows {
+        assert!(r[p_pump] >= r[p_low], "{r:?}");
+        lowest = lowest.min(r[p_low]);
     }
     assert!(
         lowest >= -0.7e5 && lowest < 0.0,
