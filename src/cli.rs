@@ -614,7 +614,9 @@ fn refuse_sources(
             );
             return Err(EXIT_USAGE);
         }
-        if let Some(other) = outs[..k].iter().find(|o| same_file(out, o)) {
+        // A device is written to, not replaced: two outputs may share `/dev/null`.
+        let device = std::fs::metadata(out).is_ok_and(|m| !m.is_file());
+        if let Some(other) = outs[..k].iter().find(|o| !device && same_file(out, o)) {
             eprintln!(
                 "error: `{out}` and `{other}` are one file: give each output a path of its own"
             );

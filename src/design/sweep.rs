@@ -125,13 +125,10 @@ fn belongs(problem: &Problem, shard: Shard, i: u64, r: &str) -> bool {
     if i >= problem.grid_len() || i % shard.n != shard.k {
         return false;
     }
-    let values = r.split(',').skip(1);
     let want = problem.grid_point(i);
-    want.len() <= r.split(',').count() - 1
-        && want
-            .iter()
-            .zip(values)
-            .all(|(w, v)| v.parse::<f64>().is_ok_and(|v| v == *w))
+    let values: Vec<&str> = r.split(',').skip(1).take(want.len()).collect();
+    values.len() == want.len()
+        && (values.iter().zip(&want)).all(|(v, w)| v.parse::<f64>().is_ok_and(|v| v == *w))
 }
 
 fn partial_path(out: &str) -> String {
@@ -179,7 +176,7 @@ pub fn run(
         for (line, (i, r)) in rows.into_iter().enumerate() {
             if !belongs(problem, o.shard, i, &r) {
                 return Err(format!(
-                    "`{partial}`: row {} (index {i}) is no design of this grid and shard, or its values are not those of its index; delete the file to start again",
+                    "`{partial}`: its data row {} (index {i}) is no design of this grid and shard, or its values are not those of its index; delete the file to start again",
                     line + 1
                 ));
             }
