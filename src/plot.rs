@@ -274,10 +274,12 @@ fn time_panels(s: &mut String, offset: f64, axis: (&str, &str), t: &[f64], panel
 /// and a run of any length draws as a polyline of the plot's width (110,000 steps made a
 /// 1.4 MB polyline that some SVG readers refuse).
 fn decimate(t: &[f64], values: &[f64], x: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
+    // A point as (its index in the series, x, value).
+    type Point = (usize, f64, f64);
     let mut out: Vec<(f64, f64)> = Vec::new();
-    // The current column's points: first, lowest, highest, last, as (order, x, v).
-    let mut column: Option<(i64, [(usize, f64, f64); 4])> = None;
-    let flush = |out: &mut Vec<(f64, f64)>, c: [(usize, f64, f64); 4]| {
+    // The current column and its points: first, lowest, highest, last.
+    let mut column: Option<(i64, [Point; 4])> = None;
+    let flush = |out: &mut Vec<(f64, f64)>, c: [Point; 4]| {
         let mut pts = c;
         pts.sort_by_key(|p| p.0);
         let mut last = usize::MAX;
