@@ -848,7 +848,7 @@ fn the_flagship_never_pulls_its_oil_below_the_cavitation_floor() {
         lowest = lowest.min(r[p_low]);
     }
     assert!(
-        lowest >= -0.7e5 && lowest < 0.0,
+        (-0.7e5..0.0).contains(&lowest),
         "lowest gauge pressure {lowest} Pa"
     );
     assert!(out.contains("t_cavitation = "), "{out}");
