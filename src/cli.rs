@@ -73,8 +73,10 @@ enum Command {
         /// Write time, states and outputs to this CSV file.
         #[arg(short = 'o', long = "output", value_name = "CSV")]
         output: Option<String>,
-        /// Record on this time grid (units accepted), not every step.
-        #[arg(long, value_name = "DT")]
+        /// Record on this time grid (units accepted), or `step` for every step. Default:
+        /// the CSV holds the input tables' samples (the cycle's seconds) where a table
+        /// drives the model, else every step; the summary and the plot use every step.
+        #[arg(long, value_name = "DT|step")]
         every: Option<String>,
         /// The summary as `text` or `json`.
         #[arg(long, default_value = "text")]
@@ -391,6 +393,8 @@ pub fn run() -> i32 {
                     })
                     .transpose()
             };
+            let every_step = every.as_deref() == Some("step");
+            let every = if every_step { None } else { every };
             let (t_end, every) = match (parse_time("t-end", &t_end), parse_time("every", &every)) {
                 (Ok(a), Ok(b)) => (a, b),
                 (Err(e), _) | (_, Err(e)) => {
@@ -434,6 +438,7 @@ pub fn run() -> i32 {
                 t_end,
                 options,
                 csv: output,
+                csv_at_samples: !every_step && every.is_none(),
                 json: format == Format::Json,
             };
             with_model(&file, &set, |r| simulate(r, &req, set.params.as_deref()))
@@ -739,6 +744,7 @@ fn compare(
                     ..Default::default()
                 },
                 csv: None,
+                csv_at_samples: false,
                 json: false,
             };
             match crate::simulate::run(ss, &req) {
@@ -865,6 +871,15 @@ fn simulate(
         "{}",
         crate::simulate::summary(&ss, &outcome, req.options.method, req.json)
     );
+    if let (Some(path), false) = (&req.csv, req.json) {
+        let rows = csv.lines().filter(|l| !l.starts_with('#')).count() - 1;
+        if rows < outcome.times.len() {
+            outln!(
+                "  {path}: {rows} rows at the input tables' samples (`--every step` for all {})",
+                outcome.times.len()
+            );
+        }
+    }
     match &outcome.failure {
         None => 0,
         Some(f) => {

@@ -23,6 +23,10 @@ pub struct Request {
     pub t_end: Option<f64>,
     pub options: Options,
     pub csv: Option<String>,
+    /// Write only the rows at the input tables' samples (and the first and last) to the
+    /// CSV: what `simulate` does when a table drives the model and no `--every` is given.
+    /// The run, its summary and its plot still use every step.
+    pub csv_at_samples: bool,
     pub json: bool,
 }
 
@@ -249,6 +253,16 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
             )));
         }
     }
+    let mut samples: Vec<f64> = if req.csv_at_samples {
+        series
+            .iter()
+            .flat_map(|s| s.times.iter().copied())
+            .collect()
+    } else {
+        Vec::new()
+    };
+    samples.sort_by(f64::total_cmp);
+    samples.dedup();
     let mut sim = Simulation::new(&model, series).map_err(Refused::Model)?;
     // The audit watches the run; it does not steer it.
     sim.leave_out_audit();
@@ -296,8 +310,23 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     }
     // Numbers to text cost as much as a tenth of a run: only for a CSV asked for.
     let text = req.csv.is_some();
-    for (t, x) in &rows[..cut] {
+    // The rows written, at the samples if asked: the integrator stops at every sample,
+    // so each is a row; a cursor walks the sorted samples beside the rows.
+    let mut next_sample = 0usize;
+    let mut written = |r: usize, t: f64| {
+        if samples.is_empty() || r == 0 || r + 1 == cut {
+            return true;
+        }
+        while next_sample < samples.len() && samples[next_sample] < t {
+            next_sample += 1;
+        }
+        let hit = next_sample < samples.len() && samples[next_sample] == t;
+        next_sample += usize::from(hit); // one row per sample
+        hit
+    };
+    for (r, (t, x)) in rows[..cut].iter().enumerate() {
         let ok = sim.outputs(*t, x, &mut out).is_ok();
+        let text = text && written(r, *t);
         if text {
             let _ = write!(csv, "{t}");
             for v in x {

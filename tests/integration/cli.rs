@@ -835,7 +835,8 @@ fn requirements_hold_for_values_given_on_the_command_line() {
 /// inlet to −1.25 bar, below vacuum for 224 s; issue 16, item 3).
 #[test]
 fn the_flagship_never_pulls_its_oil_below_the_cavitation_floor() {
-    let (out, header, rows) = flagship_csv("cavitation.csv", &["--method", "rodas4"]);
+    let (out, header, rows) =
+        flagship_csv("cavitation.csv", &["--method", "rodas4", "--every", "step"]);
     let col = |name: &str| {
         (header.iter())
             .position(|h| h.starts_with(&format!("{name} [")))
@@ -869,4 +870,35 @@ fn model_files_not_utf8_or_with_cr_line_ends() {
     let (code, out, err) = shhs(&["check", &cr]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("model M"), "{out}");
+}
+
+/// Where a cycle drives the model, the CSV holds its samples, not every step (the main
+/// command wrote 110,722 rows, 181 MB); the run and its summary are the same, and
+/// `--every step` writes every step (issue 18, item 1).
+#[test]
+fn a_cycle_driven_csv_holds_the_cycles_samples() {
+    let (out, _, rows) = flagship_csv("samples.csv", &["--t-end", "20s"]);
+    let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!(times, (0..=20).map(f64::from).collect::<Vec<_>>());
+    assert!(
+        out.contains("21 rows at the input tables' samples"),
+        "{out}"
+    );
+    let (all, _, every) = flagship_csv("steps.csv", &["--t-end", "20s", "--every", "step"]);
+    assert!(every.len() > 100, "{} rows", every.len());
+    let summary = |s: &str| -> String {
+        s.lines()
+            .filter(|l| l.contains(" = ") || l.contains("trace miss"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(summary(&out), summary(&all));
+    // Each sample's row is the step's: the same states at the same times.
+    for r in &rows {
+        let same = every
+            .iter()
+            .find(|e| e[0] == r[0])
+            .expect("the sample is a step");
+        assert_eq!(same, r);
+    }
 }
