@@ -187,6 +187,15 @@ fn every_example_simulates_with_its_defaults() {
     }
 }
 
+/// `simulate ARGS --format json` of the flagship, which must succeed: its summary.
+fn flagship_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["simulate", "models/shhs.shhs", "--format", "json"];
+    all.extend(args);
+    let (code, out, err) = shhs(&all);
+    assert_eq!(code, 0, "{err}");
+    serde_json::from_str(&out).expect("json")
+}
+
 /// The energy audit of the series hybrid over a full UDDS: the energy into every element
 /// sums to zero (junctions and two-ports conserve power, so anything else is a sign or a
 /// term missing in the equations), and the model's own accounts agree with it.
@@ -236,21 +245,10 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
     // With Rodas4 the audit watches the run without steering it (its states are read by
     // nothing): the same steps within 10 % and the same energies. (BDF keeps every state
     // under error control: its steps double with the audit.)
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "simulate",
-            "models/shhs.shhs",
-            "--method",
-            "rodas4",
-            "--format",
-            "json",
-        ];
-        args.extend(extra);
-        let (code, out, err) = shhs(&args);
-        assert_eq!(code, 0, "{err}");
-        serde_json::from_str::<serde_json::Value>(&out).expect("json")
-    };
-    let (v, p) = (run(&["--audit"]), run(&[]));
+    let (v, p) = (
+        flagship_json(&["--method", "rodas4", "--audit"]),
+        flagship_json(&["--method", "rodas4"]),
+    );
     let e_in = v["final_integrals_SI"]["E_in"].as_f64().unwrap();
     let steps = |v: &serde_json::Value| v["steps"].as_f64().unwrap();
     assert!(
@@ -272,20 +270,10 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
 /// out, and the energy it held is a few joules).
 #[test]
 fn quasi_static_oil_keeps_the_hybrids_figures() {
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "simulate",
-            "models/shhs.shhs",
-            "--audit",
-            "--format",
-            "json",
-        ];
-        args.extend(extra);
-        let (code, out, err) = shhs(&args);
-        assert_eq!(code, 0, "{err}");
-        serde_json::from_str::<serde_json::Value>(&out).expect("json")
-    };
-    let (full, qs) = (run(&[]), run(&["--quasi-static", "*.oil"]));
+    let (full, qs) = (
+        flagship_json(&["--audit"]),
+        flagship_json(&["--audit", "--quasi-static", "*.oil"]),
+    );
     assert!(
         qs["audit"]["residual_relative"].as_f64().unwrap() <= 0.005,
         "{}",
