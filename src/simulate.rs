@@ -281,11 +281,9 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     csv.push('\n');
     let mut out = vec![0.0; ss.outputs.len()];
     let mut series: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); ss.outputs.len()];
-    // An output that stops being a number (an over-filled accumulator's pressure, a law
-    // outside its domain) ends the results there, as a failure: the states alone may
-    // not show it when nothing reads that value back.
-    // From the first row on: an output that is NaN from the start (`0/0`, a zero
-    // resistance in a model without states) is as wrong as one that becomes NaN.
+    // An output that is not a number, from the first row on (an over-filled
+    // accumulator's pressure, `0/0`, a zero resistance across a source), ends the results
+    // there, as a failure: the states alone may not show it when nothing reads it back.
     let was_finite = |o: &[f64]| o.iter().all(|v| v.is_finite());
     let mut cut = rows.len();
     for (r, (t, x)) in rows.iter().enumerate() {

@@ -450,16 +450,29 @@ impl Dag {
 
     /// Whether a root jumps in the leaves `pred` accepts: `sign`, `step` or a comparison
     /// of an expression of them, anywhere below the roots.
-    pub fn jumps_in(&self, roots: &[Id], pred: impl Fn(Node) -> bool + Copy) -> bool {
-        self.reachable(roots)
-            .into_iter()
-            .any(|id| match self.node(id) {
-                Node::Un(Un::Sign | Un::Step, a) => self.depends(a, pred),
-                Node::Bin(Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne, a, b) => {
-                    self.depends(a, pred) || self.depends(b, pred)
+    /// One pass in topological order, as `affine_in`.
+    pub fn jumps_in(&self, roots: &[Id], pred: impl Fn(Node) -> bool) -> bool {
+        let order = self.reachable(roots);
+        // Per reachable node: whether it depends on the leaves.
+        let mut dep: HashMap<Id, bool> =
+            HashMap::with_capacity_and_hasher(order.len(), Default::default());
+        for id in order {
+            let get = |x: Id| dep[&x];
+            let (d, jump) = match self.node(id) {
+                Node::Un(op, a) => (get(a), matches!(op, Un::Sign | Un::Step) && get(a)),
+                Node::Bin(op, a, b) => {
+                    let d = get(a) || get(b);
+                    (d, matches!(op, Bin::Lt | Bin::Le | Bin::Eq | Bin::Ne) && d)
                 }
-                _ => false,
-            })
+                Node::Select(c, a, b) => (get(c) || get(a) || get(b), false),
+                leaf => (pred(leaf), false),
+            };
+            if jump {
+                return true;
+            }
+            dep.insert(id, d);
+        }
+        false
     }
 
     /// Every node reachable from `roots`, in increasing (topological) order.
