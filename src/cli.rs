@@ -66,10 +66,12 @@ enum Command {
         rtol: f64,
         #[arg(long, default_value_t = 1e-10)]
         atol: f64,
-        /// `bdf` (diffsol's BDF, stiff, default: the faster at this accuracy), `rodas4`
-        /// (stiff, our Rosenbrock: the more accurate at a given rtol) or `dopri5` (explicit).
-        #[arg(long, default_value = "bdf")]
-        method: MethodArg,
+        /// `bdf` (diffsol's BDF, stiff, the default: the faster at this accuracy), `rodas4`
+        /// (stiff, our Rosenbrock: the more accurate at a given rtol), `dopri5` (explicit)
+        /// or `midpoint` (one explicit midpoint step per table sample, no error control:
+        /// the default with `--backward`).
+        #[arg(long)]
+        method: Option<MethodArg>,
         /// Write time, states and outputs to this CSV file.
         #[arg(short = 'o', long = "output", value_name = "CSV")]
         output: Option<String>,
@@ -288,6 +290,7 @@ enum MethodArg {
     Rodas4,
     Dopri5,
     Bdf,
+    Midpoint,
 }
 
 #[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
@@ -314,6 +317,12 @@ struct SetArgs {
     /// A name that selects nothing in this model is no error (`compare`).
     #[arg(skip)]
     quasi_static_optional: bool,
+    /// The backward-facing evaluation, derived from the model's `follow` statement: the
+    /// vehicle's speed is the cycle's, the driver's demand is solved at every instant so
+    /// that the powertrain gives the force that takes, and the storages it names are
+    /// held quasi-static. `simulate` then steps from sample to sample (`midpoint`).
+    #[arg(long)]
+    backward: bool,
 }
 
 /// Reads models and tables from disk.
@@ -409,10 +418,12 @@ pub fn run() -> i32 {
                 eprintln!("error: --rtol, --atol, --t-end and --every must be positive");
                 return EXIT_USAGE;
             }
-            let method = match method {
+            let default = if set.backward { MethodArg::Midpoint } else { MethodArg::Bdf };
+            let method = match method.unwrap_or(default) {
                 MethodArg::Rodas4 => shhs_runtime::Method::Rodas4,
                 MethodArg::Dopri5 => shhs_runtime::Method::Dopri5,
                 MethodArg::Bdf => shhs_runtime::Method::Bdf,
+                MethodArg::Midpoint => shhs_runtime::Method::Midpoint,
             };
             let options = shhs_runtime::Options {
                 method,
@@ -553,6 +564,7 @@ pub fn run() -> i32 {
                 params: study.set.params.clone(),
                 quasi_static: Vec::new(),
                 quasi_static_optional: false,
+                backward: false,
             };
             best.truncate(verify);
             with_model(&file, &full, |r| match derive(r) {
@@ -683,6 +695,7 @@ fn compare(
         params: None,
         quasi_static: quasi_static.to_vec(),
         quasi_static_optional: true,
+        backward: false,
     };
     let mut models = Vec::new();
     for file in files {
@@ -1007,6 +1020,7 @@ fn with_model(
         Ok(o) => Overrides {
             quasi_static: storage_names(&set.quasi_static),
             quasi_static_optional: set.quasi_static_optional,
+            backward: set.backward,
             ..o
         },
         Err(msg) => {

@@ -4,6 +4,7 @@
 
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
 use shhs_compiler::equations::{StateKind, StateSpace};
+use shhs_compiler::graph::fmt_num;
 use shhs_compiler::units::Dim;
 use shhs_runtime::table::Table;
 use shhs_runtime::{integrate, Failure, Method, Options, Stats, Time};
@@ -202,6 +203,8 @@ pub struct Outcome {
     /// The trace miss, RMS and largest |v_ref − v| over the recorded points, where the
     /// model has outputs `v_ref` and `v` (a vehicle following a cycle).
     pub trace: Option<(f64, f64)>,
+    /// The backward evaluation's samples where the powertrain fell short of the cycle.
+    pub shortfall: Option<Shortfall>,
     pub stats: Stats,
     pub failure: Option<Failure>,
     pub wall: f64,
@@ -212,6 +215,24 @@ pub struct Outcome {
     pub times: Vec<f64>,
     pub outputs: Vec<Vec<f64>>,
     pub states: Vec<Vec<f64>>,
+}
+
+/// Where the backward evaluation's powertrain could not give what the cycle takes: the
+/// demand saturated at the end of its range, leaving the followed junction short of
+/// effort. A sample at rest (the imposed flow zero there and at the next sample) does not
+/// count: a friction law regularised about zero speed holds nothing at exactly zero, and
+/// the vehicle that needs no motion misses none.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Shortfall {
+    /// The time from the short samples to the next sample, summed.
+    pub seconds: f64,
+    /// The first short sample.
+    pub first: f64,
+    /// The largest shortfall (effort, SI, signed: positive is traction missing), and when.
+    pub worst: f64,
+    pub at: f64,
+    /// The effort's unit.
+    pub unit: String,
 }
 
 /// The most values (rows × columns) a run keeps for its CSV, plots and summary: 1.6 GB.
@@ -269,9 +290,11 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     let mut x = sim.initial();
     let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
     let start = Instant::now();
+    sim.record_shortfalls(ss.demand.is_some());
     let result = integrate(&mut sim, 0.0, t_end, &mut x, &req.options, &mut |t, x| {
         rows.push((t, x.to_vec()))
     });
+    let evaluated = sim.record_shortfalls(false);
     let wall = start.elapsed().as_secs_f64();
     let (stats, mut failure) = match result {
         Ok(s) => (s, None),
@@ -361,6 +384,51 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         _ => None,
     };
     let times: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
+    let flow = output("follow.flow");
+    let shortfall = ss.demand.map(|_| {
+        let moving = |r: usize| {
+            flow.is_none_or(|k| series[k][r] != 0.0 || series[k].get(r + 1).is_some_and(|v| *v != 0.0))
+        };
+        let mut s = Shortfall {
+            seconds: 0.0,
+            first: f64::NAN,
+            worst: 0.0,
+            at: f64::NAN,
+            unit: ss
+                .graph
+                .backward
+                .map(|b| ss.graph.elements[b.source as usize].domain)
+                .and_then(|d| d.map(|d| d.dim(shhs_compiler::expr::Var::Effort).to_string()))
+                .unwrap_or_default(),
+        };
+        // Each step between recorded times is short where the integrator's last
+        // evaluation inside it was (the midpoint rule evaluates only there).
+        let mut e = evaluated.iter().peekable();
+        for r in 0..times.len().saturating_sub(1) {
+            let (t0, t1) = (times[r], times[r + 1]);
+            let mut f = 0.0f64;
+            while let Some(&&(t, v)) = e.peek() {
+                if t >= t1 {
+                    break;
+                }
+                if t > t0 && v.abs() > f.abs() {
+                    f = v;
+                }
+                e.next();
+            }
+            if f == 0.0 || !moving(r) {
+                continue;
+            }
+            s.seconds += t1 - t0;
+            if s.first.is_nan() {
+                s.first = t0;
+            }
+            if f.abs() > s.worst.abs() {
+                (s.worst, s.at) = (f, 0.5 * (t0 + t1));
+            }
+        }
+        s
+    });
     let states: Vec<Vec<f64>> = (0..ss.states.len())
         .map(|i| rows[..cut].iter().map(|(_, x)| x[i]).collect())
         .collect();
@@ -383,7 +451,9 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     });
     Ok((
         Outcome {
-            trace,
+            // Zero by construction when the speed is imposed.
+            trace: trace.filter(|_| ss.graph.backward.is_none()),
+            shortfall,
             stats,
             failure,
             wall,
@@ -535,6 +605,13 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 "mean_bsfc_g_per_kwh": f.bsfc_g_per_kwh,
             })),
             "trace_miss_m_per_s": o.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
+            "shortfall": o.shortfall.as_ref().map(|f| serde_json::json!({
+                "seconds": f.seconds,
+                "first_s": (f.seconds > 0.0).then_some(f.first),
+                "worst": f.worst,
+                "worst_at_s": (f.seconds > 0.0).then_some(f.at),
+                "unit": f.unit,
+            })),
             "audit": audit.as_ref().map(|a| serde_json::json!({
                 "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
                 "delivered_J": a.delivered,
@@ -606,6 +683,21 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
             s,
             "  trace miss: RMS {rms:.3} m/s, largest {max:.3} m/s (EPA's tolerance ±0.894 m/s)"
         );
+    }
+    if let Some(f) = &o.shortfall {
+        let _ = if f.seconds > 0.0 {
+            writeln!(
+                s,
+                "  short of the cycle for {} s from t = {} s: the demand saturated; the largest shortfall {:.4e} {} at t = {} s",
+                fmt_num(f.seconds),
+                fmt_num(f.first),
+                f.worst,
+                f.unit,
+                fmt_num(f.at)
+            )
+        } else {
+            writeln!(s, "  follows the cycle throughout: the demand stayed inside its range")
+        };
     }
     if let Some(a) = audit {
         let _ = writeln!(

@@ -150,6 +150,8 @@ impl Shhs {
         let v = x[2] / s.m_veh;
         let w_tm = s.i_fd * (v / s.r_w);
         let e = v_ref - v;
+        // The driver's demand: a speed command above the cycle's (PI on the error).
+        let d = s.k_e * e + s.k_i * x[5];
         let soc = x[4] / s.v_use;
         let p_acc = if x[4] >= 0.0 {
             s.p0 * (s.v_a / (s.v_a - x[4])).powf(s.gamma)
@@ -158,17 +160,17 @@ impl Shhs {
         };
         let (p_mp, p_tm, p_rp) = (x[0] / s.c_oil, x[1] / s.c_oil, x[3] / s.c_oil);
         // The accumulator-centric controller.
-        let braking = smooth_step(-e - s.e_b, 0.05);
+        let braking = smooth_step(-d - s.e_b, 0.05);
         let low = 1.0 - smooth_step(soc - s.soc_min, 0.02);
-        let w_lim = s.w_eff + (s.w_max - s.w_eff) * (e / 2.0).clamp(0.0, 1.0).max(low);
-        let v_cmd = (v_ref + s.k_e * e + s.k_i * x[5]).max(0.0);
+        let w_lim = s.w_eff + (s.w_max - s.w_eff) * (d / 2.0).clamp(0.0, 1.0).max(low);
+        let v_cmd = (v_ref + d).max(0.0);
         let w_pm = (s.d_tm * s.i_fd / s.r_w * v_cmd / s.d_mp)
             .max(0.0)
             .min(w_lim)
             * (1.0 - braking);
         let opening =
-            ((s.k_open * e).clamp(0.0, 1.0) * smooth_step(soc - s.soc_min, 0.02)).clamp(0.0, 1.0);
-        let f_demand = s.m_veh * s.k_b * (-e - s.e_b).max(0.0);
+            ((s.k_open * d).clamp(0.0, 1.0) * smooth_step(soc - s.soc_min, 0.02)).clamp(0.0, 1.0);
+        let f_demand = s.m_veh * s.k_b * (-d - s.e_b).max(0.0);
         let f_regen_max = s.d_rp * p_acc.max(1e6) * s.i_fd / s.r_w;
         let x_regen = (f_demand / f_regen_max).clamp(0.0, 1.0) * smooth_step(s.soc_max - soc, 0.02);
         let hold = smooth_step(0.01 - v_ref, 0.005) * smooth_step(0.5 - v, 0.1);

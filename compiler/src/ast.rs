@@ -76,6 +76,7 @@ pub enum Stmt {
     Energy(EnergyDecl),
     Design(DesignDecl),
     Require(RequireDecl),
+    Follow(FollowDecl),
     Instance(InstanceDecl),
 }
 
@@ -235,6 +236,19 @@ pub struct DesignDecl {
 pub struct RequireDecl {
     pub cond: Expr,
     pub message: Option<String>,
+    pub span: Span,
+}
+
+/// `follow car.v = cycle.speed by ems.demand holding mp, tm`: what the backward-facing
+/// evaluation imposes, what it solves for, and which storages it holds quasi-static.
+#[derive(Clone, Debug)]
+pub struct FollowDecl {
+    pub target: Path,
+    pub speed: Expr,
+    pub demand: Path,
+    /// `min = …, max = …`: the demand's range.
+    pub range: Vec<NamedArg>,
+    pub holding: Vec<Path>,
     pub span: Span,
 }
 

@@ -39,6 +39,7 @@ pub enum Code {
     BadOverride,
     BadValue,
     BadDesign,
+    BadFollow,
 }
 
 impl Code {
@@ -74,6 +75,7 @@ impl Code {
             BadOverride => "shhs::bad-override",
             BadValue => "shhs::bad-value",
             BadDesign => "shhs::bad-design",
+            BadFollow => "shhs::bad-follow",
         }
     }
 }

@@ -291,6 +291,41 @@ pub struct BondGraph {
     pub designs: Vec<Design>,
     /// Every `require` statement of the model and its instances.
     pub requirements: Vec<Requirement>,
+    /// The model's `follow` statement: what its backward-facing evaluation imposes.
+    pub follow: Option<Follow>,
+    /// Set by `backward::derive` on the graph it returns: the source it added and the
+    /// controller state standing for the demand.
+    pub backward: Option<Backward>,
+}
+
+/// `follow car.v = cycle.speed by ems.demand holding mp, tm`: in the backward-facing
+/// evaluation the flow of `junction` is `speed`, the signal `demand` is solved for so
+/// that imposing it needs no effort from outside, and `holding` is held quasi-static.
+#[derive(Clone, Debug)]
+pub struct Follow {
+    /// A 1-junction: its flow is the one imposed.
+    pub junction: u32,
+    /// An expression of time, inputs and parameters, of the junction's flow dimension.
+    pub speed: Expr,
+    /// A controller's signal (index in `signals`).
+    pub demand: u32,
+    /// The demand's range (SI): no root inside it means the powertrain saturates.
+    pub lo: f64,
+    pub hi: f64,
+    /// C and I elements, by index.
+    pub holding: Vec<u32>,
+    pub span: Span,
+}
+
+/// What `backward::derive` added to a graph.
+#[derive(Clone, Copy, Debug)]
+pub struct Backward {
+    /// The flow source on the followed junction: its effort is what the powertrain
+    /// fails to give (zero while it follows).
+    pub source: u32,
+    /// The controller state that replaces the demand signal; its derivative is the
+    /// source's effort, and it is held quasi-static, so it is solved for.
+    pub demand: u32,
 }
 
 /// `require V_a > 0 L, "…"`: a condition on parameters that every parameter set must
@@ -490,6 +525,27 @@ impl fmt::Display for BondGraph {
             writeln!(f, "requirements")?;
             for q in &self.requirements {
                 writeln!(f, "  {}", self.show(&q.cond))?;
+            }
+        }
+        if let Some(w) = &self.follow {
+            let demand = &self.signals[w.demand as usize];
+            write!(
+                f,
+                "follow {}.f = {} by {} in {} .. {} [{}]",
+                self.elements[w.junction as usize].name,
+                self.show(&w.speed),
+                demand.name,
+                fmt_num(w.lo),
+                fmt_num(w.hi),
+                demand.dim
+            )?;
+            let held: Vec<&str> = (w.holding.iter())
+                .map(|&e| self.elements[e as usize].name.as_str())
+                .collect();
+            if held.is_empty() {
+                writeln!(f)?;
+            } else {
+                writeln!(f, " holding {}", held.join(", "))?;
             }
         }
         if !self.designs.is_empty() {

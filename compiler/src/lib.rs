@@ -5,6 +5,7 @@
 //! problems go out as [`diagnostic::Diagnostic`]s.
 
 pub mod ast;
+pub mod backward;
 pub mod causality;
 pub mod dag;
 pub mod diagnostic;

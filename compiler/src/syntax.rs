@@ -17,6 +17,7 @@ pub const MAX_NESTING: usize = 100;
 const STATEMENT_WORDS: &[&str] = &[
     "param",
     "require",
+    "follow",
     "signal",
     "output",
     "energy",
@@ -370,6 +371,9 @@ fn is_keyword(r: Rule) -> bool {
             | kw_model
             | kw_param
             | kw_require
+            | kw_follow
+            | kw_by
+            | kw_holding
             | kw_port
             | kw_junction
             | kw_element
@@ -401,9 +405,9 @@ fn describe(r: Rule) -> String {
     match r {
         param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
         | map_decl | kw_map | controller | initial_decl | output_decl | energy_decl
-        | instance_decl | design_decl | require_decl | kw_param | kw_port | kw_junction
+        | instance_decl | design_decl | require_decl | follow_decl | kw_param | kw_port | kw_junction
         | kw_element | kw_bond | kw_input | kw_controller | kw_initial | kw_output | kw_energy
-        | kw_design | kw_require => "a statement".into(),
+        | kw_design | kw_require | kw_follow => "a statement".into(),
         _ => r.describe().into(),
     }
 }
@@ -679,6 +683,27 @@ impl Lower<'_> {
                 Stmt::Require(RequireDecl {
                     cond,
                     message,
+                    span,
+                })
+            }
+            Rule::follow_decl => {
+                let target = self.path(child(&mut it));
+                let speed = self.expr(child(&mut it))?;
+                let demand = self.path(child(&mut it));
+                let mut range = Vec::new();
+                let mut holding = Vec::new();
+                for p in it {
+                    match p.as_rule() {
+                        Rule::named_arg => range.push(self.named_arg(p)?),
+                        _ => holding.push(self.path(p)),
+                    }
+                }
+                Stmt::Follow(FollowDecl {
+                    target,
+                    speed,
+                    demand,
+                    range,
+                    holding,
                     span,
                 })
             }

@@ -54,6 +54,9 @@ impl Rule {
             kw_integral => "`integral(…)`",
             design_decl | kw_design => "`design NAME(min = …, max = …, step = …)`",
             require_decl | kw_require => "`require CONDITION, \"why\"`",
+            follow_decl | kw_follow => "`follow FLOW = SPEED by SIGNAL holding STORAGES`",
+            kw_by => "`by SIGNAL`",
+            kw_holding => "`holding STORAGE, …`",
             instance_decl => "a component instance `name = Component(…)`",
             expr | if_expr | or_expr | and_expr | not_expr | cmp_expr | add_expr | mul_expr
             | unary | pow_expr | atom => "an expression",

@@ -88,6 +88,7 @@ fn the_corpus_covers_every_error_kind() {
         BadTable,
         BadInitial,
         AlgebraicLoop,
+        BadFollow,
     ] {
         assert!(
             seen.contains(&code),

@@ -5,6 +5,8 @@ use nalgebra::{DMatrix, DVector};
 use shhs_runtime::linalg::{lu_in_place, lu_solve};
 use shhs_runtime::{RhsError, System};
 
+mod demand;
+
 /// One input column sampled over time (SI), interpolated linearly and held constant
 /// beyond its ends.
 #[derive(Clone, Debug, Default)]
@@ -38,6 +40,23 @@ impl Series {
         let w = (t - t0) / (t1 - t0);
         self.values[i] + w * (self.values[i + 1] - self.values[i])
     }
+
+    /// The slope at `t` of the interpolant `at` gives: that of the sample interval that
+    /// begins at or before `t` (at a sample, the interval after it), zero beyond the ends.
+    pub fn slope_at(&self, t: f64, cursor: &mut usize) -> f64 {
+        let n = self.times.len();
+        if n < 2 || t < self.times[0] || t >= self.times[n - 1] {
+            return 0.0;
+        }
+        if t == self.times[0] {
+            // `at` returns the first value here without moving the cursor.
+            *cursor = 0;
+        } else {
+            self.at(t, cursor);
+        }
+        let i = *cursor;
+        (self.values[i + 1] - self.values[i]) / (self.times[i + 1] - self.times[i])
+    }
 }
 
 const MAX_NEWTON: usize = 100;
@@ -64,6 +83,20 @@ pub struct Simulation<'m> {
     col: DVector<f64>,
     /// Factors on the tolerance per state (`System::tolerance_scale`); empty for none.
     tolerance: Vec<f64>,
+    /// The backward evaluation's last solve found no demand that follows: the effort
+    /// the followed junction was left short of (`backward`).
+    pub shortfall: Option<f64>,
+    /// (block, unknown in it, value): `block_system` replaces that unknown's residual by
+    /// z − value, so Newton solves the rest of the block with it held (`demand`).
+    pin: Option<(usize, usize, f64)>,
+    /// While `Some`, every solve appends (t, shortfall or 0), the last one at a time
+    /// replacing those before it: the backward evaluation's record of where it fell
+    /// short, at the times the integrator evaluated (`record_shortfalls`).
+    shortfall_log: Option<Vec<(f64, f64)>>,
+    /// The last Jacobian held the demand fixed (`total_jacobian`).
+    demand_held: bool,
+    /// The largest difference in the demand's residual over its range met so far.
+    demand_scale: f64,
 }
 
 impl<'m> Simulation<'m> {
@@ -111,6 +144,11 @@ impl<'m> Simulation<'m> {
             rp: vec![0.0; nz * model.fns.sensitivities.len()],
             col: DVector::zeros(nz),
             tolerance: Vec::new(),
+            shortfall: None,
+            pin: None,
+            shortfall_log: None,
+            demand_held: false,
+            demand_scale: 0.0,
         })
     }
 
@@ -199,8 +237,13 @@ impl<'m> Simulation<'m> {
     }
 
     fn inputs_at(&mut self, t: f64) {
+        let inputs = &self.model.ss.inputs;
         for (k, s) in self.series.iter().enumerate() {
-            self.u[k] = s.at(t, &mut self.cursor[k]);
+            self.u[k] = if inputs[k].slope {
+                s.slope_at(t, &mut self.cursor[k])
+            } else {
+                s.at(t, &mut self.cursor[k])
+            };
         }
     }
 
@@ -222,7 +265,20 @@ impl<'m> Simulation<'m> {
     /// solution, so that the integrator's retry with a shorter step starts from there.
     fn solve(&mut self, t: f64, x: &[f64]) -> Result<(), RhsError> {
         let model = self.model;
+        self.shortfall = None;
         for (bi, block) in model.ss.blocks.iter().enumerate() {
+            // The demand's block tries Newton briefly from its last solution: where that
+            // fails the demand is bracketed, which also finds where it saturates.
+            if let Some(d) = model.ss.demand.filter(|d| block.unknowns.contains(d)) {
+                let (lo, hi) = self.demand_range().expect("a demand has a range");
+                let solved = self.newton_with(bi, t, x, 20, 1e-3).is_ok();
+                if solved && (lo..=hi).contains(&self.z[d as usize]) {
+                    self.keep_good(bi);
+                } else {
+                    self.bracket_demand(bi, t, x)?;
+                }
+                continue;
+            }
             let first = match self.newton(bi, t, x) {
                 Ok(()) => {
                     self.keep_good(bi);
@@ -255,7 +311,21 @@ impl<'m> Simulation<'m> {
             }
             self.keep_good(bi);
         }
+        if let Some(log) = &mut self.shortfall_log {
+            let f = self.shortfall.unwrap_or(0.0);
+            match log.last_mut() {
+                Some(last) if last.0 == t => last.1 = f,
+                _ => log.push((t, f)),
+            }
+        }
         Ok(())
+    }
+
+    /// Start recording where the backward evaluation falls short (every solve's time and
+    /// shortfall), or stop and take the record.
+    pub fn record_shortfalls(&mut self, on: bool) -> Vec<(f64, f64)> {
+        let log = std::mem::replace(&mut self.shortfall_log, on.then(Vec::new));
+        log.unwrap_or_default()
     }
 
     fn keep_good(&mut self, bi: usize) {
@@ -277,6 +347,15 @@ impl<'m> Simulation<'m> {
             f.residuals
                 .call(t, x, &self.p, &self.u, &self.z, &mut wk.buf[..nb]);
         }
+        if let Some((_, a, v)) = self.pin.filter(|p| p.0 == bi) {
+            let block = &self.model.ss.blocks[bi];
+            wk.buf[a] = self.z[block.unknowns[a] as usize] - v;
+            if factor {
+                for b in 0..nb {
+                    wk.buf[nb + a + nb * b] = if a == b { 1.0 } else { 0.0 };
+                }
+            }
+        }
         for a in 0..nb {
             wk.step[a] = -wk.buf[a];
         }
@@ -292,6 +371,18 @@ impl<'m> Simulation<'m> {
     }
 
     fn newton(&mut self, bi: usize, t: f64, x: &[f64]) -> Result<(), RhsError> {
+        self.newton_with(bi, t, x, MAX_NEWTON, 1e-10)
+    }
+
+    /// Damped Newton on block `bi`: at most `iterations`, a step halved down to `lambda_min`.
+    fn newton_with(
+        &mut self,
+        bi: usize,
+        t: f64,
+        x: &[f64],
+        iterations: usize,
+        lambda_min: f64,
+    ) -> Result<(), RhsError> {
         let model = self.model;
         let block = &model.ss.blocks[bi];
         let fail = |it: usize| {
@@ -305,7 +396,7 @@ impl<'m> Simulation<'m> {
             }
             RhsError { message }
         };
-        for it in 0..MAX_NEWTON {
+        for it in 0..iterations {
             if !self.block_system(bi, t, x, true) {
                 return Err(fail(it));
             }
@@ -356,7 +447,7 @@ impl<'m> Simulation<'m> {
                 }
                 self.shift(bi, -lambda);
                 lambda /= 2.0;
-                if lambda < 1e-10 {
+                if lambda < lambda_min {
                     // No decrease left: at rounding level that is convergence.
                     if size <= 1e-7 {
                         self.shift(bi, 1.0);
@@ -366,7 +457,7 @@ impl<'m> Simulation<'m> {
                 }
             }
         }
-        Err(fail(MAX_NEWTON))
+        Err(fail(iterations))
     }
 
     /// The total ∂f/∂x at (t, x) with the unknowns already solved there:
@@ -387,15 +478,40 @@ impl<'m> Simulation<'m> {
         f.drdz
             .expect("∂r/∂z")
             .call(t, x, &self.p, &self.u, &self.z, &mut self.rz);
-        for b in 0..nz {
-            for a in 0..nz {
-                self.w[(a, b)] = self.rz[a + nz * b];
+        let fill = |w: &mut DMatrix<f64>, rz: &[f64]| {
+            for b in 0..nz {
+                for a in 0..nz {
+                    w[(a, b)] = rz[a + nz * b];
+                }
             }
-        }
-        if !lu_in_place(&mut self.w, &mut self.piv) {
-            return Err(RhsError {
-                message: "∂r/∂z is singular: an algebraic loop has no unique solution here".into(),
-            });
+        };
+        fill(&mut self.w, &self.rz);
+        // The backward evaluation's demand where it moves nothing (saturated at the end
+        // of its range, or at rest): held where it is, so the rest follows the states.
+        let saturated = self.shortfall.is_some();
+        if saturated || !lu_in_place(&mut self.w, &mut self.piv) {
+            let Some(d) = self.model.ss.demand.map(|d| d as usize).filter(|_| nz > 0) else {
+                return Err(RhsError {
+                    message: "∂r/∂z is singular: an algebraic loop has no unique solution here"
+                        .into(),
+                });
+            };
+            self.demand_held = true;
+            for b in 0..nz {
+                self.rz[d + nz * b] = if b == d { 1.0 } else { 0.0 };
+            }
+            for j in 0..nx {
+                self.rx[d + nz * j] = 0.0;
+            }
+            fill(&mut self.w, &self.rz);
+            if !lu_in_place(&mut self.w, &mut self.piv) {
+                return Err(RhsError {
+                    message: "∂r/∂z is singular: an algebraic loop has no unique solution here"
+                        .into(),
+                });
+            }
+        } else {
+            self.demand_held = false;
         }
         eliminate(
             &self.w,
@@ -436,6 +552,12 @@ impl<'m> Simulation<'m> {
         }
         let drdp = self.model.fns.drdp.expect("∂r/∂p");
         drdp.call(t, x, &self.p, &self.u, &self.z, &mut self.rp);
+        if let (true, Some(d)) = (self.demand_held, self.model.ss.demand) {
+            let nz = self.z.len();
+            for j in 0..self.rp.len() / nz.max(1) {
+                self.rp[d as usize + nz * j] = 0.0;
+            }
+        }
         eliminate(
             &self.w,
             &self.piv,

@@ -62,6 +62,8 @@ pub(super) enum UnkOrigin {
     Derivative(u32),
     /// The stored quantity of a quasi-static storage (this element), from dq/dt = 0.
     Steady(u32),
+    /// The backward evaluation's demand, from the effort of this source being zero.
+    Demand(u32),
 }
 
 pub(super) struct Builder<'g> {
@@ -671,11 +673,18 @@ impl<'g> Builder<'g> {
         }
     }
 
-    /// d/dt of an expression of states: Σ ∂x/∂xⱼ · ẋⱼ, with ẋⱼ an unknown.
+    /// d/dt of an expression of states, table inputs and time: Σ ∂x/∂xⱼ · ẋⱼ (ẋⱼ an
+    /// unknown) + Σ ∂x/∂uᵢ · u̇ᵢ (the table's slope, an input of its own) + ∂x/∂t.
     fn ddt(&mut self, x: Id, storage: u32) -> Id {
-        if self.dag.depends(x, |n| {
-            matches!(n, Node::Time | Node::Input(_) | Node::Unknown(_))
-        }) {
+        // Only the backward evaluation imposes a table's speed on an inertia: it samples
+        // the slope inside its intervals, where an adaptive method's stage at a sample
+        // would take the next interval's.
+        let imposed = |n: Node| match n {
+            Node::Unknown(_) => true,
+            Node::Time | Node::Input(_) => self.g.backward.is_none(),
+            _ => false,
+        };
+        if self.dag.depends(x, imposed) {
             let el = &self.g.elements[storage as usize];
             let what = if el.kind == Kind::C { "effort" } else { "flow" };
             let fix = if el.kind == Kind::C {
@@ -699,24 +708,42 @@ impl<'g> Builder<'g> {
             return self.dag.num(0.0);
         }
         let mut terms = Vec::new();
-        let states: Vec<u32> = self
-            .dag
-            .reachable(&[x])
-            .into_iter()
-            .filter_map(|id| {
-                if let Node::State(s) = self.dag.node(id) {
-                    Some(s)
-                } else {
-                    None
-                }
-            })
+        let leaves: Vec<Node> = (self.dag.reachable(&[x]).into_iter())
+            .map(|id| self.dag.node(id))
+            .filter(|n| matches!(n, Node::State(_) | Node::Input(_) | Node::Time))
             .collect();
-        for s in states {
-            let d = self.dag.derivative(&[x], Node::State(s))[0];
-            let z = self.der_unknown(s);
-            terms.push(self.dag.mul(d, z));
+        for leaf in leaves {
+            let d = self.dag.derivative(&[x], leaf)[0];
+            let rate = match leaf {
+                Node::State(s) => self.der_unknown(s),
+                Node::Input(i) => self.slope_input(i),
+                _ => self.dag.num(1.0),
+            };
+            terms.push(self.dag.mul(d, rate));
         }
         self.dag.sum(&terms)
+    }
+
+    /// The slope of table input `i`, an input of its own (`InputInfo::slope`).
+    fn slope_input(&mut self, i: u32) -> Id {
+        let of = &self.inputs[i as usize];
+        let dim = of.dim.div(Dim::new(0, 0, 1, 0));
+        if of.slope {
+            // A linear interpolant's slope is constant between samples.
+            return self.dag.num(0.0);
+        }
+        let name = of.name.clone();
+        let k = match self.inputs.iter().position(|u| u.slope && u.name == name) {
+            Some(k) => k as u32,
+            None => {
+                let mut slope = of.clone();
+                slope.dim = dim;
+                slope.slope = true;
+                self.inputs.push(slope);
+                (self.inputs.len() - 1) as u32
+            }
+        };
+        self.dag.leaf(Node::Input(k), dim)
     }
 
     fn der_unknown(&mut self, s: u32) -> Id {
@@ -912,6 +939,7 @@ impl<'g> Builder<'g> {
                             column: c.column.clone(),
                             factor: c.factor,
                             dim: c.dim,
+                            slope: false,
                         });
                         self.dag.leaf(Node::Input(k), c.dim)
                     }

@@ -75,6 +75,10 @@ pub struct InputInfo {
     pub column: String,
     pub factor: f64,
     pub dim: Dim,
+    /// The column's time derivative (the slope of its linear interpolant, constant
+    /// between samples), not its value: what an inertia in derivative causality needs
+    /// when the backward evaluation imposes a speed from a table.
+    pub slope: bool,
 }
 
 /// An algebraic unknown left to the run-time Newton iteration.
@@ -158,6 +162,9 @@ pub struct StateSpace {
     /// Storages held in equilibrium (elements): their stored quantity is a run-time
     /// unknown with the state's derivative as its residual.
     pub quasi_static: Vec<u32>,
+    /// The backward evaluation's demand (`backward::derive`), when it is left to the
+    /// run-time iteration: its residual is the effort the followed junction still needs.
+    pub demand: Option<u32>,
 }
 
 /// Symbolic partial derivatives for the code generator.
@@ -249,6 +256,9 @@ impl StateSpace {
         match n {
             Node::Param(i) => self.params[i as usize].name.clone(),
             Node::State(i) => self.states[i as usize].name.clone(),
+            Node::Input(i) if self.inputs[i as usize].slope => {
+                format!("slope({})", self.inputs[i as usize].name)
+            }
             Node::Input(i) => self.inputs[i as usize].name.clone(),
             Node::Unknown(i) => self.unknowns[i as usize].name.clone(),
             Node::Time => "t".into(),
@@ -341,11 +351,11 @@ impl fmt::Display for StateSpace {
         if !self.inputs.is_empty() {
             writeln!(f, "inputs ({})", self.inputs.len())?;
             for u in &self.inputs {
-                writeln!(
-                    f,
-                    "  {} = column {} of {} [{}]",
-                    u.name, u.column, u.path, u.dim
-                )?;
+                let (name, of) = match u.slope {
+                    true => (format!("slope({})", u.name), "the slope of column"),
+                    false => (u.name.clone(), "column"),
+                };
+                writeln!(f, "  {name} = {of} {} of {} [{}]", u.column, u.path, u.dim)?;
             }
         }
         writeln!(f, "causality")?;
@@ -398,12 +408,15 @@ impl fmt::Display for StateSpace {
             writeln!(f, "eliminated storages ({})", self.eliminated.len())?;
             for e in &self.eliminated {
                 let el = &g.elements[e.element as usize];
+                let coupled = match e.coupled.is_empty() {
+                    true => "nothing (its variable is imposed)".to_string(),
+                    false => e.coupled.join(", "),
+                };
                 writeln!(
                     f,
-                    "  {} ({}): derivative causality, coupled to {}; e = {}; f = {}",
+                    "  {} ({}): derivative causality, coupled to {coupled}; e = {}; f = {}",
                     el.name,
                     el.kind.name(),
-                    e.coupled.join(", "),
                     self.show(e.effort),
                     self.show(e.flow)
                 )?;
@@ -420,6 +433,20 @@ impl fmt::Display for StateSpace {
                 "quasi-static storages ({}): {}; no state, the stored quantity solved from d/dt = 0",
                 names.len(),
                 names.join(", ")
+            )?;
+        }
+        if let (Some(b), Some(w)) = (&g.backward, &g.follow) {
+            let demand = match self.demand {
+                Some(k) => format!("solved at run time as `{}`", self.unknowns[k as usize].name),
+                None => "solved symbolically".to_string(),
+            };
+            writeln!(
+                f,
+                "backward-facing: {} imposes the flow of {}; the demand `{}` is {demand}, from {}.e = 0",
+                g.elements[b.source as usize].name,
+                g.elements[w.junction as usize].name,
+                g.signals[w.demand as usize].name,
+                g.elements[b.source as usize].name,
             )?;
         }
         if !self.unknowns.is_empty() {

@@ -19,6 +19,12 @@ impl Builder<'_> {
             StateKind::Displacement { element } | StateKind::Momentum { element } => Some(element),
             _ => None,
         };
+        // The backward evaluation's demand: a controller state whose derivative is the
+        // effort of the source that imposes the speed.
+        let demand = g.backward.map(|b| (b.demand, b.source));
+        let is_demand = |s: &StateInfo| {
+            matches!((s.kind.clone(), demand), (StateKind::Controller { index }, Some((d, _))) if index == d)
+        };
         for (i, el) in g.elements.iter().enumerate() {
             if el.quasi_static && self.state_of_element[i].is_none() {
                 self.diags.push(
@@ -39,7 +45,9 @@ impl Builder<'_> {
         let steady: Vec<bool> = self
             .states
             .iter()
-            .map(|s| element_of(s).is_some_and(|e| g.elements[e as usize].quasi_static))
+            .map(|s| {
+                is_demand(s) || element_of(s).is_some_and(|e| g.elements[e as usize].quasi_static)
+            })
             .collect();
         if !steady.contains(&true) {
             return;
@@ -80,6 +88,16 @@ impl Builder<'_> {
         // In the order of their leaves: unknown `unknowns.len() + i` is `taken[i]`.
         for &k in &taken {
             let s = &self.states[k];
+            if is_demand(s) {
+                let source = demand.expect("a demand").1;
+                self.unknowns.push(Unk {
+                    name: s.name.clone(),
+                    dim: Some(s.dim),
+                    residual: Some(m[&self.dxdt[k]]),
+                    origin: UnkOrigin::Demand(source),
+                });
+                continue;
+            }
             let element = element_of(s).expect("a storage's state");
             self.unknowns.push(Unk {
                 name: s.name.clone(),

@@ -124,6 +124,9 @@ impl Builder<'_> {
         let m3 = self.dag.substitute(&roots3, &fin);
         let map = |id: Id| m3[&m2[&m[&id]]];
 
+        let demand = (order.iter())
+            .position(|&u| matches!(self.unknowns[u as usize].origin, UnkOrigin::Demand(_)))
+            .map(|k| k as u32);
         let dxdt: Vec<Id> = self.dxdt.iter().map(|&d| map(d)).collect();
         let outputs: Vec<OutputInfo> = self
             .outputs
@@ -172,7 +175,7 @@ impl Builder<'_> {
         for (u, x) in self.unknowns.iter().enumerate() {
             let elements: Vec<String> = match x.origin {
                 UnkOrigin::Loop(k) => self.loops[k].1.clone(),
-                UnkOrigin::Inverse(r) | UnkOrigin::Steady(r) => {
+                UnkOrigin::Inverse(r) | UnkOrigin::Steady(r) | UnkOrigin::Demand(r) => {
                     vec![self.g.elements[r as usize].name.clone()]
                 }
                 UnkOrigin::Derivative(_) => continue,
@@ -220,6 +223,7 @@ impl Builder<'_> {
             loops,
             eliminated,
             quasi_static: self.quasi,
+            demand,
         }
     }
 }
@@ -248,17 +252,23 @@ impl Builder<'_> {
                 let d = dag.derivative(&[r], Node::Unknown(u))[0];
                 dag.constant(d).is_some_and(|c| c != 0.0 && c.is_finite())
             };
+            // The backward evaluation's demand keeps its own residual (the effort its
+            // source still has to give, read as the shortfall) and stays in the
+            // iteration, which brackets it when the powertrain saturates.
+            let demand: Vec<u32> = (block.iter().copied())
+                .filter(|&u| matches!(self.unknowns[u as usize].origin, UnkOrigin::Demand(_)))
+                .collect();
             // (the residual's owner, the unknown solved from it)
             let mut found = None;
-            for &u in &block {
+            for &u in block.iter().filter(|u| !demand.contains(u)) {
                 if solvable(&mut self.dag, current[u as usize], u) {
                     found = Some((u, u));
                     break;
                 }
             }
             if found.is_none() {
-                'pairs: for &v in &block {
-                    for &u in &block {
+                'pairs: for &v in block.iter().filter(|u| !demand.contains(u)) {
+                    for &u in block.iter().filter(|u| !demand.contains(u)) {
                         if u != v && solvable(&mut self.dag, current[v as usize], u) {
                             found = Some((v, u));
                             break 'pairs;

@@ -309,6 +309,20 @@ impl<'a> Resolver<'a> {
                 self.declare(scope, &o.name, Entity::Energy(id));
             }
             Stmt::Require(q) => self.requires.push((q, scope)),
+            Stmt::Follow(w) => {
+                if comp.is_model {
+                    self.follows.push(w);
+                } else {
+                    self.error(
+                        Diagnostic::new(
+                            Code::BadFollow,
+                            "a `follow` statement belongs to the model, not to a component",
+                        )
+                        .label(w.span, format!("inside component `{}`", comp.name.name))
+                        .help("write it in the model, naming the instance's junction: `follow car.v = cycle.speed by …`"),
+                    );
+                }
+            }
             Stmt::Design(d) => {
                 if comp.is_model {
                     self.designs.push(d);

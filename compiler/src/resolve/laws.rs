@@ -451,6 +451,8 @@ impl<'a> Resolver<'a> {
         BondGraph {
             designs,
             requirements,
+            follow: None,
+            backward: None,
             name: self.model_name.clone(),
             params,
             inputs,

@@ -13,6 +13,7 @@ mod laws;
 mod load;
 mod maps;
 mod quasi_static;
+mod follow;
 mod require;
 
 pub use quasi_static::selects as selects_storage;
@@ -40,6 +41,9 @@ pub struct Overrides {
     /// A `quasi_static` name that selects nothing is no error (`shhs compare` gives the
     /// same names to every model; the command checks each selects something somewhere).
     pub quasi_static_optional: bool,
+    /// Derive the backward-facing evaluation of the model (`backward::derive`): its
+    /// `follow` statement imposes the speed and solves for the demand.
+    pub backward: bool,
 }
 
 impl Overrides {
@@ -79,12 +83,19 @@ pub fn resolve(
     r.resolve_all();
     // `finish` checks the design statements too: its diagnostics join the others.
     let mut graph = r.finish();
+    graph.follow = r.follow(&graph);
     let mut diags = std::mem::take(&mut r.diags);
     diags.extend(quasi_static::mark(
         &mut graph,
         &overrides.quasi_static,
         overrides.quasi_static_optional,
     ));
+    if overrides.backward && diags.is_empty() {
+        match crate::backward::derive(&graph) {
+            Ok(b) => graph = b,
+            Err(d) => diags.push(d),
+        }
+    }
     let Program { sources, .. } = program;
     if diags.is_empty() {
         Ok(Resolved { graph, sources })
@@ -305,6 +316,8 @@ pub(crate) struct Resolver<'a> {
     pub designs: Vec<&'a ast::DesignDecl>,
     /// Every `require` statement, with the scope (instance) it is read in.
     pub requires: Vec<(&'a ast::RequireDecl, ScopeId)>,
+    /// The model's `follow` statements (one is allowed).
+    pub follows: Vec<&'a ast::FollowDecl>,
     pub model_name: String,
 }
 
@@ -332,6 +345,7 @@ impl<'a> Resolver<'a> {
             initials: Vec::new(),
             designs: Vec::new(),
             requires: Vec::new(),
+            follows: Vec::new(),
             model_name: String::new(),
         }
     }

@@ -6,6 +6,7 @@
 
 mod bdf;
 mod dopri5;
+mod midpoint;
 mod rodas4;
 
 use crate::system::{RhsError, System};
@@ -20,6 +21,11 @@ pub enum Method {
     /// diffsol's variable-order BDF (orders 1–5) with the analytic Jacobian: for stiff
     /// models at moderate accuracy, where it takes fewer right-hand sides than Rodas4.
     Bdf,
+    /// The implicit midpoint rule, one step from table sample to table sample (no
+    /// longer than `h_max`), with no error control and no event location: for the
+    /// backward-facing evaluation, whose switches move its algebraic solution, not its
+    /// steps. `rtol` and `atol` set when its implicit equations are solved.
+    Midpoint,
 }
 
 impl Method {
@@ -28,6 +34,7 @@ impl Method {
             Method::Dopri5 => "dopri5",
             Method::Rodas4 => "rodas4",
             Method::Bdf => "bdf",
+            Method::Midpoint => "midpoint",
         }
     }
     /// The order of the embedded (lower) solution plus one, for step-size control.
@@ -35,6 +42,7 @@ impl Method {
         match self {
             Method::Dopri5 => 1.0 / 5.0,
             Method::Rodas4 | Method::Bdf => 1.0 / 4.0,
+            Method::Midpoint => 1.0 / 2.0,
         }
     }
 }
@@ -224,6 +232,7 @@ pub fn integrate(
     let tol: Option<Vec<f64>> = sys.tolerance_scale().map(<[f64]>::to_vec);
     let mut stepper: Box<dyn Stepper> = match o.method {
         Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
+        Method::Midpoint => Box::new(midpoint::Midpoint::new(n, o.rtol, o.atol)),
         Method::Rodas4 | Method::Bdf => Box::new(rodas4::Rodas4::new(
             n,
             sys.jacobian_blocks(),
@@ -239,6 +248,15 @@ pub fn integrate(
         })
     };
 
+    // The midpoint rule steps from stop to stop: a fixed step of at most `h_max`.
+    let fixed_step = match o.method {
+        Method::Midpoint => Some(o.fixed_step.unwrap_or(o.h_max)),
+        _ => o.fixed_step,
+    };
+    let o = &Options {
+        fixed_step,
+        ..o.clone()
+    };
     let (stops, grid) = stops(sys, t0, t1, o);
 
     observe(t0, x);
@@ -254,7 +272,10 @@ pub fn integrate(
     };
     let mut gi = 0; // next grid point
                     // Discontinuities: the conditions at the start of the current step.
-    let nc = sys.conditions_len();
+    let nc = match o.method {
+        Method::Midpoint => 0,
+        _ => sys.conditions_len(),
+    };
     let (mut g0, mut g1) = (vec![0.0; nc], vec![0.0; nc]);
     let (mut xm, mut em) = (vec![0.0; n], vec![0.0; n]);
     if nc > 0 {

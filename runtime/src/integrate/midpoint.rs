@@ -1,0 +1,184 @@
+//! The implicit midpoint rule (order 2, A-stable), for the backward-facing evaluation:
+//! its states (an accumulator's oil, controller states, energies) are slow, and the
+//! driver gives it one step per table sample, whose middle is where a linearly
+//! interpolated table's slope is the sample interval's own.
+//!
+//! y = x + h/2·f(t + h/2, y) is solved by a simplified Newton iteration (the Jacobian
+//! once per step); the step is x₁ = x + h·f(t + h/2, y) with the last f evaluated, so
+//! that every state moves by the same rule and quadratures whose integrands sum to zero
+//! (the energy audit) still do. A step whose iteration does not converge is halved; one
+//! that converges at no length is taken by the explicit midpoint rule (counted as
+//! rejected in the statistics).
+
+use super::{Stats, Stepper};
+use crate::linalg::{lu_in_place, lu_solve_slice};
+use crate::system::{RhsError, System};
+use nalgebra::DMatrix;
+
+const MAX_ITERATIONS: usize = 10;
+/// Halvings of a step whose iteration fails before the step fails.
+const MAX_HALVINGS: usize = 6;
+
+pub(crate) struct Midpoint {
+    rtol: f64,
+    atol: f64,
+    k: Vec<f64>,
+    y: Vec<f64>,
+    dy: Vec<f64>,
+    jac: Vec<f64>,
+    m: DMatrix<f64>,
+    piv: Vec<usize>,
+    /// The last step's f, as the next one's first guess for it.
+    last: Vec<f64>,
+    xs: Vec<f64>,
+}
+
+impl Midpoint {
+    pub fn new(n: usize, rtol: f64, atol: f64) -> Self {
+        Midpoint {
+            rtol,
+            atol,
+            k: vec![0.0; n],
+            y: vec![0.0; n],
+            dy: vec![0.0; n],
+            jac: vec![0.0; n * n],
+            m: DMatrix::zeros(n, n),
+            piv: vec![0; n],
+            last: vec![0.0; n],
+            xs: vec![0.0; n],
+        }
+    }
+
+    /// One step of the rule from (t, x) over h into x1; `false` if the iteration does not
+    /// converge.
+    fn try_step(
+        &mut self,
+        sys: &mut dyn System,
+        t: f64,
+        h: f64,
+        x: &[f64],
+        x1: &mut [f64],
+        stats: &mut Stats,
+    ) -> Result<bool, RhsError> {
+        let n = x.len();
+        let tm = t + 0.5 * h;
+        for i in 0..n {
+            self.y[i] = x[i] + 0.5 * h * self.last[i];
+        }
+        let mut factored = false;
+        let mut previous = f64::INFINITY;
+        for it in 0..MAX_ITERATIONS {
+            stats.rhs += 1;
+            sys.rhs(tm, &self.y, &mut self.k)?;
+            if !factored {
+                stats.jacobians += 1;
+                sys.jacobian(tm, &self.y, &mut self.jac)?;
+                for j in 0..n {
+                    for i in 0..n {
+                        let d = if i == j { 1.0 } else { 0.0 };
+                        self.m[(i, j)] = d - 0.5 * h * self.jac[i + n * j];
+                    }
+                }
+                stats.factorizations += 1;
+                if !lu_in_place(&mut self.m, &mut self.piv) {
+                    return Ok(false);
+                }
+                factored = true;
+            }
+            for i in 0..n {
+                self.dy[i] = x[i] + 0.5 * h * self.k[i] - self.y[i];
+            }
+            lu_solve_slice(&self.m, &self.piv, &mut self.dy);
+            let mut norm = 0f64;
+            for i in 0..n {
+                let w = self.atol + self.rtol * self.y[i].abs();
+                norm = norm.max((self.dy[i] / w).abs());
+            }
+            if !norm.is_finite() || (it > 1 && norm > previous) {
+                return Ok(false);
+            }
+            previous = norm;
+            // Converged: the step from the f just evaluated (its y is within the
+            // tolerance of the rule's solution).
+            if norm <= 1.0 {
+                for i in 0..n {
+                    x1[i] = x[i] + h * self.k[i];
+                }
+                self.last.copy_from_slice(&self.k);
+                return Ok(true);
+            }
+            for i in 0..n {
+                self.y[i] += self.dy[i];
+            }
+        }
+        Ok(false)
+    }
+}
+
+impl Stepper for Midpoint {
+    fn restart(
+        &mut self,
+        _sys: &mut dyn System,
+        _t: f64,
+        _x: &[f64],
+        _stats: &mut Stats,
+    ) -> Result<(), RhsError> {
+        Ok(())
+    }
+
+    fn step(
+        &mut self,
+        sys: &mut dyn System,
+        t: f64,
+        h: f64,
+        x: &[f64],
+        x1: &mut [f64],
+        err: &mut [f64],
+        stats: &mut Stats,
+    ) -> Result<(), RhsError> {
+        err.fill(0.0);
+        // Whole, else in 2, 4, … equal parts.
+        for halving in 0..=MAX_HALVINGS {
+            let parts = 1usize << halving;
+            let hp = h / parts as f64;
+            self.xs.copy_from_slice(x);
+            let mut ok = true;
+            for p in 0..parts {
+                // Taken out while the step borrows the stepper (no allocation).
+                let start = std::mem::take(&mut self.xs);
+                let r = self.try_step(sys, t + p as f64 * hp, hp, &start, x1, stats);
+                self.xs = start;
+                if !r? {
+                    ok = false;
+                    break;
+                }
+                self.xs.copy_from_slice(x1);
+            }
+            if ok {
+                return Ok(());
+            }
+            self.last.fill(0.0);
+        }
+        // A right-hand side that is not smooth inside the step (a demand that saturates
+        // and recovers) can keep the iteration from converging at any length: the
+        // explicit midpoint rule then takes the step, as accurate for slow states.
+        stats.rejected += 1;
+        stats.rhs += 2;
+        sys.rhs(t, x, &mut self.k)?;
+        for i in 0..x.len() {
+            self.y[i] = x[i] + 0.5 * h * self.k[i];
+        }
+        sys.rhs(t + 0.5 * h, &self.y, &mut self.k)?;
+        for i in 0..x.len() {
+            x1[i] = x[i] + h * self.k[i];
+        }
+        self.last.copy_from_slice(&self.k);
+        Ok(())
+    }
+
+    fn accept(&mut self) {}
+
+    fn f0(&self) -> &[f64] {
+        &self.last
+    }
+}

@@ -1,0 +1,149 @@
+//! The backward-facing evaluation (`--backward`, the `follow` statement): a closed form,
+//! saturation, the energy audit, and agreement with the forward model as written.
+
+use crate::shhs;
+
+/// `simulate MODEL ARGS --format json`, which must succeed: its summary.
+fn summary(model: &str, args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["simulate", model, "--format", "json"];
+    all.extend(args);
+    let (code, out, err) = shhs(&all);
+    assert_eq!(code, 0, "{model} {args:?}: {err}");
+    serde_json::from_str(&out).expect("json")
+}
+
+fn integral(v: &serde_json::Value, name: &str) -> f64 {
+    v["final_integrals_SI"][name].as_f64().unwrap_or_else(|| panic!("{name}"))
+}
+
+const CART: &str = "tests/models/backward-cart.shhs";
+
+/// A cart on a ramp to 10 m/s over 10 s, then at 10 m/s: it needs F = m·a + c·v, 100 + 5t
+/// while accelerating and 50 N after (at a sample, the slope is that of the interval
+/// after it), and E_in is the midpoint rule's sum of F·v over the 1 s samples.
+#[test]
+fn the_cart_needs_exactly_its_inertia_and_its_drag() {
+    let csv = crate::temp("cart.csv");
+    let (code, _, err) = shhs(&["simulate", "--backward", CART, "-o", &csv]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| h.starts_with(name)).unwrap();
+    let (t, f) = (col("t ["), col("F ["));
+    let mut rows = 0;
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let want = if v[t] < 10.0 { 100.0 + 5.0 * v[t] } else { 50.0 };
+        assert!((v[f] - want).abs() <= 1e-9 * want, "t = {}: F = {}, want {want}", v[t], v[f]);
+        rows += 1;
+    }
+    assert_eq!(rows, 21);
+    let s = summary(CART, &["--backward"]);
+    let midpoint: f64 = (0..10)
+        .map(|k| {
+            let t = k as f64 + 0.5;
+            (100.0 + 5.0 * t) * t
+        })
+        .sum::<f64>()
+        + 10.0 * 50.0 * 10.0;
+    assert!((integral(&s, "E_in") - midpoint).abs() <= 1e-9 * midpoint);
+    // Within the rule's error of the exact ∫F·v dt = 11,666.7 J.
+    assert!((midpoint - 35000.0 / 3.0).abs() < 5.0);
+    assert_eq!(s["shortfall"]["seconds"].as_f64(), Some(0.0));
+    assert_eq!(s["method"], "midpoint");
+}
+
+/// Capped at 120 N, the actuator falls short from the interval whose middle needs more
+/// (100 + 5·4.5 = 122.5 N) to the end of the ramp: 6 s, by 27.5 N at its worst.
+#[test]
+fn a_saturated_demand_is_reported_with_its_shortfall() {
+    let s = summary(CART, &["--backward", "--set", "F_max=120N"]);
+    let f = &s["shortfall"];
+    assert_eq!(f["seconds"].as_f64(), Some(6.0), "{f}");
+    assert_eq!(f["first_s"].as_f64(), Some(4.0), "{f}");
+    assert!((f["worst"].as_f64().unwrap() - 27.5).abs() < 1e-6, "{f}");
+    assert_eq!(f["worst_at_s"].as_f64(), Some(9.5), "{f}");
+    assert_eq!(f["unit"], "N");
+    let (code, out, _) = shhs(&["simulate", "--backward", CART, "--set", "F_max=120N"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("short of the cycle for 6 s from t = 4 s"), "{out}");
+}
+
+/// Within the bounds: E_in and E_out within 2 %, η_EE within 1 point, fuel
+/// within 2 %, where the forward model follows the cycle (the flagship's sound design
+/// does not on the WLTC, nor series-4q on the UDDS: both modes say so, see below).
+#[test]
+fn backward_agrees_with_the_forward_model_where_it_follows() {
+    for (model, cycle) in [
+        ("models/shhs.shhs", "udds"),
+        ("models/shhs.shhs", "hwfet"),
+        ("models/conventional.shhs", "udds"),
+        ("models/conventional.shhs", "wltc"),
+    ] {
+        let fwd = summary(model, &["--cycle", cycle]);
+        let bwd = summary(model, &["--cycle", cycle, "--backward"]);
+        for e in ["E_in", "E_out", "fuel"] {
+            let (a, b) = (integral(&fwd, e), integral(&bwd, e));
+            assert!((a - b).abs() <= 0.02 * a.abs(), "{model} {cycle} {e}: forward {a}, backward {b}");
+        }
+        let eta = |v: &serde_json::Value| v["ratios"]["eta_EE"].as_f64().unwrap();
+        assert!((eta(&fwd) - eta(&bwd)).abs() <= 0.01, "{model} {cycle}: η_EE {} vs {}", eta(&fwd), eta(&bwd));
+        // Short for 5 s at most: the conventional car's engine tops out at the cycles'
+        // hardest accelerations (UDDS: 2 s from t = 193 s, where forward it lags by
+        // 1.1 m/s; WLTC: 5 s).
+        assert!(bwd["shortfall"]["seconds"].as_f64().unwrap() <= 5.0, "{model} {cycle}");
+    }
+}
+
+/// The verdict where a design cannot follow: a 10 cc/rev traction motor (Table 4's lower
+/// end) misses the UDDS forward by more than the EPA's ±0.894 m/s, and backward it is short.
+#[test]
+fn both_modes_agree_that_a_small_motor_cannot_follow() {
+    let set = ["--set", "D_tm=10cc/rev"];
+    let fwd = summary("models/shhs.shhs", &set);
+    let miss = fwd["trace_miss_m_per_s"]["max"].as_f64().unwrap();
+    assert!(miss > 0.894, "{miss}");
+    let bwd = summary("models/shhs.shhs", &[&set[..], &["--backward"]].concat());
+    let short = bwd["shortfall"]["seconds"].as_f64().unwrap();
+    assert!(short > 10.0, "{}", bwd["shortfall"]);
+    assert!(bwd["shortfall"]["worst"].as_f64().unwrap() > 0.0, "traction is what is missing");
+}
+
+/// Junctions and two-ports conserve power in the backward graph too, and the source that
+/// imposes the speed gives nothing while the demand follows.
+#[test]
+fn the_energy_audit_closes_backward() {
+    let s = summary("models/shhs.shhs", &["--backward", "--audit"]);
+    let a = &s["audit"];
+    assert!(a["residual_relative"].as_f64().unwrap() <= 1e-6, "{a}");
+    let follow = a["groups_J"]["follow"].as_f64().unwrap();
+    assert!(follow.abs() <= 1e-6 * a["delivered_J"].as_f64().unwrap(), "{a}");
+}
+
+/// Every shipped powertrain runs backward from its own file.
+#[test]
+fn every_powertrain_runs_backward() {
+    for model in ["shhs", "series-4q", "phhs", "conventional"] {
+        let s = summary(&format!("models/{model}.shhs"), &["--backward", "--cycle", "hwfet"]);
+        assert_eq!(s["complete"], true, "{model}: {s}");
+        assert!(integral(&s, "E_in") > 0.0, "{model}");
+    }
+}
+
+/// `--backward` on a model that does not say what it follows: a diagnostic, exit 1.
+#[test]
+fn a_model_without_follow_has_no_backward_evaluation() {
+    let (code, _, err) = shhs(&["simulate", "--backward", "tests/models/divider.shhs"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("shhs::bad-follow") && err.contains("no `follow` statement"), "{err}");
+}
+
+/// The backward system of the cart, as `shhs equations --backward` lists it.
+#[test]
+fn the_backward_equations_are_listed() {
+    let (code, out, err) = shhs(&["equations", "--backward", CART]);
+    assert_eq!(code, 0, "{err}");
+    insta::with_settings!({ snapshot_path => "snapshots/backward", prepend_module_to_snapshot => false, omit_expression => true }, {
+        insta::assert_snapshot!("cart", out);
+    });
+}
