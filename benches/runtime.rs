@@ -244,7 +244,47 @@ fn udds_shhs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rhs, rhs_shhs, compile, udds, udds_shhs);
+/// Issue 15's benchmark: each powertrain over the full UDDS, forward (BDF, rtol 1e-6, as
+/// `simulate` runs it) and backward (`--backward`: the implicit midpoint rule at the
+/// cycle's samples) side by side; and text → compiled backward model.
+fn udds_backward(c: &mut Criterion) {
+    let mut g = c.benchmark_group("udds_backward");
+    g.sample_size(10);
+    let backward = Overrides {
+        backward: true,
+        ..Overrides::default()
+    };
+    for model in ["shhs", "conventional"] {
+        let path = format!("models/{model}.shhs");
+        for (mode, overrides, method) in [
+            ("forward", Overrides::default(), Method::Bdf),
+            ("backward", backward.clone(), Method::Midpoint),
+        ] {
+            let ss = state_space_with(&path, &overrides);
+            let compiled = CompiledModel::new(&ss, &CompileOptions::default()).unwrap();
+            let series = shhs::simulate::load_series(&ss).unwrap();
+            let run = || udds_run(&compiled, &series, method);
+            let s = run();
+            println!(
+                "udds_backward/{model}-{mode}: {} steps, {} right-hand sides, {} Jacobians",
+                s.steps, s.rhs, s.jacobians
+            );
+            g.bench_function(format!("{model}-{mode}"), |bch| bch.iter(|| run().steps));
+        }
+    }
+    g.bench_function("text_to_native-shhs-backward", |bch| {
+        bch.iter(|| {
+            let ss = state_space_with("models/shhs.shhs", &backward);
+            CompiledModel::new(&ss, &CompileOptions::default())
+                .unwrap()
+                .lens()
+                .x
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, rhs, rhs_shhs, compile, udds, udds_shhs, udds_backward);
 
 fn main() {
     benches();
@@ -279,6 +319,22 @@ fn main() {
                 t * 1e-6 / 2.0
             );
         }
+    }
+    for model in ["shhs", "conventional"] {
+        if let (Some(f), Some(b)) = (
+            m("udds_backward", &format!("{model}-forward")),
+            m("udds_backward", &format!("{model}-backward")),
+        ) {
+            println!(
+                "{model}, full UDDS: backward {:.2} ms, forward {:.1} ms ({:.0}× faster; target ≤ 2 ms backward)",
+                b * 1e-6,
+                f * 1e-6,
+                f / b
+            );
+        }
+    }
+    if let Some(t) = m("udds_backward", "text_to_native-shhs-backward") {
+        println!("text → native backward model (series hybrid): {:.1} ms (target ≤ 20 ms)", t * 1e-6);
     }
     if let Some(t) = m("text_to_native", "shhs") {
         println!(
