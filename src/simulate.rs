@@ -384,7 +384,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         _ => None,
     };
     let times: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
-    let flow = output("follow.flow");
+    let flow = output(&format!("{}.flow", shhs_compiler::backward::SOURCE));
     let shortfall = ss.demand.map(|_| {
         let moving = |r: usize| {
             flow.is_none_or(|k| series[k][r] != 0.0 || series[k].get(r + 1).is_some_and(|v| *v != 0.0))

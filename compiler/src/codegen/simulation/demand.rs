@@ -18,12 +18,6 @@ impl Simulation<'_> {
         self.model.ss.demand.map(|_| (w.lo, w.hi))
     }
 
-    /// The largest difference in residual the demand's range has spanned so far: what
-    /// the powertrain can move the followed effort by, the scale of a shortfall.
-    pub fn demand_scale(&self) -> f64 {
-        self.demand_scale
-    }
-
     /// Solve block `bi`, which holds the demand, by bracketing the demand over its range.
     /// `Ok` with `shortfall` set when it saturates; `Err` when the rest of the block
     /// solves at no demand tried.
