@@ -244,6 +244,11 @@ impl StudyArgs {
         if !(self.rtol > 0.0 && self.atol > 0.0) || t_end.is_some_and(|t| !(t > 0.0)) {
             return Err("--rtol, --atol and --t-end must be positive".into());
         }
+        if self.set.backward {
+            // Its sensitivities and the studies' integrators are not yet the backward
+            // evaluation's (issue 15): refused rather than run as something else.
+            return Err("--backward: the design studies run the forward model only, so far; screen designs with `simulate --backward --set …`".into());
+        }
         let cycle = self
             .cycle
             .as_ref()

@@ -147,3 +147,16 @@ fn the_backward_equations_are_listed() {
         insta::assert_snapshot!("cart", out);
     });
 }
+
+/// The design studies do not run the backward evaluation yet: asked to, they refuse
+/// (exit 2) rather than run the backward graph with the forward integrators.
+#[test]
+fn the_studies_refuse_backward_until_they_run_it() {
+    let csv = crate::temp("backward-sweep.csv");
+    for args in [vec!["optimize"], vec!["sweep", "-o", &csv]] {
+        let cmd = args[0];
+        let (code, _, err) = shhs(&[&args[..], &["models/shhs.shhs", "--backward"]].concat());
+        assert_eq!(code, 2, "{cmd}: {err}");
+        assert!(err.contains("--backward: the design studies run the forward model only"), "{cmd}: {err}");
+    }
+}
