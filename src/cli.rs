@@ -68,8 +68,8 @@ enum Command {
         atol: f64,
         /// `bdf` (diffsol's BDF, stiff, the default: the faster at this accuracy), `rodas4`
         /// (stiff, our Rosenbrock: the more accurate at a given rtol), `dopri5` (explicit)
-        /// or `midpoint` (one explicit midpoint step per table sample, no error control:
-        /// the default with `--backward`).
+        /// or `midpoint` (one implicit midpoint step per table sample, no error control:
+        /// the default with `--backward`, and its only method).
         #[arg(long)]
         method: Option<MethodArg>,
         /// Write time, states and outputs to this CSV file.
@@ -424,6 +424,16 @@ pub fn run() -> i32 {
                 return EXIT_USAGE;
             }
             let default = if set.backward { MethodArg::Midpoint } else { MethodArg::Bdf };
+            if set.backward && !matches!(method, None | Some(MethodArg::Midpoint)) {
+                // Their stages fall on the samples, where the imposed speed's slope jumps.
+                eprintln!("error: --backward steps from sample to sample with `--method midpoint`; the other methods evaluate at the samples, where the table's slope (the vehicle's acceleration) jumps");
+                return EXIT_USAGE;
+            }
+            if !set.backward && matches!(method, Some(MethodArg::Midpoint)) {
+                // No error control: right for slow states at a cycle's samples only.
+                eprintln!("error: `--method midpoint` takes one step per table sample with no error control: it is the backward evaluation's (`--backward`); forward, use bdf, rodas4 or dopri5");
+                return EXIT_USAGE;
+            }
             let method = match method.unwrap_or(default) {
                 MethodArg::Rodas4 => shhs_runtime::Method::Rodas4,
                 MethodArg::Dopri5 => shhs_runtime::Method::Dopri5,

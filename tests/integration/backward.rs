@@ -160,3 +160,18 @@ fn the_studies_refuse_backward_until_they_run_it() {
         assert!(err.contains("--backward: the design studies run the forward model only"), "{cmd}: {err}");
     }
 }
+
+/// Backward runs take the midpoint rule: another method's stages would fall on the
+/// samples, where the imposed speed's slope jumps.
+#[test]
+fn backward_refuses_the_adaptive_methods() {
+    for m in ["bdf", "rodas4", "dopri5"] {
+        let (code, _, err) = shhs(&["simulate", "--backward", CART, "--method", m]);
+        assert_eq!(code, 2, "{m}: {err}");
+        assert!(err.contains("--method midpoint"), "{m}: {err}");
+    }
+    // Nor does a forward run take steps with no error control.
+    let (code, _, err) = shhs(&["simulate", CART, "--method", "midpoint"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("it is the backward evaluation's"), "{err}");
+}
