@@ -219,20 +219,69 @@ pub struct Outcome {
 
 /// Where the backward evaluation's powertrain could not give what the cycle takes: the
 /// demand saturated at the end of its range, leaving the followed junction short of
-/// effort. A sample at rest (the imposed flow zero there and at the next sample) does not
-/// count: a friction law regularised about zero speed holds nothing at exactly zero, and
-/// the vehicle that needs no motion misses none.
+/// effort. A step at rest (the imposed flow zero at both its ends) does not count: a
+/// friction law regularised about zero speed holds nothing at exactly zero, and the
+/// vehicle that needs no motion misses none.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Shortfall {
-    /// The time from the short samples to the next sample, summed.
+    /// The length of the steps whose evaluation inside them was short, summed.
     pub seconds: f64,
-    /// The first short sample.
+    /// Where the first of them begins.
     pub first: f64,
-    /// The largest shortfall (effort, SI, signed: positive is traction missing), and when.
+    /// The largest shortfall (effort, SI, signed: positive is traction missing), and the
+    /// middle of its step.
     pub worst: f64,
     pub at: f64,
     /// The effort's unit.
     pub unit: String,
+}
+
+impl Shortfall {
+    /// From the recorded times, the outputs at them, and every solve's (t, shortfall)
+    /// during the run (`Simulation::record_shortfalls`): each step is short where the
+    /// integrator's last evaluation inside it was (the midpoint rule evaluates only there).
+    fn of(ss: &StateSpace, times: &[f64], outputs: &[Vec<f64>], evaluated: &[(f64, f64)]) -> Shortfall {
+        let flow_name = format!("{}.flow", shhs_compiler::backward::SOURCE);
+        let flow = ss.outputs.iter().position(|o| o.name == flow_name);
+        let moving = |r: usize| {
+            flow.is_none_or(|k| outputs[k][r] != 0.0 || outputs[k].get(r + 1).is_some_and(|v| *v != 0.0))
+        };
+        let mut s = Shortfall {
+            seconds: 0.0,
+            first: f64::NAN,
+            worst: 0.0,
+            at: f64::NAN,
+            unit: (ss.graph.backward)
+                .and_then(|b| ss.graph.elements[b.source as usize].domain)
+                .map(|d| d.dim(shhs_compiler::expr::Var::Effort).to_string())
+                .unwrap_or_default(),
+        };
+        let mut e = evaluated.iter().peekable();
+        for r in 0..times.len().saturating_sub(1) {
+            let (t0, t1) = (times[r], times[r + 1]);
+            let mut f = 0.0f64;
+            while let Some(&&(t, v)) = e.peek() {
+                if t >= t1 {
+                    break;
+                }
+                if t > t0 && v.abs() > f.abs() {
+                    f = v;
+                }
+                e.next();
+            }
+            if f == 0.0 || !moving(r) {
+                continue;
+            }
+            s.seconds += t1 - t0;
+            if s.first.is_nan() {
+                s.first = t0;
+            }
+            if f.abs() > s.worst.abs() {
+                (s.worst, s.at) = (f, 0.5 * (t0 + t1));
+            }
+        }
+        s
+    }
 }
 
 /// The most values (rows × columns) a run keeps for its CSV, plots and summary: 1.6 GB.
@@ -384,51 +433,9 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
         _ => None,
     };
     let times: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
-    let flow = output(&format!("{}.flow", shhs_compiler::backward::SOURCE));
-    let shortfall = ss.demand.map(|_| {
-        let moving = |r: usize| {
-            flow.is_none_or(|k| series[k][r] != 0.0 || series[k].get(r + 1).is_some_and(|v| *v != 0.0))
-        };
-        let mut s = Shortfall {
-            seconds: 0.0,
-            first: f64::NAN,
-            worst: 0.0,
-            at: f64::NAN,
-            unit: ss
-                .graph
-                .backward
-                .map(|b| ss.graph.elements[b.source as usize].domain)
-                .and_then(|d| d.map(|d| d.dim(shhs_compiler::expr::Var::Effort).to_string()))
-                .unwrap_or_default(),
-        };
-        // Each step between recorded times is short where the integrator's last
-        // evaluation inside it was (the midpoint rule evaluates only there).
-        let mut e = evaluated.iter().peekable();
-        for r in 0..times.len().saturating_sub(1) {
-            let (t0, t1) = (times[r], times[r + 1]);
-            let mut f = 0.0f64;
-            while let Some(&&(t, v)) = e.peek() {
-                if t >= t1 {
-                    break;
-                }
-                if t > t0 && v.abs() > f.abs() {
-                    f = v;
-                }
-                e.next();
-            }
-            if f == 0.0 || !moving(r) {
-                continue;
-            }
-            s.seconds += t1 - t0;
-            if s.first.is_nan() {
-                s.first = t0;
-            }
-            if f.abs() > s.worst.abs() {
-                (s.worst, s.at) = (f, 0.5 * (t0 + t1));
-            }
-        }
-        s
-    });
+    let shortfall = ss
+        .demand
+        .map(|_| Shortfall::of(ss, &times, &series, &evaluated));
     let states: Vec<Vec<f64>> = (0..ss.states.len())
         .map(|i| rows[..cut].iter().map(|(_, x)| x[i]).collect())
         .collect();
