@@ -284,7 +284,15 @@ fn udds_backward(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rhs, rhs_shhs, compile, udds, udds_shhs, udds_backward);
+criterion_group!(
+    benches,
+    rhs,
+    rhs_shhs,
+    compile,
+    udds,
+    udds_shhs,
+    udds_backward
+);
 
 fn main() {
     benches();
@@ -334,7 +342,10 @@ fn main() {
         }
     }
     if let Some(t) = m("udds_backward", "text_to_native-shhs-backward") {
-        println!("text → native backward model (series hybrid): {:.1} ms (target ≤ 20 ms)", t * 1e-6);
+        println!(
+            "text → native backward model (series hybrid): {:.1} ms (target ≤ 20 ms)",
+            t * 1e-6
+        );
     }
     if let Some(t) = m("text_to_native", "shhs") {
         println!(

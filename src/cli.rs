@@ -423,7 +423,11 @@ pub fn run() -> i32 {
                 eprintln!("error: --rtol, --atol, --t-end and --every must be positive");
                 return EXIT_USAGE;
             }
-            let default = if set.backward { MethodArg::Midpoint } else { MethodArg::Bdf };
+            let default = if set.backward {
+                MethodArg::Midpoint
+            } else {
+                MethodArg::Bdf
+            };
             if set.backward && !matches!(method, None | Some(MethodArg::Midpoint)) {
                 // Their stages fall on the samples, where the imposed speed's slope jumps.
                 eprintln!("error: --backward steps from sample to sample with `--method midpoint`; the other methods evaluate at the samples, where the table's slope (the vehicle's acceleration) jumps");

@@ -240,11 +240,18 @@ impl Shortfall {
     /// From the recorded times, the outputs at them, and every solve's (t, shortfall)
     /// during the run (`Simulation::record_shortfalls`): each step is short where the
     /// integrator's last evaluation inside it was (the midpoint rule evaluates only there).
-    fn of(ss: &StateSpace, times: &[f64], outputs: &[Vec<f64>], evaluated: &[(f64, f64)]) -> Shortfall {
+    fn of(
+        ss: &StateSpace,
+        times: &[f64],
+        outputs: &[Vec<f64>],
+        evaluated: &[(f64, f64)],
+    ) -> Shortfall {
         let flow_name = format!("{}.flow", shhs_compiler::backward::SOURCE);
         let flow = ss.outputs.iter().position(|o| o.name == flow_name);
         let moving = |r: usize| {
-            flow.is_none_or(|k| outputs[k][r] != 0.0 || outputs[k].get(r + 1).is_some_and(|v| *v != 0.0))
+            flow.is_none_or(|k| {
+                outputs[k][r] != 0.0 || outputs[k].get(r + 1).is_some_and(|v| *v != 0.0)
+            })
         };
         let mut s = Shortfall {
             seconds: 0.0,
@@ -703,7 +710,10 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 fmt_num(f.at)
             )
         } else {
-            writeln!(s, "  follows the cycle throughout: the demand stayed inside its range")
+            writeln!(
+                s,
+                "  follows the cycle throughout: the demand stayed inside its range"
+            )
         };
     }
     if let Some(a) = audit {

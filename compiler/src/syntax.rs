@@ -405,9 +405,9 @@ fn describe(r: Rule) -> String {
     match r {
         param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
         | map_decl | kw_map | controller | initial_decl | output_decl | energy_decl
-        | instance_decl | design_decl | require_decl | follow_decl | kw_param | kw_port | kw_junction
-        | kw_element | kw_bond | kw_input | kw_controller | kw_initial | kw_output | kw_energy
-        | kw_design | kw_require | kw_follow => "a statement".into(),
+        | instance_decl | design_decl | require_decl | follow_decl | kw_param | kw_port
+        | kw_junction | kw_element | kw_bond | kw_input | kw_controller | kw_initial
+        | kw_output | kw_energy | kw_design | kw_require | kw_follow => "a statement".into(),
         _ => r.describe().into(),
     }
 }

@@ -13,7 +13,9 @@ fn summary(model: &str, args: &[&str]) -> serde_json::Value {
 }
 
 fn integral(v: &serde_json::Value, name: &str) -> f64 {
-    v["final_integrals_SI"][name].as_f64().unwrap_or_else(|| panic!("{name}"))
+    v["final_integrals_SI"][name]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{name}"))
 }
 
 const CART: &str = "tests/models/backward-cart.shhs";
@@ -33,8 +35,17 @@ fn the_cart_needs_exactly_its_inertia_and_its_drag() {
     let mut rows = 0;
     for line in text.lines().skip(1) {
         let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let want = if v[t] < 10.0 { 100.0 + 5.0 * v[t] } else { 50.0 };
-        assert!((v[f] - want).abs() <= 1e-9 * want, "t = {}: F = {}, want {want}", v[t], v[f]);
+        let want = if v[t] < 10.0 {
+            100.0 + 5.0 * v[t]
+        } else {
+            50.0
+        };
+        assert!(
+            (v[f] - want).abs() <= 1e-9 * want,
+            "t = {}: F = {}, want {want}",
+            v[t],
+            v[f]
+        );
         rows += 1;
     }
     assert_eq!(rows, 21);
@@ -66,7 +77,10 @@ fn a_saturated_demand_is_reported_with_its_shortfall() {
     assert_eq!(f["unit"], "N");
     let (code, out, _) = shhs(&["simulate", "--backward", CART, "--set", "F_max=120N"]);
     assert_eq!(code, 0);
-    assert!(out.contains("short of the cycle for 6 s from t = 4 s"), "{out}");
+    assert!(
+        out.contains("short of the cycle for 6 s from t = 4 s"),
+        "{out}"
+    );
 }
 
 /// Within the bounds: E_in and E_out within 2 %, η_EE within 1 point, fuel
@@ -84,14 +98,25 @@ fn backward_agrees_with_the_forward_model_where_it_follows() {
         let bwd = summary(model, &["--cycle", cycle, "--backward"]);
         for e in ["E_in", "E_out", "fuel"] {
             let (a, b) = (integral(&fwd, e), integral(&bwd, e));
-            assert!((a - b).abs() <= 0.02 * a.abs(), "{model} {cycle} {e}: forward {a}, backward {b}");
+            assert!(
+                (a - b).abs() <= 0.02 * a.abs(),
+                "{model} {cycle} {e}: forward {a}, backward {b}"
+            );
         }
         let eta = |v: &serde_json::Value| v["ratios"]["eta_EE"].as_f64().unwrap();
-        assert!((eta(&fwd) - eta(&bwd)).abs() <= 0.01, "{model} {cycle}: η_EE {} vs {}", eta(&fwd), eta(&bwd));
+        assert!(
+            (eta(&fwd) - eta(&bwd)).abs() <= 0.01,
+            "{model} {cycle}: η_EE {} vs {}",
+            eta(&fwd),
+            eta(&bwd)
+        );
         // Short for 5 s at most: the conventional car's engine tops out at the cycles'
         // hardest accelerations (UDDS: 2 s from t = 193 s, where forward it lags by
         // 1.1 m/s; WLTC: 5 s).
-        assert!(bwd["shortfall"]["seconds"].as_f64().unwrap() <= 5.0, "{model} {cycle}");
+        assert!(
+            bwd["shortfall"]["seconds"].as_f64().unwrap() <= 5.0,
+            "{model} {cycle}"
+        );
     }
 }
 
@@ -106,7 +131,10 @@ fn both_modes_agree_that_a_small_motor_cannot_follow() {
     let bwd = summary("models/shhs.shhs", &[&set[..], &["--backward"]].concat());
     let short = bwd["shortfall"]["seconds"].as_f64().unwrap();
     assert!(short > 10.0, "{}", bwd["shortfall"]);
-    assert!(bwd["shortfall"]["worst"].as_f64().unwrap() > 0.0, "traction is what is missing");
+    assert!(
+        bwd["shortfall"]["worst"].as_f64().unwrap() > 0.0,
+        "traction is what is missing"
+    );
 }
 
 /// Junctions and two-ports conserve power in the backward graph too, and the source that
@@ -117,14 +145,20 @@ fn the_energy_audit_closes_backward() {
     let a = &s["audit"];
     assert!(a["residual_relative"].as_f64().unwrap() <= 1e-6, "{a}");
     let follow = a["groups_J"]["follow"].as_f64().unwrap();
-    assert!(follow.abs() <= 1e-6 * a["delivered_J"].as_f64().unwrap(), "{a}");
+    assert!(
+        follow.abs() <= 1e-6 * a["delivered_J"].as_f64().unwrap(),
+        "{a}"
+    );
 }
 
 /// Every shipped powertrain runs backward from its own file.
 #[test]
 fn every_powertrain_runs_backward() {
     for model in ["shhs", "series-4q", "phhs", "conventional"] {
-        let s = summary(&format!("models/{model}.shhs"), &["--backward", "--cycle", "hwfet"]);
+        let s = summary(
+            &format!("models/{model}.shhs"),
+            &["--backward", "--cycle", "hwfet"],
+        );
         assert_eq!(s["complete"], true, "{model}: {s}");
         assert!(integral(&s, "E_in") > 0.0, "{model}");
     }
@@ -135,7 +169,10 @@ fn every_powertrain_runs_backward() {
 fn a_model_without_follow_has_no_backward_evaluation() {
     let (code, _, err) = shhs(&["simulate", "--backward", "tests/models/divider.shhs"]);
     assert_eq!(code, 1, "{err}");
-    assert!(err.contains("shhs::bad-follow") && err.contains("no `follow` statement"), "{err}");
+    assert!(
+        err.contains("shhs::bad-follow") && err.contains("no `follow` statement"),
+        "{err}"
+    );
 }
 
 /// The backward system of the cart, as `shhs equations --backward` lists it.
@@ -157,7 +194,10 @@ fn the_studies_refuse_backward_until_they_run_it() {
         let cmd = args[0];
         let (code, _, err) = shhs(&[&args[..], &["models/shhs.shhs", "--backward"]].concat());
         assert_eq!(code, 2, "{cmd}: {err}");
-        assert!(err.contains("--backward: the design studies run the forward model only"), "{cmd}: {err}");
+        assert!(
+            err.contains("--backward: the design studies run the forward model only"),
+            "{cmd}: {err}"
+        );
     }
 }
 

@@ -22,9 +22,7 @@ impl Builder<'_> {
         // The backward evaluation's demand: a controller state whose derivative is the
         // effort of the source that imposes the speed.
         let demand = g.backward.map(|b| (b.demand, b.source));
-        let is_demand = |s: &StateInfo| {
-            matches!((s.kind.clone(), demand), (StateKind::Controller { index }, Some((d, _))) if index == d)
-        };
+        let is_demand = |s: &StateInfo| matches!((s.kind.clone(), demand), (StateKind::Controller { index }, Some((d, _))) if index == d);
         for (i, el) in g.elements.iter().enumerate() {
             if el.quasi_static && self.state_of_element[i].is_none() {
                 self.diags.push(

@@ -69,8 +69,11 @@ impl<'a> Resolver<'a> {
         for a in &w.range {
             let Some(k) = ARGS.iter().position(|n| *n == a.name.name) else {
                 self.error(
-                    Diagnostic::new(Code::BadFollow, format!("the demand's range takes no argument `{}`", a.name.name))
-                        .label(a.name.span, "not `min` or `max`"),
+                    Diagnostic::new(
+                        Code::BadFollow,
+                        format!("the demand's range takes no argument `{}`", a.name.name),
+                    )
+                    .label(a.name.span, "not `min` or `max`"),
                 );
                 sound = false;
                 continue;
@@ -96,8 +99,11 @@ impl<'a> Resolver<'a> {
             [Some(lo), Some(hi)] if lo < hi => Some((lo, hi)),
             [Some(_), Some(_)] => {
                 self.error(
-                    Diagnostic::new(Code::BadFollow, "the demand's `min` must be below its `max`")
-                        .label(w.demand.span, "an empty range"),
+                    Diagnostic::new(
+                        Code::BadFollow,
+                        "the demand's `min` must be below its `max`",
+                    )
+                    .label(w.demand.span, "an empty range"),
                 );
                 None
             }
@@ -115,7 +121,12 @@ impl<'a> Resolver<'a> {
     }
 
     /// `car.v` (an output that is a junction's flow) or `car.v_j.f`: the 1-junction.
-    fn followed_junction(&mut self, g: &BondGraph, w: &'a ast::FollowDecl, ctx: Ctx) -> Option<u32> {
+    fn followed_junction(
+        &mut self,
+        g: &BondGraph,
+        w: &'a ast::FollowDecl,
+        ctx: Ctx,
+    ) -> Option<u32> {
         let (r, _) = self.path(&w.target, ctx)?;
         let r = match r {
             Ref::Output(o) => match &g.outputs[o as usize].value {
@@ -167,16 +178,25 @@ impl<'a> Resolver<'a> {
             let name = p.text();
             let before = out.len();
             for (i, e) in g.elements.iter().enumerate() {
-                if e.kind.is_storage() && quasi_static::selects(&name, &e.name) && !out.contains(&(i as u32)) {
+                if e.kind.is_storage()
+                    && quasi_static::selects(&name, &e.name)
+                    && !out.contains(&(i as u32))
+                {
                     out.push(i as u32);
                 }
             }
             if out.len() == before {
                 sound = false;
-                let storages = g.elements.iter().filter(|e| e.kind.is_storage()).map(|e| e.name.as_str());
+                let storages = g
+                    .elements
+                    .iter()
+                    .filter(|e| e.kind.is_storage())
+                    .map(|e| e.name.as_str());
                 let mut d = Diagnostic::new(
                     Code::BadFollow,
-                    format!("`holding {name}`: no C or I element of the model is `{name}` or inside it"),
+                    format!(
+                        "`holding {name}`: no C or I element of the model is `{name}` or inside it"
+                    ),
                 )
                 .label(p.span, "holds nothing");
                 if let Some(s) = crate::diagnostic::did_you_mean(&name, storages) {

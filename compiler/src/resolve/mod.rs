@@ -9,11 +9,11 @@ mod connect;
 mod declare;
 mod design;
 mod exprs;
+mod follow;
 mod laws;
 mod load;
 mod maps;
 mod quasi_static;
-mod follow;
 mod require;
 
 pub use quasi_static::selects as selects_storage;

@@ -45,7 +45,11 @@ impl Simulation<'_> {
         }
         let tol = 1e-12 * self.demand_scale;
         let ((mut d0, mut r0), (mut d1, mut r1)) = match ends {
-            (Some(p), Some(q)) if p.1.signum() != q.1.signum() || p.1.abs().min(q.1.abs()) <= tol => (p, q),
+            (Some(p), Some(q))
+                if p.1.signum() != q.1.signum() || p.1.abs().min(q.1.abs()) <= tol =>
+            {
+                (p, q)
+            }
             (Some(p), Some(q)) => {
                 // Saturated: the end that comes nearest, and what it leaves short.
                 let (d, r) = if p.1.abs() <= q.1.abs() { p } else { q };
