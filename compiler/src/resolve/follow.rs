@@ -177,21 +177,13 @@ impl<'a> Resolver<'a> {
         for p in &w.holding {
             let name = p.text();
             let before = out.len();
-            for (i, e) in g.elements.iter().enumerate() {
-                if e.kind.is_storage()
-                    && quasi_static::selects(&name, &e.name)
-                    && !out.contains(&(i as u32))
-                {
-                    out.push(i as u32);
+            for e in quasi_static::storages(g, &name) {
+                if !out.contains(&e) {
+                    out.push(e);
                 }
             }
             if out.len() == before {
                 sound = false;
-                let storages = g
-                    .elements
-                    .iter()
-                    .filter(|e| e.kind.is_storage())
-                    .map(|e| e.name.as_str());
                 let mut d = Diagnostic::new(
                     Code::BadFollow,
                     format!(
@@ -199,7 +191,7 @@ impl<'a> Resolver<'a> {
                     ),
                 )
                 .label(p.span, "holds nothing");
-                if let Some(s) = crate::diagnostic::did_you_mean(&name, storages) {
+                if let Some(s) = quasi_static::nearest_storage(g, &name) {
                     d = d.help(format!("did you mean `{s}`?"));
                 }
                 self.error(d);

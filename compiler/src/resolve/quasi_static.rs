@@ -11,24 +11,16 @@ use crate::graph::BondGraph;
 pub(super) fn mark(g: &mut BondGraph, names: &[String], optional: bool) -> Vec<Diagnostic> {
     let mut diags = Vec::new();
     for name in names {
-        let mut any = false;
-        for e in g.elements.iter_mut().filter(|e| e.kind.is_storage()) {
-            if selects(name, &e.name) {
-                e.quasi_static = true;
-                any = true;
-            }
+        let selected = storages(g, name);
+        for &e in &selected {
+            g.elements[e as usize].quasi_static = true;
         }
-        if !any && !optional {
-            let storages = g
-                .elements
-                .iter()
-                .filter(|e| e.kind.is_storage())
-                .map(|e| e.name.as_str());
+        if selected.is_empty() && !optional {
             let mut d = Diagnostic::new(
                 Code::BadOverride,
                 format!("`--quasi-static {name}`: no C or I element of the model is `{name}` or inside it"),
             );
-            d = match did_you_mean(name, storages) {
+            d = match nearest_storage(g, name) {
                 Some(s) => d.help(format!("did you mean `{s}`?")),
                 None => d.help("storages are named as in `shhs check --emit graph`, e.g. `tm.oil`; `*.oil` selects every `oil`"),
             };
@@ -36,6 +28,20 @@ pub(super) fn mark(g: &mut BondGraph, names: &[String], optional: bool) -> Vec<D
         }
     }
     diags
+}
+
+/// The C and I elements `name` selects (`selects`), by index.
+pub(super) fn storages(g: &BondGraph, name: &str) -> Vec<u32> {
+    (g.elements.iter().enumerate())
+        .filter(|(_, e)| e.kind.is_storage() && selects(name, &e.name))
+        .map(|(i, _)| i as u32)
+        .collect()
+}
+
+/// The storage whose name is nearest `name`, for "did you mean".
+pub(super) fn nearest_storage<'g>(g: &'g BondGraph, name: &str) -> Option<&'g str> {
+    let names = g.elements.iter().filter(|e| e.kind.is_storage());
+    did_you_mean(name, names.map(|e| e.name.as_str()))
 }
 
 /// `name` selects an element by its whole name, an instance's prefix, or a `*` pattern.
