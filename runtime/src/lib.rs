@@ -9,5 +9,5 @@ pub mod map;
 pub mod system;
 pub mod table;
 
-pub use integrate::{integrate, Failure, FailureKind, Method, Options, Stats, Time};
+pub use integrate::{integrate, Failure, FailureKind, Method, Options, Stats, Time, Unsupported};
 pub use system::{RhsError, System};

@@ -52,27 +52,6 @@ pub(crate) fn integrate(
             stats,
         })
     };
-    if sys.jacobian_blocks() > 1 {
-        return fail(
-            FailureKind::Rhs(RhsError {
-                message: "BDF does not take the forward-sensitivity block structure; use rodas4"
-                    .into(),
-            }),
-            t0,
-            None,
-            stats,
-        );
-    }
-    if o.fixed_step.is_some() {
-        return fail(
-            FailureKind::Rhs(RhsError {
-                message: "BDF takes no fixed step; use rodas4 or dopri5".into(),
-            }),
-            t0,
-            None,
-            stats,
-        );
-    }
     // Every state stays under error control (`System::tolerance_scale` is not read):
     // left out, the energies no longer held BDF's steps short, and the flagship's
     // lowest line pressure came out 1.3 bar too low in a sweep (Rodas4: within 1e-4).

@@ -77,6 +77,48 @@ impl Default for Options {
     }
 }
 
+/// An option the chosen method cannot carry out, found before integrating: the request
+/// is wrong, not the model.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Unsupported {
+    pub method: Method,
+    /// What it cannot do, and what to use instead.
+    pub what: &'static str,
+}
+
+impl fmt::Display for Unsupported {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {}", self.method.name(), self.what)
+    }
+}
+
+impl std::error::Error for Unsupported {}
+
+impl Options {
+    /// Whether the method can integrate `sys` as asked: what `integrate` would refuse.
+    pub fn supported_by(&self, sys: &dyn System) -> Result<(), Unsupported> {
+        let refuse = |what| {
+            Err(Unsupported {
+                method: self.method,
+                what,
+            })
+        };
+        let blocks = sys.jacobian_blocks() > 1;
+        match self.method {
+            Method::Bdf if blocks => {
+                refuse("does not take the forward-sensitivity block structure; use rodas4")
+            }
+            Method::Bdf if self.fixed_step.is_some() => {
+                refuse("takes no fixed step; use rodas4 or dopri5")
+            }
+            Method::Midpoint if blocks => {
+                refuse("does not take the forward-sensitivity block structure; use rodas4")
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Counts of the work done.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Stats {
@@ -104,6 +146,9 @@ pub enum FailureKind {
     Chattering(usize),
     /// A value computed from the solution (an output) is not a number: what it is.
     Invalid(String),
+    /// The method cannot carry out the options (`Options::supported_by`); nothing was
+    /// integrated.
+    Unsupported(Unsupported),
 }
 
 /// Why an integration stopped early: when, and which state is to blame.
@@ -147,6 +192,7 @@ impl fmt::Display for Failure {
                 Time(self.t)
             ),
             FailureKind::Invalid(what) => write!(f, "{what} at t = {} s", Time(self.t)),
+            FailureKind::Unsupported(u) => write!(f, "{u}"),
             FailureKind::Chattering(k) => write!(
                 f,
                 "condition {k} switches back and forth at t = {} s (chattering); give the switch hysteresis or a smooth_step",
@@ -218,6 +264,14 @@ pub fn integrate(
     o: &Options,
     observe: &mut dyn FnMut(f64, &[f64]),
 ) -> Result<Stats, Failure> {
+    if let Err(u) = o.supported_by(sys) {
+        return Err(Failure {
+            kind: FailureKind::Unsupported(u),
+            t: t0,
+            state: None,
+            stats: Stats::default(),
+        });
+    }
     if o.method == Method::Bdf {
         return bdf::integrate(sys, t0, t1, x, o, observe);
     }

@@ -561,3 +561,50 @@ fn an_output_grid_does_not_spend_the_step_budget() {
         assert!(r.is_err(), "{method:?}: 100 steps sufficed");
     }
 }
+
+/// Options a method cannot carry out are refused before anything is integrated, with
+/// what to use instead; the methods that can take them are not refused.
+#[test]
+fn unsupported_options_are_refused_before_integrating() {
+    struct Blocks;
+    impl System for Blocks {
+        fn len(&self) -> usize {
+            2
+        }
+        fn rhs(&mut self, _: f64, x: &[f64], dx: &mut [f64]) -> Result<(), RhsError> {
+            dx[0] = -x[0];
+            dx[1] = -x[1] - x[0];
+            Ok(())
+        }
+        fn jacobian_blocks(&self) -> usize {
+            2
+        }
+    }
+    let fixed = Options {
+        method: Method::Bdf,
+        fixed_step: Some(0.1),
+        ..Options::default()
+    };
+    let mut decay = ode(1, |_, x, d| d[0] = -x[0]);
+    let u = fixed.supported_by(&decay).unwrap_err();
+    assert_eq!(
+        u.to_string(),
+        "bdf takes no fixed step; use rodas4 or dopri5"
+    );
+    let mut x = [1.0];
+    let f = integrate(&mut decay, 0.0, 1.0, &mut x, &fixed, &mut |_, _| {}).unwrap_err();
+    assert_eq!(f.kind, FailureKind::Unsupported(u));
+    assert_eq!((f.t, x[0], f.stats), (0.0, 1.0, Stats::default()));
+    for (method, refused) in [
+        (Method::Bdf, true),
+        (Method::Midpoint, true),
+        (Method::Rodas4, false),
+        (Method::Dopri5, false),
+    ] {
+        let o = Options {
+            method,
+            ..Options::default()
+        };
+        assert_eq!(o.supported_by(&Blocks).is_err(), refused, "{method:?}");
+    }
+}
