@@ -41,6 +41,7 @@ fn measure(label: &str, overrides: &Overrides) {
         &ss,
         &CompileOptions {
             sensitivities: p.sensitivity_params(),
+            ..Default::default()
         },
     )
     .expect("compiles");

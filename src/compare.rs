@@ -3,6 +3,7 @@
 //! miss) and one SVG: the fuel and the input energy as bars per cycle and model, and the
 //! output power against time (the paper's Figure 2 comparison) per cycle.
 
+use crate::error::Error;
 use crate::simulate::{Fuel, Outcome};
 use shhs_compiler::equations::StateSpace;
 use std::fmt::Write as _;
@@ -49,6 +50,129 @@ impl Row {
             power,
         }
     }
+}
+
+/// What `compare` runs: every model over every cycle, with one integrator's settings.
+pub struct Request<'a> {
+    pub files: &'a [String],
+    pub cycles: &'a [String],
+    pub rtol: f64,
+    pub atol: f64,
+    /// Storages to hold, in every model that has them; each name must select one in at
+    /// least one model.
+    pub quasi_static: &'a [String],
+    /// An SVG to be written after the runs: refused up front if it names a source.
+    pub plot: Option<&'a str>,
+}
+
+/// The runs, model by model within each cycle, and the models' names.
+pub struct Comparison {
+    pub rows: Vec<Row>,
+    pub names: Vec<String>,
+}
+
+impl Comparison {
+    /// The runs that failed (their rows hold what they computed).
+    pub fn failures(&self) -> usize {
+        self.rows.iter().filter(|r| r.failure.is_some()).count()
+    }
+}
+
+/// Check every model, then simulate each over each cycle. A model that does not check
+/// ends it before anything is simulated; a run that fails numerically is a row that says
+/// so. `note` hears the progress and what each model holds quasi-static.
+pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Error> {
+    let load = crate::model::LoadOptions {
+        quasi_static: req.quasi_static.to_vec(),
+        quasi_static_optional: true,
+        ..Default::default()
+    };
+    let mut models = Vec::new();
+    for file in req.files {
+        let r = crate::model::load(file, &load)?;
+        let ss = crate::model::derive(&r, false)?;
+        crate::files::refuse_sources(&r, &ss, &[], &[req.plot])?;
+        models.push((file.clone(), ss));
+    }
+    quasi_static_somewhere(req.quasi_static, &models, note).map_err(Error::Usage)?;
+    let mut paths = Vec::new();
+    for c in req.cycles {
+        let per_model: Result<Vec<String>, String> = (models.iter())
+            .map(|(file, _)| crate::simulate::cycle_path(file, c))
+            .collect();
+        paths.push(per_model.map_err(Error::Usage)?);
+    }
+    let mut rows = Vec::new();
+    let total = models.len() * req.cycles.len();
+    for (ci, c) in req.cycles.iter().enumerate() {
+        for (mi, (_, ss)) in models.iter().enumerate() {
+            let k = ci * models.len() + mi + 1;
+            note(&format!("[{k}/{total}] {} over {c}", ss.name));
+            let sim = crate::simulate::Request {
+                plot: None,
+                cycle: Some(paths[ci][mi].clone()),
+                audit: false,
+                t_end: None,
+                options: shhs_runtime::Options {
+                    method: shhs_runtime::Method::Bdf,
+                    rtol: req.rtol,
+                    atol: req.atol,
+                    ..Default::default()
+                },
+                csv: None,
+                csv_at_samples: false,
+                json: false,
+            };
+            let (o, _, _) = crate::simulate::run(ss, &sim)
+                .map_err(|e| Error::Model(format!("{} over {c}: {e}", ss.name)))?;
+            let why = (o.failure.as_ref()).map(|f| crate::simulate::describe_failure(ss, f));
+            rows.push(Row::of(ss, c, &o, why));
+        }
+    }
+    let names = models.iter().map(|(_, ss)| ss.name.clone()).collect();
+    Ok(Comparison { rows, names })
+}
+
+/// Every `--quasi-static` name selects a storage in one of the models at least (a typo
+/// is not silently nothing); what each model holds is said.
+fn quasi_static_somewhere(
+    names: &[String],
+    models: &[(String, StateSpace)],
+    note: &mut dyn FnMut(&str),
+) -> Result<(), String> {
+    let names = crate::model::storage_names(names);
+    if names.is_empty() {
+        return Ok(());
+    }
+    let storages = || {
+        (models.iter())
+            .flat_map(|(_, ss)| ss.graph.elements.iter())
+            .filter(|e| e.kind.is_storage())
+    };
+    for name in &names {
+        if !storages().any(|e| shhs_compiler::resolve::selects_storage(name, &e.name)) {
+            let all = storages().map(|e| e.name.as_str());
+            let hint = match shhs_compiler::diagnostic::did_you_mean(name, all) {
+                Some(s) => format!("; did you mean `{s}`?"),
+                None => String::new(),
+            };
+            return Err(format!(
+                "--quasi-static {name}: no C or I element of any of the models is `{name}` or inside it{hint}"
+            ));
+        }
+    }
+    for (file, ss) in models {
+        let held: Vec<&str> = (ss.quasi_static.iter())
+            .map(|&e| ss.graph.elements[e as usize].name.as_str())
+            .collect();
+        let what = if held.is_empty() {
+            "none".to_string()
+        } else {
+            held.join(", ")
+        };
+        note(&format!("quasi-static in {file}: {what}"));
+    }
+    Ok(())
 }
 
 fn cell(v: Option<f64>, scale: f64, digits: usize) -> String {

@@ -1,13 +1,22 @@
-//! The `shhs` command-line program as a library: the commands, and the file loader the
-//! compiler reads through. This is the only crate that touches the file system and prints.
+//! `shhs` as a library: load a model as the commands do (`model::load`, `model::derive`),
+//! simulate it (`simulate::run`), study its design (`study`), compare powertrains
+//! (`compare::run`); every failure one [`Error`], whose exit code the command line uses.
+//! This is the only crate that touches the file system and prints.
 
 pub mod cli;
 pub mod compare;
 pub mod design;
+pub mod error;
+pub mod files;
 pub mod generate;
+pub mod model;
 pub mod output;
+pub mod params;
 pub mod plot;
 pub mod simulate;
 pub mod study;
+pub mod value;
 
-pub use cli::FsLoader;
+pub use error::Error;
+pub use files::FsLoader;
+pub use model::LoadOptions;

@@ -2,6 +2,7 @@
 //! summary. Failures keep what was computed: the CSV is written up to the failure and
 //! marked incomplete.
 
+use crate::error::Error;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
 use shhs_compiler::equations::{StateKind, StateSpace};
 use shhs_compiler::graph::fmt_num;
@@ -10,9 +11,6 @@ use shhs_runtime::table::Table;
 use shhs_runtime::{integrate, Failure, Method, Options, Stats, Time};
 use std::fmt::Write as _;
 use std::time::Instant;
-
-/// Exit code of a simulation that failed numerically (partial results kept).
-pub const EXIT_NUMERICAL: i32 = 3;
 
 pub struct Request {
     /// Draw every output against time into this SVG file.
@@ -294,36 +292,34 @@ impl Shortfall {
 /// The most values (rows × columns) a run keeps for its CSV, plots and summary: 1.6 GB.
 pub const MAX_VALUES: f64 = 2e8;
 
-/// Why a run did not start: the model or its tables (`Model`), or a request that cannot
-/// be carried out (`Usage`: an output grid too fine to keep).
-#[derive(Debug)]
-pub enum Refused {
-    Model(String),
-    Usage(String),
-}
-
-impl std::fmt::Display for Refused {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Refused::Model(m) | Refused::Usage(m) => f.write_str(m),
-        }
-    }
-}
-
 /// Simulate; the outcome, the CSV text (empty unless `req.csv` asks for one) and the SVG.
-pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), Refused> {
+pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<String>), Error> {
     let t0 = Instant::now();
     let model = CompiledModel::new(ss, &CompileOptions::default())
-        .map_err(|e| Refused::Model(e.to_string()))?;
+        .map_err(|e| Error::Model(e.to_string()))?;
     let compile = t0.elapsed().as_secs_f64();
-    let series = load_series_with(ss, req.cycle.as_deref()).map_err(Refused::Model)?;
+    let mut ran = run_compiled(ss, &model, req, &[])?;
+    ran.0.compile = compile;
+    Ok(ran)
+}
+
+/// `run` on a model compiled once (from `ss`), with these parameters set first (SI, by
+/// name: the independent parameters of `ss.params`), so that repeated runs do not
+/// compile again.
+pub fn run_compiled(
+    ss: &StateSpace,
+    model: &CompiledModel,
+    req: &Request,
+    set: &[(String, f64)],
+) -> Result<(Outcome, String, Option<String>), Error> {
+    let series = load_series_with(ss, req.cycle.as_deref()).map_err(Error::Model)?;
     let t_end = req.t_end.unwrap_or_else(|| default_t_end(&series));
     // Refused before it runs: a grid of 1e15 rows grew to 16 GB before writing one.
     if let Some(dt) = req.options.every {
         let rows = (t_end / dt).floor() + 1.0;
         let columns = (1 + ss.states.len() + ss.outputs.len()) as f64;
         if rows * columns > MAX_VALUES {
-            return Err(Refused::Usage(format!(
+            return Err(Error::Usage(format!(
                 "--every {} s over {} s is {rows:.3e} rows of {columns} values, more than the {MAX_VALUES:.0e} values a run keeps: take a coarser --every or a shorter --t-end",
                 shhs_compiler::graph::fmt_num(dt),
                 shhs_compiler::graph::fmt_num(t_end)
@@ -340,7 +336,16 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
     };
     samples.sort_by(f64::total_cmp);
     samples.dedup();
-    let mut sim = Simulation::new(&model, series).map_err(Refused::Model)?;
+    let mut sim = Simulation::new(&model, series).map_err(Error::Model)?;
+    (req.options.supported_by(&sim)).map_err(|u| Error::Usage(u.to_string()))?;
+    for (name, value) in set {
+        if !sim.set(name, *value) {
+            return Err(Error::Usage(format!(
+                "`{name}` is not a parameter of model `{}` that a run can set",
+                ss.name
+            )));
+        }
+    }
     // The audit watches the run; it does not steer it.
     sim.leave_out_audit();
     let mut x = sim.initial();
@@ -471,7 +476,7 @@ pub fn run(ss: &StateSpace, req: &Request) -> Result<(Outcome, String, Option<St
             stats,
             failure,
             wall,
-            compile,
+            compile: 0.0,
             t_end,
             // The summary's energies are the last valid row's.
             final_x: if cut < rows.len() {

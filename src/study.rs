@@ -2,21 +2,18 @@
 
 use crate::design::problem::{Problem, Spec};
 use crate::design::{bfgs, report, simplex, sweep, Evaluator};
+use crate::error::Error;
 use rayon::prelude::*;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel};
 use shhs_compiler::equations::StateSpace;
 use std::time::{Duration, Instant};
 
-/// A study's failure: the exit code (2: the request is wrong, 1: it cannot be done) and
-/// the message.
-pub type Failed = (i32, String);
-
-fn usage(e: String) -> Failed {
-    (crate::cli::EXIT_USAGE, e)
+fn usage(e: String) -> Error {
+    Error::Usage(e)
 }
 
-fn failed(e: String) -> Failed {
-    (crate::cli::EXIT_MODEL, e)
+fn failed(e: String) -> Error {
+    Error::Model(e)
 }
 
 /// What both studies need: the problem's words and the simulation settings.
@@ -108,7 +105,7 @@ fn starts(p: &Problem, x0: &[f64], n: usize) -> Vec<Vec<f64>> {
     out
 }
 
-pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed> {
+pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error> {
     let s = setup(ss, &req.common).map_err(usage)?;
     let p = &s.problem;
     let t0 = Instant::now();
@@ -304,12 +301,19 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Failed
 }
 
 /// The model compiled, with the sensitivities to these parameters.
-fn compile(ss: &StateSpace, sensitivities: Vec<usize>) -> Result<CompiledModel, Failed> {
-    CompiledModel::new(ss, &CompileOptions { sensitivities }).map_err(|e| failed(e.to_string()))
+fn compile(ss: &StateSpace, sensitivities: Vec<usize>) -> Result<CompiledModel, Error> {
+    CompiledModel::new(
+        ss,
+        &CompileOptions {
+            sensitivities,
+            ..Default::default()
+        },
+    )
+    .map_err(|e| failed(e.to_string()))
 }
 
 /// A sweep's report, and its best feasible designs (SI values, best first).
-pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Best>), Failed> {
+pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Best>), Error> {
     let s = setup(ss, &req.common).map_err(usage)?;
     let p = &s.problem;
     if let Some(v) = p.vars.iter().find(|v| v.step.is_none()) {
@@ -391,7 +395,7 @@ pub struct Best {
 /// `sweep --quasi-static … --verify N`: the best designs simulated again with the model as
 /// written (`ss`: no storage held), beside the reduced model's objective. The reduced
 /// model is for the search, the full one for the verdict.
-pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<String, Failed> {
+pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<String, Error> {
     let s = setup(ss, &req.common).map_err(usage)?;
     let p = &s.problem;
     let model = compile(ss, Vec::new())?;
@@ -449,7 +453,7 @@ fn best_table(p: &Problem, best: &[Best]) -> String {
     s
 }
 
-pub fn merge(inputs: &[String], out: &str) -> Result<String, Failed> {
+pub fn merge(inputs: &[String], out: &str) -> Result<String, Error> {
     let (n, best) = sweep::merge(inputs, out).map_err(failed)?;
     let mut s = format!("merged {} files: {n} designs into {out}\n", inputs.len());
     if best.is_empty() {

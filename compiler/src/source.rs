@@ -42,15 +42,16 @@ impl Span {
 }
 
 /// One loaded source file.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct SourceFile {
     /// The path as the user or the importing file wrote it, joined to the importer's folder.
     pub path: String,
     pub text: Arc<str>,
 }
 
-/// Every file read while compiling one model; `FileId`s index into it.
-#[derive(Debug, Default)]
+/// Every file read while compiling one model; `FileId`s index into it. Cloning shares
+/// the texts.
+#[derive(Clone, Debug, Default)]
 pub struct SourceMap {
     files: Vec<SourceFile>,
 }

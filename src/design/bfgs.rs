@@ -13,13 +13,9 @@
 //!
 //! Every comparison is between plain runs (the objective and the limits, no
 //! sensitivities: a fifth to an eighth of the cost), and only the point a line search
-//! accepts is run again with sensitivities, for its gradient. (A plain run and one with
-//! sensitivities take different steps, so their peak pressures differ by a few kPa: on
-//! the relief-valve limit's knife edge, comparing one kind with the other would decide
-//! feasibility by integration error.) From four starts of the hybrid (oil quasi-static)
-//! this took a fifth to a half of the time of running every trial with sensitivities; it
-//! ended at the same points from two, lower from one (85.6 against 86.2 %) and feasible
-//! where that ended infeasible from the fourth.
+//! accepts is run again with sensitivities, for its gradient: a plain run and one with
+//! sensitivities take different steps (ARCHITECTURE.md, "Design studies", says what
+//! comparing the two kinds did).
 
 use super::evaluate::{Evaluation, Evaluator};
 use nalgebra::{DMatrix, DVector};

@@ -1,7 +1,7 @@
 //! What a design study asks: the design variables (model parameters with bounds and grid
 //! steps), the objective, and the constraints, checked against the model's names.
 
-use crate::cli::parse_value;
+use crate::value::parse_value;
 use shhs_compiler::dag::Node;
 use shhs_compiler::equations::{StateKind, StateSpace};
 use shhs_compiler::units::Dim;
@@ -183,9 +183,7 @@ pub struct Spec {
 
 /// The series hybrid's constraints (used when its outputs exist): the relief valve stays
 /// shut, the accumulator is neither over its rating nor empty (1 mL of oil), and no
-/// line falls below the oil's cavitation floor (0.3 bar absolute). (The smooth
-/// `relief_volume <= 1 mL`, an integral with an exact gradient, was tried in its place:
-/// BFGS stalled on it, infeasible, after 27 evaluations; it stays available to `--limit`.)
+/// line falls below the oil's cavitation floor (0.3 bar absolute).
 pub const DEFAULT_LIMITS: [&str; 4] = [
     "max(p_motor) <= 40 MPa",
     "max(p_acc) <= 40 MPa",

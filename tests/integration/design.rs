@@ -30,6 +30,7 @@ fn rc_sensitivities_match_the_closed_form() {
         &ss,
         &CompileOptions {
             sensitivities: vec![r, c],
+            ..Default::default()
         },
     )
     .unwrap();
@@ -84,6 +85,7 @@ fn sensitivities_match_differences(ss: shhs_compiler::equations::StateSpace) {
         &ss,
         &CompileOptions {
             sensitivities: all.clone(),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -147,6 +149,7 @@ fn the_hybrids_gradient_matches_central_differences() {
         &ss,
         &CompileOptions {
             sensitivities: p.sensitivity_params(),
+            ..Default::default()
         },
     )
     .unwrap();
@@ -209,6 +212,7 @@ fn the_gradient_at_the_design_tolerance_is_close_to_a_tight_one() {
         &ss,
         &CompileOptions {
             sensitivities: loose.sensitivity_params(),
+            ..Default::default()
         },
     )
     .unwrap();

@@ -1,5 +1,6 @@
 //! The one integration-test binary of `shhs`.
 
+mod api;
 mod backward;
 mod cli;
 mod design;

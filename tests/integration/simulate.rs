@@ -16,8 +16,14 @@ fn compiled_with(path: &str, overrides: &Overrides) -> CompiledModel {
     let ss = state_space_with(path, overrides);
     // With every parameter's sensitivities, so that their code is compiled and run too.
     let all = (0..ss.params.len()).collect();
-    CompiledModel::new(&ss, &CompileOptions { sensitivities: all })
-        .unwrap_or_else(|e| panic!("{path}: {e}"))
+    CompiledModel::new(
+        &ss,
+        &CompileOptions {
+            sensitivities: all,
+            verify: true,
+        },
+    )
+    .unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
 fn rel(a: f64, b: f64) -> f64 {

@@ -1,4 +1,5 @@
-//! The one ABI of generated code, and the only `unsafe` in the compiler.
+//! The one ABI of generated code, and the `unsafe` of calling it (the one other `unsafe`
+//! of the compiler wraps each finalised pointer as a `Function`, in `CompiledModel::new`).
 //!
 //! Every generated function has the C signature
 //!

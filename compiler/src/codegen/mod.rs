@@ -30,6 +30,10 @@ pub struct CompileOptions {
     /// Also compile ∂f/∂p, ∂r/∂p and ∂x(0)/∂p for these parameters (indices into
     /// `StateSpace::params`, columns in this order), for gradients.
     pub sensitivities: Vec<usize>,
+    /// Run Cranelift's IR verifier after every pass (a tenth of the compile time). Debug
+    /// builds always do; the tests that hold the JIT to the interpreter ask for it, so
+    /// that it runs whatever profile the tests are built in.
+    pub verify: bool,
 }
 
 /// Code generation failed (a Cranelift error: a bug, or a model beyond its limits).
@@ -195,9 +199,8 @@ impl CompiledModel {
 
         let mut flags = settings::builder();
         flags.set("opt_level", "speed").map_err(|e| err(&e))?;
-        // Cranelift checks its IR after every pass: a tenth of the compile time. The tests
-        // (a debug build) keep the check; a release build trusts the lowering they test.
-        let verify = if cfg!(debug_assertions) {
+        // A release build trusts the lowering its tests verify.
+        let verify = if cfg!(debug_assertions) || opts.verify {
             "true"
         } else {
             "false"

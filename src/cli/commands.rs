@@ -1,0 +1,303 @@
+//! One function per command: read its options, call the library, print what it returns.
+//! Errors go back to `cli::run`, which prints them and picks the exit code.
+
+use super::args::{Emit, Format, MethodArg, ModelArgs, StudyArgs, SweepMethod, Tolerances};
+use crate::error::{count, Error};
+use crate::files::refuse_sources;
+use crate::model;
+
+/// Standard output that a closed pipe (`shhs equations m.shhs | head`) ends quietly
+/// instead of panicking; other write errors are reported on stderr.
+pub fn print(text: &str) {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    if let Err(e) = o.write_all(text.as_bytes()).and_then(|()| o.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: cannot write to standard output: {e}");
+        }
+    }
+}
+
+pub fn check(file: &str, emit: Option<Emit>, m: &ModelArgs) -> Result<(), Error> {
+    let r = model::load(file, &m.load_options())?;
+    let g = &r.graph;
+    match emit {
+        Some(Emit::Graph) => print(&g.to_string()),
+        None => print(&format!(
+            "ok: {file} — model {}: {}, {}, {}, {} (`shhs equations` says which keep a state)\n",
+            g.name,
+            count(g.elements.len() - g.junction_count(), "element"),
+            count(g.bonds.len(), "bond"),
+            count(g.junction_count(), "junction"),
+            count(g.storage_count(), "storage"),
+        )),
+    }
+    Ok(())
+}
+
+pub fn equations(file: &str, m: &ModelArgs) -> Result<(), Error> {
+    let r = model::load(file, &m.load_options())?;
+    print(&model::derive(&r, false)?.to_string());
+    Ok(())
+}
+
+/// The DOT with causal strokes; without them, and the diagnostics, where causality
+/// cannot be assigned.
+pub fn graph(file: &str, m: &ModelArgs) -> Result<(), Error> {
+    let r = model::load(file, &m.load_options())?;
+    match shhs_compiler::causality::assign(&r.graph) {
+        Ok(c) => {
+            print(&shhs_compiler::dot::to_dot(&r.graph, Some(&c)));
+            Ok(())
+        }
+        Err(diagnostics) => {
+            print(&shhs_compiler::dot::to_dot(&r.graph, None));
+            Err(Error::Diagnostics {
+                file: file.to_string(),
+                failure: shhs_compiler::Failure {
+                    sources: r.sources.clone(),
+                    diagnostics,
+                },
+                usage: false,
+            })
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct SimulateArgs {
+    file: String,
+    /// End time (units accepted; default: the end of the input tables, else 10 s).
+    #[arg(long, value_name = "TIME")]
+    t_end: Option<String>,
+    #[command(flatten)]
+    model: ModelArgs,
+    #[command(flatten)]
+    tolerances: Tolerances,
+    /// `bdf` (diffsol's BDF, stiff, the default: the faster at this accuracy), `rodas4`
+    /// (stiff, our Rosenbrock: the more accurate at a given rtol), `dopri5` (explicit)
+    /// or `midpoint` (one implicit midpoint step per table sample, no error control:
+    /// the default with `--backward`, and its only method).
+    #[arg(long)]
+    method: Option<MethodArg>,
+    /// Write time, states and outputs to this CSV file.
+    #[arg(short = 'o', long = "output", value_name = "CSV")]
+    output: Option<String>,
+    /// Record on this time grid (units accepted), or `step` for every step. Default:
+    /// the CSV holds the input tables' samples (the cycle's seconds) where a table
+    /// drives the model, else every step; the summary and the plot use every step.
+    #[arg(long, value_name = "DT|step")]
+    every: Option<String>,
+    /// The summary as `text` or `json`.
+    #[arg(long, default_value = "text")]
+    format: Format,
+    /// Account for the energy into every element, by group, and its balance.
+    #[arg(long)]
+    audit: bool,
+    /// Draw every output against time into this SVG file.
+    #[arg(long, value_name = "SVG")]
+    plot: Option<String>,
+    /// Drive the model's `cycle` input with `udds`, `hwfet`, `us06`, `wltc` or a CSV file.
+    #[arg(long, value_name = "NAME|PATH")]
+    cycle: Option<String>,
+}
+
+impl SimulateArgs {
+    /// The request, with every option checked before the model is read.
+    fn request(&self) -> Result<crate::simulate::Request, Error> {
+        let usage = Error::Usage;
+        let every_step = self.every.as_deref() == Some("step");
+        let every = (self.every.as_deref()).filter(|_| !every_step);
+        let t_end = crate::value::positive_time("t-end", self.t_end.as_deref()).map_err(usage)?;
+        let every = crate::value::positive_time("every", every).map_err(usage)?;
+        let (rtol, atol) = self.tolerances.checked()?;
+        let backward = self.model.backward;
+        let method = match (self.method, backward) {
+            (None, true) | (Some(MethodArg::Midpoint), true) => MethodArg::Midpoint,
+            (None, false) => MethodArg::Bdf,
+            // Their stages fall on the samples, where the imposed speed's slope jumps.
+            (Some(_), true) => return Err(usage("--backward steps from sample to sample with `--method midpoint`; the other methods evaluate at the samples, where the table's slope (the vehicle's acceleration) jumps".into())),
+            // No error control: right for slow states at a cycle's samples only.
+            (Some(MethodArg::Midpoint), false) => return Err(usage("`--method midpoint` takes one step per table sample with no error control: it is the backward evaluation's (`--backward`); forward, use bdf, rodas4 or dopri5".into())),
+            (Some(m), false) => m,
+        };
+        let cycle = (self.cycle.as_ref())
+            .map(|c| crate::simulate::cycle_path(&self.file, c))
+            .transpose()
+            .map_err(usage)?;
+        Ok(crate::simulate::Request {
+            plot: self.plot.clone(),
+            cycle,
+            audit: self.audit,
+            t_end,
+            options: shhs_runtime::Options {
+                method: method.into(),
+                rtol,
+                atol,
+                every,
+                ..Default::default()
+            },
+            csv: self.output.clone(),
+            csv_at_samples: !every_step && every.is_none(),
+            json: self.format == Format::Json,
+        })
+    }
+}
+
+/// Simulate; the summary printed, the CSV and the SVG written, even after a numerical
+/// failure (then up to it, and the error says so).
+pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
+    let req = a.request()?;
+    let r = model::load(&a.file, &a.model.load_options())?;
+    let ss = model::derive(&r, req.audit)?;
+    let outs = [req.csv.as_deref(), req.plot.as_deref()];
+    refuse_sources(
+        &r,
+        &ss,
+        &[req.cycle.as_deref(), a.model.params.as_deref()],
+        &outs,
+    )?;
+    let (outcome, csv, svg) = crate::simulate::run(&ss, &req)?;
+    for (path, text) in [(&req.csv, Some(&csv)), (&req.plot, svg.as_ref())] {
+        if let (Some(path), Some(text)) = (path, text) {
+            crate::output::write(path, text).map_err(Error::Usage)?;
+        }
+    }
+    print(&crate::simulate::summary(
+        &ss,
+        &outcome,
+        req.options.method,
+        req.json,
+    ));
+    if let (Some(path), false) = (&req.csv, req.json) {
+        let rows = csv.lines().filter(|l| !l.starts_with('#')).count() - 1;
+        if rows < outcome.times.len() {
+            print(&format!(
+                "  {path}: {rows} rows at the input tables' samples (`--every step` for all {})\n",
+                outcome.times.len()
+            ));
+        }
+    }
+    match &outcome.failure {
+        None => Ok(()),
+        Some(f) => {
+            let mut why = crate::simulate::describe_failure(&ss, f);
+            if let Some(path) = &req.csv {
+                why +=
+                    &format!("\n  the results up to the failure are in {path}, marked incomplete");
+            }
+            Err(Error::Numerical(why))
+        }
+    }
+}
+
+pub fn optimize(
+    file: &str,
+    study: &StudyArgs,
+    req: impl FnOnce(crate::study::Common) -> crate::study::OptimizeRequest,
+) -> Result<(), Error> {
+    let req = req(study.common(file)?);
+    let r = model::load(file, &study.model.load_options())?;
+    let ss = model::derive(&r, false)?;
+    let outs = [req.plot.as_deref(), req.history.as_deref()];
+    let reads = [req.common.cycle.as_deref(), study.model.params.as_deref()];
+    refuse_sources(&r, &ss, &reads, &outs)?;
+    print(&crate::study::optimize(&ss, &req)?);
+    Ok(())
+}
+
+/// `sweep`'s own options.
+pub struct SweepArgs {
+    pub output: String,
+    pub resume: bool,
+    pub shard: Option<String>,
+    pub threads: Option<usize>,
+    pub method: SweepMethod,
+    pub verify: usize,
+}
+
+pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
+    let held = !model::storage_names(&study.model.quasi_static).is_empty();
+    if a.verify > 0 && !held {
+        return Err(Error::Usage(
+            "--verify re-scores the best designs with the full model: it needs --quasi-static"
+                .into(),
+        ));
+    }
+    let mut common = study.common(file)?;
+    common.options.method = a.method.into();
+    let shard = (a.shard.as_deref())
+        .map(crate::design::sweep::Shard::parse)
+        .transpose()
+        .map_err(Error::Usage)?
+        .unwrap_or(crate::design::sweep::Shard::WHOLE);
+    if a.threads == Some(0) {
+        return Err(Error::Usage("--threads must be at least 1".into()));
+    }
+    let req = crate::study::SweepRequest {
+        common,
+        out: a.output,
+        resume: a.resume,
+        shard,
+        threads: a.threads,
+        model_path: file.to_string(),
+    };
+    let load = study.model.load_options();
+    let r = model::load(file, &load)?;
+    let ss = model::derive(&r, false)?;
+    let reads = [req.common.cycle.as_deref(), study.model.params.as_deref()];
+    refuse_sources(&r, &ss, &reads, &[Some(&req.out)])?;
+    let (text, mut best) = crate::study::run_sweep(&ss, &req)?;
+    print(&text);
+    if a.verify == 0 || best.is_empty() {
+        return Ok(());
+    }
+    // The same study on the model as written.
+    let full = model::LoadOptions {
+        quasi_static: Vec::new(),
+        ..load
+    };
+    let ss = model::derive(&model::load(file, &full)?, false)?;
+    best.truncate(a.verify);
+    print(&crate::study::verify(&ss, &req, &best)?);
+    Ok(())
+}
+
+/// Every model over every cycle: the table (or JSON) printed and the SVG written even
+/// when a run failed (its row says where); that is then the error.
+pub fn compare(
+    files: &[String],
+    cycles: &[String],
+    plot: Option<&str>,
+    tolerances: &Tolerances,
+    quasi_static: &[String],
+    json: bool,
+) -> Result<(), Error> {
+    let (rtol, atol) = tolerances.checked()?;
+    let req = crate::compare::Request {
+        files,
+        cycles,
+        rtol,
+        atol,
+        quasi_static,
+        plot,
+    };
+    let c = crate::compare::run(&req, &mut |note| eprintln!("{note}"))?;
+    if let Some(path) = plot {
+        let svg = crate::compare::svg(&c.rows, &c.names, cycles);
+        crate::output::write(path, &svg).map_err(Error::Usage)?;
+    }
+    print(&if json {
+        crate::compare::json(&c.rows)
+    } else {
+        crate::compare::table(&c.rows)
+    });
+    match c.failures() {
+        0 => Ok(()),
+        n => Err(Error::Numerical(format!(
+            "{} of {} failed: the table says where, with what each computed",
+            count(n, "run"),
+            c.rows.len()
+        ))),
+    }
+}
