@@ -97,8 +97,8 @@ pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Erro
     quasi_static_somewhere(req.quasi_static, &models, note).map_err(Error::Usage)?;
     let mut paths = Vec::new();
     for c in req.cycles {
-        let per_model: Result<Vec<String>, String> = (models.iter())
-            .map(|(file, _)| crate::simulate::cycle_path(file, c))
+        let per_model: Result<Vec<crate::cycle::Cycle>, String> = (models.iter())
+            .map(|(file, _)| crate::cycle::parse(file, c))
             .collect();
         paths.push(per_model.map_err(Error::Usage)?);
     }

@@ -5,6 +5,7 @@
 
 pub mod cli;
 pub mod compare;
+pub mod cycle;
 pub mod design;
 pub mod error;
 pub mod files;

@@ -2,6 +2,7 @@
 //! summary. Failures keep what was computed: the CSV is written up to the failure and
 //! marked incomplete.
 
+use crate::cycle::Cycle;
 use crate::error::Error;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Series, Simulation};
 use shhs_compiler::equations::{StateKind, StateSpace};
@@ -16,7 +17,7 @@ pub struct Request {
     /// Draw every output against time into this SVG file.
     pub plot: Option<String>,
     /// Drive the model's `cycle` input from this table instead of the one it names.
-    pub cycle: Option<String>,
+    pub cycle: Option<Cycle>,
     /// Add the energy audit (energy into every one-port element) and report its balance.
     pub audit: bool,
     pub t_end: Option<f64>,
@@ -29,66 +30,31 @@ pub struct Request {
     pub json: bool,
 }
 
-/// The standard cycles by name, and the file each is in.
-pub const CYCLES: [(&str, &str); 4] = [
-    ("udds", "udds.csv"),
-    ("hwfet", "hwfet.csv"),
-    ("us06", "us06.csv"),
-    ("wltc", "wltc_3b.csv"),
-];
-
-/// The file of `--cycle NAME|PATH`: a standard name is looked for in `cycles/` beside the
-/// model and above it.
-pub fn cycle_path(model: &str, cycle: &str) -> Result<String, String> {
-    let Some((_, file)) = CYCLES.iter().find(|(n, _)| *n == cycle) else {
-        return if std::path::Path::new(cycle).is_file() {
-            Ok(cycle.to_string())
-        } else {
-            Err(format!(
-                "--cycle {cycle}: no such file, and not one of {}",
-                CYCLES
-                    .iter()
-                    .map(|(n, _)| *n)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ))
-        };
-    };
-    let dir = std::path::Path::new(model)
-        .parent()
-        .unwrap_or(std::path::Path::new("."));
-    for base in [dir.to_path_buf(), dir.join(".."), dir.join("../..")] {
-        let p = base.join("cycles").join(file);
-        if p.is_file() {
-            return Ok(p.to_string_lossy().into_owned());
-        }
-    }
-    Err(format!(
-        "--cycle {cycle}: cannot find cycles/{file} beside `{model}`"
-    ))
-}
-
 /// The tables an input column reads, in SI; `cycle` replaces the file of the input named
 /// `cycle`.
-pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, String> {
+pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, Error> {
     load_series_with(ss, None)
 }
 
-pub fn load_series_with(ss: &StateSpace, cycle: Option<&str>) -> Result<Vec<Series>, String> {
+pub fn load_series_with(ss: &StateSpace, cycle: Option<&Cycle>) -> Result<Vec<Series>, Error> {
     let mut cache: Vec<(String, Table)> = Vec::new();
     let mut out = Vec::new();
     let mut replaced = cycle.is_none();
     for u in &ss.inputs {
         let mut u = u.clone();
-        if let (Some(c), Some("cycle")) = (cycle, u.name.split('.').next()) {
-            u.path = c.to_string();
+        // The `--cycle` file's own problems are the command line's (exit 2), the model's
+        // tables the model's (exit 1).
+        let mut err: fn(String) -> Error = Error::Model;
+        let driven = cycle.filter(|_| u.name.split('.').next() == Some("cycle"));
+        if let Some(c) = driven {
+            u.path = c.path.clone();
             replaced = true;
+            err = Error::Usage;
         }
-        let u = &u;
         if !cache.iter().any(|(p, _)| p == &u.path) {
             let text = std::fs::read_to_string(&u.path)
-                .map_err(|e| format!("cannot read `{}`: {e}", u.path))?;
-            let t = Table::parse(&text).map_err(|e| format!("{}: {e}", u.path))?;
+                .map_err(|e| err(format!("cannot read `{}`: {e}", u.path)))?;
+            let t = Table::parse(&text).map_err(|e| err(format!("{}: {e}", u.path)))?;
             cache.push((u.path.clone(), t));
         }
         let t = &cache
@@ -96,29 +62,81 @@ pub fn load_series_with(ss: &StateSpace, cycle: Option<&str>) -> Result<Vec<Seri
             .find(|(p, _)| p == &u.path)
             .expect("just loaded")
             .1;
+        if let Some(c) = driven {
+            map_cycle_columns(&mut u, c, t).map_err(Error::Usage)?;
+        }
+        let u = &u;
         let col = |name: &str| {
             t.column(name)
-                .ok_or_else(|| format!("{}: no column `{name}`", u.path))
+                .ok_or_else(|| err(format!("{}: no column `{name}`", u.path)))
         };
         let times: Vec<f64> = col(&u.time_column)?
             .iter()
             .map(|v| v * u.time_factor)
             .collect();
         if let Some(k) = times.windows(2).position(|w| w[1] <= w[0]) {
-            return Err(format!(
+            return Err(err(format!(
                 "{}:{}: the time column `{}` does not increase",
                 u.path,
                 t.lines[k + 1],
                 u.time_column
-            ));
+            )));
         }
         let values: Vec<f64> = col(&u.column)?.iter().map(|v| v * u.factor).collect();
         out.push(Series { times, values });
     }
     if !replaced {
-        return Err("--cycle: the model has no table input named `cycle` to drive".into());
+        return Err(Error::Usage(
+            "--cycle: the model has no table input named `cycle` to drive".into(),
+        ));
     }
     Ok(out)
+}
+
+/// The columns of a `--cycle` file that stand for the model's: those named on the
+/// command line, else the model's own headers where the file has them, else headers
+/// recognised by name and unit (`cycle::recognise`).
+fn map_cycle_columns(
+    u: &mut shhs_compiler::equations::InputInfo,
+    c: &Cycle,
+    t: &Table,
+) -> Result<(), String> {
+    let has = |h: &str| t.headers.iter().any(|x| x == h);
+    let find = |given: &Option<crate::cycle::Column>, own: &str, own_factor: f64, dim: Dim| {
+        if let Some(g) = given {
+            return if has(&g.header) {
+                Ok((g.header.clone(), g.factor))
+            } else {
+                Err(format!("no column `{}`", g.header))
+            };
+        }
+        if has(own) {
+            return Ok((own.to_string(), own_factor));
+        }
+        crate::cycle::recognise(&t.headers, dim)
+            .map(|k| (k.header, k.factor))
+            .ok_or_else(|| format!("no column of {dim} the model's `{own}` could be read from"))
+    };
+    let what = |e: String| {
+        format!(
+            "--cycle {}: {e} (its columns: {}); name them, e.g. `--cycle {}:time=t[s],speed=v[km/h]`",
+            c.path,
+            t.headers.iter().map(|h| format!("`{h}`")).collect::<Vec<_>>().join(", "),
+            c.path
+        )
+    };
+    let time = find(&c.time, &u.time_column, u.time_factor, Dim::new(0, 0, 1, 0)).map_err(what)?;
+    (u.time_column, u.time_factor) = time;
+    // The cycle's speed stands for the model's speed column; another column of the
+    // model's cycle input (a grade) is read by its own header.
+    let given = if u.dim.same(Dim::new(1, 0, -1, 0)) {
+        &c.speed
+    } else {
+        &None
+    };
+    let value = find(given, &u.column, u.factor, u.dim).map_err(what)?;
+    (u.column, u.factor) = value;
+    Ok(())
 }
 
 /// The energy audit at the end of a run, by top-level instance.
@@ -162,8 +180,9 @@ impl Audit {
     }
 }
 
-/// A state's unit: energies in J (the dimension alone cannot tell J from N·m).
-fn unit_of(s: &shhs_compiler::equations::StateInfo) -> String {
+/// A state's unit as the CSV and the summary write it: energies in J (the dimension
+/// alone cannot tell J from N·m).
+pub fn unit_of(s: &shhs_compiler::equations::StateInfo) -> String {
     match s.kind {
         StateKind::Energy { .. } if s.dim.same(shhs_compiler::units::Dim::new(2, 1, -2, 0)) => {
             "J".to_string()
@@ -312,7 +331,7 @@ pub fn run_compiled(
     req: &Request,
     set: &[(String, f64)],
 ) -> Result<(Outcome, String, Option<String>), Error> {
-    let series = load_series_with(ss, req.cycle.as_deref()).map_err(Error::Model)?;
+    let series = load_series_with(ss, req.cycle.as_ref())?;
     let t_end = req.t_end.unwrap_or_else(|| default_t_end(&series));
     // Refused before it runs: a grid of 1e15 rows grew to 16 GB before writing one.
     if let Some(dt) = req.options.every {
@@ -361,19 +380,19 @@ pub fn run_compiled(
         Ok(s) => (s, None),
         Err(f) => (f.stats, Some(f)),
     };
-    let mut csv = header(ss);
-    csv.push('\n');
     let mut out = vec![0.0; ss.outputs.len()];
     let mut series: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); ss.outputs.len()];
     // An output that is not a number, from the first row on (an over-filled
     // accumulator's pressure, `0/0`, a zero resistance across a source), ends the results
     // there, as a failure: the states alone may not show it when nothing reads it back.
-    let was_finite = |o: &[f64]| o.iter().all(|v| v.is_finite());
     let mut cut = rows.len();
     for (r, (t, x)) in rows.iter().enumerate() {
         let res = sim.outputs(*t, x, &mut out);
         let ok = res.is_ok();
-        if !(ok && was_finite(&out)) {
+        for (k, v) in out.iter().enumerate() {
+            series[k].push(if ok { *v } else { f64::NAN });
+        }
+        if !(ok && out.iter().all(|v| v.is_finite())) {
             let k = out.iter().position(|v| !v.is_finite()).unwrap_or(0);
             let what = match (res, ss.outputs.get(k)) {
                 (Err(e), _) => format!("the outputs could not be evaluated: {}", e.message),
@@ -391,42 +410,39 @@ pub fn run_compiled(
         }
     }
     // Numbers to text cost as much as a tenth of a run: only for a CSV asked for.
-    let text = req.csv.is_some();
-    // The rows written, at the samples if asked: the integrator stops at every sample,
-    // so each is a row; a cursor walks the sorted samples beside the rows.
-    let mut next_sample = 0usize;
-    let mut written = |r: usize, t: f64| {
-        if samples.is_empty() || r == 0 || r + 1 == cut {
-            return true;
-        }
-        while next_sample < samples.len() && samples[next_sample] < t {
-            next_sample += 1;
-        }
-        let hit = next_sample < samples.len() && samples[next_sample] == t;
-        next_sample += usize::from(hit); // one row per sample
-        hit
-    };
-    for (r, (t, x)) in rows[..cut].iter().enumerate() {
-        let ok = sim.outputs(*t, x, &mut out).is_ok();
-        let text = text && written(r, *t);
-        if text {
+    let mut csv = String::new();
+    if req.csv.is_some() {
+        csv = header(ss);
+        csv.push('\n');
+        // The rows written, at the samples if asked: the integrator stops at every
+        // sample, so each is a row; a cursor walks the sorted samples beside the rows.
+        let mut next_sample = 0usize;
+        let mut written = |r: usize, t: f64| {
+            if samples.is_empty() || r == 0 || r + 1 == cut {
+                return true;
+            }
+            while next_sample < samples.len() && samples[next_sample] < t {
+                next_sample += 1;
+            }
+            let hit = next_sample < samples.len() && samples[next_sample] == t;
+            next_sample += usize::from(hit); // one row per sample
+            hit
+        };
+        for (r, (t, x)) in rows[..cut].iter().enumerate() {
+            if !written(r, *t) {
+                continue;
+            }
             let _ = write!(csv, "{t}");
             for v in x {
                 let _ = write!(csv, ",{v}");
             }
-        }
-        for (k, v) in out.iter().enumerate() {
-            let v = if ok { *v } else { f64::NAN };
-            if text {
-                let _ = write!(csv, ",{v}");
+            for column in &series {
+                let _ = write!(csv, ",{}", column[r]);
             }
-            series[k].push(v);
-        }
-        if text {
             csv.push('\n');
         }
     }
-    if let Some(f) = &failure {
+    if let (Some(f), true) = (&failure, req.csv.is_some()) {
         let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));
     }
     let output = |name: &str| ss.outputs.iter().position(|o| o.name == name);

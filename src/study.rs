@@ -19,7 +19,7 @@ fn failed(e: String) -> Error {
 /// What both studies need: the problem's words and the simulation settings.
 pub struct Common {
     pub spec: Spec,
-    pub cycle: Option<String>,
+    pub cycle: Option<crate::cycle::Cycle>,
     pub t_end: Option<f64>,
     pub options: shhs_runtime::Options,
 }
@@ -55,18 +55,17 @@ struct Setup {
     cycle: String,
 }
 
-fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, String> {
-    let series = crate::simulate::load_series_with(ss, c.cycle.as_deref())?;
+fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, Error> {
+    let series = crate::simulate::load_series_with(ss, c.cycle.as_ref())?;
     let t_end = c
         .t_end
         .unwrap_or_else(|| crate::simulate::default_t_end(&series));
-    let problem = Problem::new(ss, &c.spec, t_end, c.options.clone())?;
+    let problem = Problem::new(ss, &c.spec, t_end, c.options.clone()).map_err(Error::Usage)?;
     for n in &problem.notes {
         eprintln!("note: {n}");
     }
-    let cycle = c
-        .cycle
-        .clone()
+    let cycle = (c.cycle.as_ref())
+        .map(|c| c.to_string())
         .or_else(|| ss.inputs.first().map(|u| u.path.clone()))
         .unwrap_or_default();
     Ok(Setup {
@@ -106,7 +105,7 @@ fn starts(p: &Problem, x0: &[f64], n: usize) -> Vec<Vec<f64>> {
 }
 
 pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error> {
-    let s = setup(ss, &req.common).map_err(usage)?;
+    let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let t0 = Instant::now();
     let model = compile(ss, p.sensitivity_params())?;
@@ -314,7 +313,7 @@ fn compile(ss: &StateSpace, sensitivities: Vec<usize>) -> Result<CompiledModel, 
 
 /// A sweep's report, and its best feasible designs (SI values, best first).
 pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Best>), Error> {
-    let s = setup(ss, &req.common).map_err(usage)?;
+    let s = setup(ss, &req.common)?;
     let p = &s.problem;
     if let Some(v) = p.vars.iter().find(|v| v.step.is_none()) {
         return Err(usage(format!(
@@ -396,7 +395,7 @@ pub struct Best {
 /// written (`ss`: no storage held), beside the reduced model's objective. The reduced
 /// model is for the search, the full one for the verdict.
 pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<String, Error> {
-    let s = setup(ss, &req.common).map_err(usage)?;
+    let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let model = compile(ss, Vec::new())?;
     let ev = Evaluator {

@@ -1,7 +1,8 @@
 //! CSV tables: drive cycles and other inputs given as samples over time.
 //!
-//! The reader takes a UTF-8 byte-order mark, `\r\n` line ends, blank lines and `#`
-//! comment lines; a malformed row is reported by its line number.
+//! The reader takes a UTF-8 byte-order mark, `\r\n` and lone `\r` line ends, blank
+//! lines and `#` comment lines, and splits cells with the `csv` crate (quoted cells,
+//! tab-separated files); a malformed row is reported by its line number.
 
 use std::fmt;
 
@@ -34,35 +35,84 @@ pub struct Table {
     pub lines: Vec<usize>,
 }
 
-fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
-    // A line ends at `\n`, `\r\n` or a lone `\r` (classic Mac OS).
+/// The lines that hold cells, with their 1-based numbers in the file: a line ends at
+/// `\n`, `\r\n` or a lone `\r` (classic Mac OS); blank lines and `#` comments are
+/// skipped, and a byte-order mark.
+fn lines(text: &str) -> Vec<(usize, &str)> {
     text.trim_start_matches('\u{feff}')
         .split('\n')
         .flat_map(|l| l.strip_suffix('\r').unwrap_or(l).split('\r'))
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+        .collect()
+}
+
+/// The cells of each line, by the `csv` crate: comma-separated, or tab-separated where
+/// the first line has tabs and no commas; cells trimmed, quotes honoured (`"Test Time,
+/// secs"`). A quoted cell may not span lines.
+fn records(kept: &[(usize, &str)]) -> Result<Vec<(usize, Vec<String>)>, TableError> {
+    let first = kept.first().map_or("", |(_, l)| l);
+    let delimiter = if !first.contains(',') && first.contains('\t') {
+        b'\t'
+    } else {
+        b','
+    };
+    let joined: Vec<&str> = kept.iter().map(|(_, l)| *l).collect();
+    let joined = joined.join("\n");
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .delimiter(delimiter)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(joined.as_bytes());
+    let mut out = Vec::with_capacity(kept.len());
+    for (k, record) in reader.records().enumerate() {
+        let line = kept.get(k).map_or(0, |(n, _)| *n);
+        let record = record.map_err(|e| TableError {
+            line,
+            message: format!("not a readable row: {e}"),
+        })?;
+        out.push((line, record.iter().map(str::to_string).collect()));
+    }
+    if out.len() != kept.len() {
+        let line = kept.get(out.len().saturating_sub(1)).map_or(0, |(n, _)| *n);
+        return Err(TableError {
+            line,
+            message: "a quoted cell runs over the end of its line".into(),
+        });
+    }
+    Ok(out)
 }
 
 /// The header of a CSV text: its column names.
 pub fn header(text: &str) -> Result<Vec<String>, TableError> {
-    let (_, h) = lines(text).next().ok_or(TableError {
-        line: 0,
-        message: "the file is empty".into(),
-    })?;
-    Ok(h.split(',')
-        .map(|s| s.trim().trim_matches('"').to_string())
-        .collect())
+    let kept = lines(text);
+    match records(&kept[..kept.len().min(1)])?.into_iter().next() {
+        Some((_, cells)) => Ok(cells),
+        None => Err(TableError {
+            line: 0,
+            message: "the file is empty".into(),
+        }),
+    }
 }
 
 impl Table {
     pub fn parse(text: &str) -> Result<Table, TableError> {
-        let headers = header(text)?;
+        let mut records = records(&lines(text))?.into_iter();
+        let headers = match records.next() {
+            Some((_, cells)) => cells,
+            None => {
+                return Err(TableError {
+                    line: 0,
+                    message: "the file is empty".into(),
+                })
+            }
+        };
         let mut columns = vec![Vec::new(); headers.len()];
         let mut rows = Vec::new();
-        for (line, l) in lines(text).skip(1) {
+        for (line, cells) in records {
             rows.push(line);
-            let cells: Vec<&str> = l.split(',').map(str::trim).collect();
             if cells.len() != headers.len() {
                 return Err(TableError {
                     line,
@@ -133,6 +183,17 @@ mod tests {
     fn lone_carriage_returns_end_lines() {
         let t = Table::parse("time,speed\r# c\r0,0\r1,2.5\r").unwrap();
         assert_eq!(t.column("speed").unwrap(), [0.0, 2.5]);
+        assert_eq!(t.lines, [3, 4]);
+    }
+
+    #[test]
+    fn quoted_headers_and_tabs() {
+        let epa = "\"Test Time, secs\",\"Target Speed, mph\"\n0,0\n1,\"3.0\"\n";
+        let t = Table::parse(epa).unwrap();
+        assert_eq!(t.headers, ["Test Time, secs", "Target Speed, mph"]);
+        assert_eq!(t.column("Target Speed, mph").unwrap(), [0.0, 3.0]);
+        let t = Table::parse("# tab-separated\ntime\tspeed\n0\t0\n1\t2\n").unwrap();
+        assert_eq!(t.column("speed").unwrap(), [0.0, 2.0]);
         assert_eq!(t.lines, [3, 4]);
     }
 

@@ -116,7 +116,7 @@ impl StudyArgs {
             return Err(Error::Usage("--backward: the design studies run the forward model only, so far; screen designs with `simulate --backward --set …`".into()));
         }
         let cycle = (self.cycle.as_ref())
-            .map(|c| crate::simulate::cycle_path(file, c))
+            .map(|c| crate::cycle::parse(file, c))
             .transpose()
             .map_err(Error::Usage)?;
         Ok(crate::study::Common {

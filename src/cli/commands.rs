@@ -122,7 +122,7 @@ impl SimulateArgs {
             (Some(m), false) => m,
         };
         let cycle = (self.cycle.as_ref())
-            .map(|c| crate::simulate::cycle_path(&self.file, c))
+            .map(|c| crate::cycle::parse(&self.file, c))
             .transpose()
             .map_err(usage)?;
         Ok(crate::simulate::Request {
@@ -154,7 +154,10 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
     refuse_sources(
         &r,
         &ss,
-        &[req.cycle.as_deref(), a.model.params.as_deref()],
+        &[
+            req.cycle.as_ref().map(|c| c.path.as_str()),
+            a.model.params.as_deref(),
+        ],
         &outs,
     )?;
     let (outcome, csv, svg) = crate::simulate::run(&ss, &req)?;
@@ -200,7 +203,8 @@ pub fn optimize(
     let r = model::load(file, &study.model.load_options())?;
     let ss = model::derive(&r, false)?;
     let outs = [req.plot.as_deref(), req.history.as_deref()];
-    let reads = [req.common.cycle.as_deref(), study.model.params.as_deref()];
+    let cycle = req.common.cycle.as_ref().map(|c| c.path.as_str());
+    let reads = [cycle, study.model.params.as_deref()];
     refuse_sources(&r, &ss, &reads, &outs)?;
     print(&crate::study::optimize(&ss, &req)?);
     Ok(())
@@ -245,7 +249,8 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     let load = study.model.load_options();
     let r = model::load(file, &load)?;
     let ss = model::derive(&r, false)?;
-    let reads = [req.common.cycle.as_deref(), study.model.params.as_deref()];
+    let cycle = req.common.cycle.as_ref().map(|c| c.path.as_str());
+    let reads = [cycle, study.model.params.as_deref()];
     refuse_sources(&r, &ss, &reads, &[Some(&req.out)])?;
     let (text, mut best) = crate::study::run_sweep(&ss, &req)?;
     print(&text);

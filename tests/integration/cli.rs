@@ -378,7 +378,7 @@ fn cycles_by_name_and_by_path() {
     ]);
     assert_eq!(code, 2, "{err}");
     let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "--cycle", "udds"]);
-    assert_eq!(code, 1, "a model without a cycle input: {err}");
+    assert_eq!(code, 2, "a model without a cycle input: {err}");
 }
 
 #[test]
@@ -395,7 +395,8 @@ fn a_malformed_cycle_row_is_reported_by_its_line() {
         "--cycle",
         &bad,
     ]);
-    assert_eq!(code, 1, "{err}");
+    // The `--cycle` file is the command line's: a usage error.
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains("line 4") && err.contains("`fast`"), "{err}");
     // A time that goes back is named by the file's line, comments counted (it said
     // "row 3" for line 5).
@@ -406,7 +407,7 @@ fn a_malformed_cycle_row_is_reported_by_its_line() {
         "--cycle",
         &bad,
     ]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains(&format!("{bad}:5: the time column")), "{err}");
 }
 
@@ -722,7 +723,7 @@ fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
     let empty = temp("header-only.csv");
     std::fs::write(&empty, "cycSecs,cycMps\n").unwrap();
     let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--cycle", &empty]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains("no rows"), "{err}");
     let one = temp("one-row.csv");
     std::fs::write(&one, "cycSecs,cycMps\n0,0\n").unwrap();

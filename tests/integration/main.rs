@@ -3,6 +3,7 @@
 mod api;
 mod backward;
 mod cli;
+mod cycles;
 mod design;
 mod equations;
 mod frontend;

@@ -1,0 +1,103 @@
+//! `--cycle FILE`: a cycle in other units, with other headers, quoted or tab-separated,
+//! drives the model as the cycle it encodes; columns that cannot be found are a usage
+//! error that lists the file's headers.
+
+use crate::{shhs, temp};
+
+/// (t [s], v [m/s]) of the UDDS as shipped.
+fn udds() -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string("models/cycles/udds.csv").unwrap();
+    (text.lines().skip(1))
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (c[0], c[1])
+        })
+        .collect()
+}
+
+fn integrals(args: &[&str]) -> serde_json::Value {
+    let mut all = vec![
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--format",
+        "json",
+    ];
+    all.extend_from_slice(args);
+    let (code, out, err) = shhs(&all);
+    assert_eq!(code, 0, "{args:?}: {err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["t_end"], 1369.0, "{args:?}");
+    v["final_integrals_SI"].clone()
+}
+
+#[test]
+fn a_cycle_in_other_units_and_headers_drives_the_model_alike() {
+    let reference = integrals(&["--cycle", "udds"]);
+    let cycle = udds();
+    let write = |name: &str, header: &str, sep: &str, f: &dyn Fn(f64, f64) -> (f64, f64)| {
+        let mut text = format!("# the UDDS, written another way\n{header}\n");
+        for &(t, v) in &cycle {
+            let (a, b) = f(t, v);
+            text += &format!("{a:?}{sep}{b:?}\n");
+        }
+        let path = temp(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let epa = write(
+        "epa.csv",
+        "\"Test Time, secs\",\"Target Speed, mph\"",
+        ",",
+        &|t, v| (t, v / 0.44704),
+    );
+    let tabs = write("tabs.txt", "time [s]\tSpeed (km/h)", "\t", &|t, v| {
+        (t, v * 3.6)
+    });
+    let named = write("named.csv", "minutes,kmh", ",", &|t, v| (t / 60.0, v * 3.6));
+    let named_arg = format!("{named}:time=minutes[min],speed=kmh[km/h]");
+    for arg in [epa.as_str(), tabs.as_str(), named_arg.as_str()] {
+        let got = integrals(&["--cycle", arg]);
+        let all = reference.as_object().unwrap();
+        assert!(!all.is_empty(), "{reference}");
+        for (k, want) in all {
+            let (a, b) = (got[k].as_f64().unwrap(), want.as_f64().unwrap());
+            // Units converted and back: the speeds differ in the last bits only.
+            assert!(
+                (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+                "{arg}: {k}: {a} vs {b}"
+            );
+        }
+    }
+}
+
+#[test]
+fn columns_that_cannot_be_found_are_a_usage_error_that_lists_the_headers() {
+    let path = temp("unknown-columns.csv");
+    std::fs::write(&path, "a,b\n0,0\n1,1\n").unwrap();
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        &path,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("(its columns: `a`, `b`)"), "{err}");
+    assert!(err.contains(":time=t[s],speed=v[km/h]"), "{err}");
+    let named = format!("{path}:time=a[s],speed=c[m/s]");
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        &named,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("no column `c`"), "{err}");
+    let (code, _, err) = shhs(&[
+        "simulate",
+        "models/examples/hydrostatic-udds.shhs",
+        "--cycle",
+        &format!("{path}:time=a[m],speed=b[m/s]"),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("not a unit of"), "{err}");
+}
