@@ -1,0 +1,179 @@
+"""shhs from Python: compile a ``.shhs`` model once, simulate it many times.
+
+>>> import shhs
+>>> m = shhs.load("models/examples/rc.shhs")
+>>> r = m.simulate(t_end="2 s")
+>>> r.to_pandas()["v"].iloc[-1]          # doctest: +SKIP
+
+Values with units are strings (``"28 cc/rev"``, ``"2 s"``); plain numbers are SI.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Union
+
+import numpy as np
+
+from . import _shhs
+from .errors import ModelError, SimulationError
+
+__all__ = ["load", "Model", "Result", "ModelError", "SimulationError"]
+
+Quantity = Union[str, float, int]
+
+
+def _text(value: Optional[Quantity]) -> Optional[str]:
+    """A quantity as the core parses it: strings as written, numbers in SI (repr keeps
+    every bit of a float)."""
+    if value is None:
+        return None
+    if isinstance(value, bool):
+        raise TypeError(f"expected a number or a string with a unit, got {value!r}")
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        return repr(float(value))
+    if isinstance(value, str):
+        return value
+    raise TypeError(f"expected a number or a string with a unit, got {value!r}")
+
+
+def _names(value: Union[None, str, Iterable[str]]) -> Optional[List[str]]:
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return [value]
+    return list(value)
+
+
+def load(path: str, params: Optional[str] = None,
+         set: Optional[Mapping[str, Quantity]] = None,
+         quasi_static: Union[None, str, Iterable[str]] = None,
+         backward: bool = False) -> "Model":
+    """Load, check, derive and compile the model at ``path``.
+
+    ``params`` is a parameter file (``NAME = VALUE`` lines), ``set`` a mapping of
+    parameter names to values applied after it, ``quasi_static`` the storages to hold
+    in equilibrium (names, instances, ``*`` patterns), ``backward`` the backward-facing
+    evaluation of the model's ``follow`` statement. Raises :class:`ModelError` with
+    the diagnostics if the model has errors, ``ValueError`` for a value it does not
+    take.
+    """
+    items = None if set is None else [f"{k}={_text(v)}" for k, v in set.items()]
+    return Model(_shhs.load(str(path), params, items, _names(quasi_static), bool(backward)))
+
+
+class Model:
+    """A compiled model. Reuse it across calls and threads: each ``simulate`` releases
+    the GIL while it integrates."""
+
+    def __init__(self, core: Any):
+        self._core = core
+
+    @property
+    def name(self) -> str:
+        return self._core.name
+
+    @property
+    def parameters(self) -> List[Dict[str, Any]]:
+        """Each independent parameter: ``name``, ``value`` (SI), ``unit``, and ``design``
+        (``(lo, hi, step)`` in SI where the model declares a range, else None)."""
+        return self._core.parameters
+
+    @property
+    def states(self) -> List[Dict[str, str]]:
+        """Each state: ``name``, ``unit``, ``meaning``."""
+        return self._core.states
+
+    @property
+    def outputs(self) -> List[Dict[str, str]]:
+        """Each output: ``name``, ``unit``."""
+        return self._core.outputs
+
+    def equations(self) -> str:
+        """The state equations, as ``shhs equations`` prints them."""
+        return self._core.equations()
+
+    def graph(self) -> str:
+        """The bond graph as Graphviz DOT, as ``shhs graph`` prints it."""
+        return self._core.graph()
+
+    def simulate(self, cycle: Optional[str] = None, t_end: Optional[Quantity] = None,
+                 every: Optional[Quantity] = None, method: Optional[str] = None,
+                 rtol: float = 1e-6, atol: float = 1e-10, audit: bool = False,
+                 **overrides: Quantity) -> "Result":
+        """Integrate the model, as ``shhs simulate`` does.
+
+        ``cycle`` drives the model's ``cycle`` input (``"udds"``, ``"hwfet"``,
+        ``"us06"``, ``"wltc"`` or a CSV path); ``t_end`` defaults to the end of the input
+        tables; ``every`` records on a grid (default: every step); ``method`` is
+        ``"bdf"`` (the default), ``"rodas4"`` or ``"dopri5"`` (``"midpoint"`` for a
+        backward model); ``audit`` adds the energy audit; keyword arguments set
+        parameters for this run only, without compiling again (``D_tm="28 cc/rev"``).
+
+        Raises :class:`SimulationError` (with the partial result) if the integration
+        fails, ``ValueError`` for an option or value it does not take.
+        """
+        ran = self._core.simulate(
+            cycle=cycle, t_end=_text(t_end), every=_text(every), method=method,
+            rtol=float(rtol), atol=float(atol), audit=bool(audit),
+            set=[(k, _text(v)) for k, v in overrides.items()],
+        )
+        result = Result(ran)
+        if result.failure is not None:
+            message, time, state = result.failure
+            raise SimulationError(message, time, state, result)
+        return result
+
+
+class Result:
+    """A simulation's recorded solution and its summary."""
+
+    def __init__(self, ran: Dict[str, Any]):
+        self.columns: List[str] = list(ran["columns"])
+        self.units: List[str] = list(ran["units"])
+        data = np.frombuffer(ran["data"], dtype=np.float64)
+        self._data = data.reshape(-1, len(self.columns)).copy()
+        self._summary_json: str = ran["summary"]
+        self._summary: Optional[Dict[str, Any]] = None
+        self.failure = ran["failure"]
+
+    @property
+    def summary(self) -> Dict[str, Any]:
+        """The keys of ``shhs simulate --format json``: steps, evaluations, wall time,
+        final integrals, ratios, fuel, trace miss, shortfall, audit."""
+        if self._summary is None:
+            self._summary = json.loads(self._summary_json)
+        return self._summary
+
+    @property
+    def audit(self) -> Optional[Dict[str, Any]]:
+        """The energy audit of the summary (a run with ``audit=True``), else None."""
+        return self.summary.get("audit")
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._data[:, 0]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """One column (a state or an output) by name, SI."""
+        try:
+            return self._data[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(name) from None
+
+    def to_numpy(self) -> np.ndarray:
+        """Rows of time, states and outputs (``columns`` order), SI."""
+        return self._data.copy()
+
+    def to_pandas(self):
+        """A DataFrame indexed by time (s), one column per state and output, in SI;
+        ``df.attrs["units"]`` maps each column to its unit."""
+        import pandas as pd
+
+        df = pd.DataFrame(self._data[:, 1:], columns=self.columns[1:],
+                          index=pd.Index(self._data[:, 0], name="t"))
+        df.attrs["units"] = dict(zip(self.columns, self.units))
+        return df
+
+    def __repr__(self) -> str:
+        return f"<shhs.Result: {len(self._data)} rows × {len(self.columns)} columns>"

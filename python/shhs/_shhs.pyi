@@ -1,0 +1,31 @@
+"""The compiled core of the package; use the wrappers in ``shhs`` instead."""
+
+from typing import Any, Dict, List, Optional, Tuple
+
+class CompiledModel:
+    name: str
+    file: str
+    parameters: List[Dict[str, Any]]
+    states: List[Dict[str, str]]
+    outputs: List[Dict[str, str]]
+    def equations(self) -> str: ...
+    def graph(self) -> str: ...
+    def simulate(
+        self,
+        cycle: Optional[str] = ...,
+        t_end: Optional[str] = ...,
+        every: Optional[str] = ...,
+        method: Optional[str] = ...,
+        rtol: float = ...,
+        atol: float = ...,
+        audit: bool = ...,
+        set: Optional[List[Tuple[str, str]]] = ...,
+    ) -> Dict[str, Any]: ...
+
+def load(
+    path: str,
+    params: Optional[str] = ...,
+    set: Optional[List[str]] = ...,
+    quasi_static: Optional[List[str]] = ...,
+    backward: bool = ...,
+) -> CompiledModel: ...

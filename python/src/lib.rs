@@ -1,0 +1,433 @@
+//! `shhs._shhs`: the compiled core of the Python package. A `CompiledModel` is a model
+//! loaded, derived and compiled once (as `shhs simulate` would); `simulate` runs it with
+//! the GIL released and hands back the recorded solution as one buffer of f64. The
+//! Python layer (`python/shhs/__init__.py`) turns that into numpy and pandas objects and
+//! raises the package's exceptions.
+
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict, PyList};
+use shhs::error::Error;
+use shhs::model::{self, LoadOptions};
+use shhs::simulate::{self, Request};
+use shhs_compiler::codegen::{CompileOptions, CompiledModel};
+use shhs_compiler::equations::StateSpace;
+use shhs_compiler::Resolved;
+use shhs_runtime::{Method, Options};
+use std::sync::OnceLock;
+
+/// A model and its compiled code; with the energy audit's states compiled on first use.
+#[pyclass(frozen, name = "CompiledModel", module = "shhs._shhs")]
+struct PyModel {
+    file: String,
+    resolved: Resolved,
+    plain: Compiled,
+    audited: OnceLock<Result<Compiled, String>>,
+}
+
+struct Compiled {
+    ss: StateSpace,
+    code: CompiledModel,
+}
+
+impl Compiled {
+    fn new(resolved: &Resolved, audit: bool) -> Result<Compiled, Error> {
+        let ss = model::derive(resolved, audit)?;
+        let code = CompiledModel::new(&ss, &CompileOptions::default())
+            .map_err(|e| Error::Model(e.to_string()))?;
+        Ok(Compiled { ss, code })
+    }
+}
+
+/// The Python exception of a library error: a model's errors are `shhs.ModelError` with
+/// the rendered text and one dict per diagnostic; a usage error is `ValueError`.
+fn to_py(py: Python<'_>, e: Error) -> PyErr {
+    let errors = match py.import("shhs.errors") {
+        Ok(m) => m,
+        Err(err) => return err,
+    };
+    let raise = |class: &str, args: (String, Vec<Py<PyAny>>)| -> PyErr {
+        match errors.getattr(class).and_then(|c| c.call1(args)) {
+            Ok(v) => PyErr::from_value(v),
+            Err(err) => err,
+        }
+    };
+    match &e {
+        Error::Usage(m) => PyValueError::new_err(m.clone()),
+        Error::Diagnostics {
+            failure,
+            usage: true,
+            ..
+        } => PyValueError::new_err(
+            shhs_compiler::diagnostic::render(&failure.sources, &failure.diagnostics, false, 100)
+                + &e.to_string(),
+        ),
+        Error::Diagnostics { failure, .. } => {
+            let mut list = Vec::new();
+            for d in &failure.diagnostics {
+                let dict = PyDict::new(py);
+                let place = d.span().map(|s| failure.sources.locate(s));
+                let set = || -> PyResult<()> {
+                    dict.set_item("code", d.code.as_str())?;
+                    dict.set_item("message", &d.message)?;
+                    dict.set_item("file", place.as_ref().map(|p| p.path))?;
+                    dict.set_item("line", place.as_ref().map(|p| p.line))?;
+                    dict.set_item("column", place.as_ref().map(|p| p.col))?;
+                    dict.set_item("help", d.help.as_deref())?;
+                    Ok(())
+                };
+                if let Err(err) = set() {
+                    return err;
+                }
+                list.push(dict.into_any().unbind());
+            }
+            raise("ModelError", (e.render(false), list))
+        }
+        Error::Model(m) => raise("ModelError", (m.clone(), Vec::new())),
+        Error::Numerical(m) => raise("SimulationError", (m.clone(), Vec::new())),
+    }
+}
+
+/// A list of `{name, unit, …}` dicts.
+fn described<'py>(
+    py: Python<'py>,
+    items: impl Iterator<Item = Vec<(&'static str, Py<PyAny>)>>,
+) -> PyResult<Bound<'py, PyList>> {
+    let list = PyList::empty(py);
+    for fields in items {
+        let d = PyDict::new(py);
+        for (k, v) in fields {
+            d.set_item(k, v)?;
+        }
+        list.append(d)?;
+    }
+    Ok(list)
+}
+
+#[pymethods]
+impl PyModel {
+    /// The model's name.
+    #[getter]
+    fn name(&self) -> &str {
+        &self.plain.ss.name
+    }
+
+    /// The file it was loaded from.
+    #[getter]
+    fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// The independent parameters: name, SI value, unit, and the `design` range where
+    /// the model declares one (`(lo, hi, step)` in SI, step None for none).
+    #[getter]
+    fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let g = &self.plain.ss.graph;
+        let rows = self.plain.ss.params.iter().map(|p| {
+            let design = (g.designs.iter())
+                .find(|d| g.params[d.param as usize].name == p.name)
+                .map(|d| (d.lo, d.hi, d.step));
+            vec![
+                (
+                    "name",
+                    p.name
+                        .clone()
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+                (
+                    "value",
+                    p.value.into_pyobject(py).unwrap().into_any().unbind(),
+                ),
+                (
+                    "unit",
+                    p.dim
+                        .to_string()
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+                (
+                    "design",
+                    design.into_pyobject(py).unwrap().into_any().unbind(),
+                ),
+            ]
+        });
+        described(py, rows)
+    }
+
+    /// The states: name, unit, and what each is, in words.
+    #[getter]
+    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let rows = self.plain.ss.states.iter().map(|s| {
+            vec![
+                (
+                    "name",
+                    s.name
+                        .clone()
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+                (
+                    "unit",
+                    simulate::unit_of(s)
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+                (
+                    "meaning",
+                    s.meaning
+                        .clone()
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+            ]
+        });
+        described(py, rows)
+    }
+
+    /// The outputs: name and unit.
+    #[getter]
+    fn outputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let rows = self.plain.ss.outputs.iter().map(|o| {
+            vec![
+                (
+                    "name",
+                    o.name
+                        .clone()
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+                (
+                    "unit",
+                    o.dim
+                        .to_string()
+                        .into_pyobject(py)
+                        .unwrap()
+                        .into_any()
+                        .unbind(),
+                ),
+            ]
+        });
+        described(py, rows)
+    }
+
+    /// The state equations, as `shhs equations` prints them.
+    fn equations(&self) -> String {
+        self.plain.ss.to_string()
+    }
+
+    /// The bond graph as Graphviz DOT with its causal strokes, as `shhs graph` prints it.
+    fn graph(&self) -> String {
+        shhs_compiler::dot::to_dot(&self.plain.ss.graph, Some(&self.plain.ss.causality))
+    }
+
+    /// Simulate. Times are strings with units or numbers of seconds; `set` maps
+    /// parameter names to values (strings with units, or SI numbers). Returns a dict:
+    /// `columns` and `units` (time, states, outputs), `data` (row-major f64 bytes),
+    /// `summary` (the JSON of `shhs simulate --format json`), and `failure` (None, or
+    /// the message, time and state of a numerical failure; the data then ends there).
+    #[pyo3(signature = (cycle=None, t_end=None, every=None, method=None, rtol=1e-6, atol=1e-10, audit=false, set=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        cycle: Option<String>,
+        t_end: Option<String>,
+        every: Option<String>,
+        method: Option<String>,
+        rtol: f64,
+        atol: f64,
+        audit: bool,
+        set: Option<Vec<(String, String)>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let compiled = if audit {
+            let got = self
+                .audited
+                .get_or_init(|| Compiled::new(&self.resolved, true).map_err(|e| e.render(false)));
+            got.as_ref()
+                .map_err(|m| to_py(py, Error::Model(m.clone())))?
+        } else {
+            &self.plain
+        };
+        let ss = &compiled.ss;
+        let req = request(
+            ss, &self.file, cycle, t_end, every, method, rtol, atol, audit,
+        )
+        .map_err(|e| to_py(py, e))?;
+        let set = parameters(ss, set.unwrap_or_default()).map_err(|e| to_py(py, e))?;
+        let code = &compiled.code;
+        let ran = py.detach(|| simulate::run_compiled(ss, code, &req, &set));
+        let (outcome, _, _) = ran.map_err(|e| to_py(py, e))?;
+        let width = 1 + ss.states.len() + ss.outputs.len();
+        let mut data = Vec::with_capacity(outcome.times.len() * width * 8);
+        for (r, t) in outcome.times.iter().enumerate() {
+            data.extend_from_slice(&t.to_ne_bytes());
+            for column in outcome.states.iter().chain(&outcome.outputs) {
+                data.extend_from_slice(&column[r].to_ne_bytes());
+            }
+        }
+        let mut columns = vec!["t".to_string()];
+        let mut units = vec!["s".to_string()];
+        for s in &ss.states {
+            columns.push(s.name.clone());
+            units.push(simulate::unit_of(s));
+        }
+        for o in &ss.outputs {
+            columns.push(o.name.clone());
+            units.push(o.dim.to_string());
+        }
+        let out = PyDict::new(py);
+        out.set_item("columns", columns)?;
+        out.set_item("units", units)?;
+        out.set_item("data", PyBytes::new(py, &data))?;
+        out.set_item(
+            "summary",
+            simulate::summary(ss, &outcome, req.options.method, true),
+        )?;
+        let failure = outcome.failure.as_ref().map(|f| {
+            let state = f
+                .state
+                .and_then(|i| ss.states.get(i))
+                .map(|s| s.name.clone());
+            (simulate::describe_failure(ss, f), f.t, state)
+        });
+        out.set_item("failure", failure)?;
+        Ok(out)
+    }
+}
+
+/// The run's request, checked as the command line checks its options.
+#[allow(clippy::too_many_arguments)]
+fn request(
+    ss: &StateSpace,
+    file: &str,
+    cycle: Option<String>,
+    t_end: Option<String>,
+    every: Option<String>,
+    method: Option<String>,
+    rtol: f64,
+    atol: f64,
+    audit: bool,
+) -> Result<Request, Error> {
+    let usage = Error::Usage;
+    let t_end = shhs::value::positive_time("t_end", t_end.as_deref()).map_err(usage)?;
+    let every = shhs::value::positive_time("every", every.as_deref()).map_err(usage)?;
+    if !(rtol > 0.0 && atol > 0.0) {
+        return Err(usage("rtol and atol must be positive".into()));
+    }
+    let backward = ss.graph.backward.is_some();
+    let method = match (method.as_deref(), backward) {
+        (None, false) | (Some("bdf"), false) => Method::Bdf,
+        (Some("rodas4"), false) => Method::Rodas4,
+        (Some("dopri5"), false) => Method::Dopri5,
+        (None, true) | (Some("midpoint"), true) => Method::Midpoint,
+        (Some(m), _) => {
+            let offered = if backward {
+                "`midpoint` (the backward evaluation's only method)"
+            } else {
+                "`bdf`, `rodas4` or `dopri5`"
+            };
+            return Err(usage(format!("method `{m}`: use {offered}")));
+        }
+    };
+    let cycle = cycle
+        .map(|c| shhs::cycle::parse(file, &c))
+        .transpose()
+        .map_err(usage)?;
+    Ok(Request {
+        plot: None,
+        cycle,
+        audit,
+        t_end,
+        options: Options {
+            method,
+            rtol,
+            atol,
+            every,
+            ..Options::default()
+        },
+        csv: None,
+        csv_at_samples: false,
+        json: true,
+    })
+}
+
+/// `set`'s values in SI, each checked against its parameter's unit.
+fn parameters(ss: &StateSpace, set: Vec<(String, String)>) -> Result<Vec<(String, f64)>, Error> {
+    let mut out = Vec::new();
+    for (name, text) in set {
+        let Some(p) = ss.params.iter().find(|p| p.name == name) else {
+            let names = ss.params.iter().map(|p| p.name.as_str());
+            let hint = shhs_compiler::diagnostic::did_you_mean(&name, names)
+                .map(|n| format!("; did you mean `{n}`?"))
+                .unwrap_or_default();
+            return Err(Error::Usage(format!(
+                "set: model `{}` has no parameter `{name}` a run can set{hint}",
+                ss.name
+            )));
+        };
+        let (v, dim) = shhs::value::parse_value(&text)
+            .map_err(|e| Error::Usage(format!("set {name}: {e}")))?;
+        if let Some(d) = dim {
+            if !d.same(p.dim) {
+                return Err(Error::Usage(format!(
+                    "set {name} = {text}: `{name}` is in {}, not {d}",
+                    p.dim
+                )));
+            }
+        }
+        out.push((name, v));
+    }
+    Ok(out)
+}
+
+/// Load, check, derive and compile a model, as `shhs simulate` does before it runs.
+#[pyfunction]
+#[pyo3(signature = (path, params=None, set=None, quasi_static=None, backward=false))]
+fn load(
+    py: Python<'_>,
+    path: String,
+    params: Option<String>,
+    set: Option<Vec<String>>,
+    quasi_static: Option<Vec<String>>,
+    backward: bool,
+) -> PyResult<PyModel> {
+    let o = LoadOptions {
+        params,
+        set: set.unwrap_or_default(),
+        quasi_static: quasi_static.unwrap_or_default(),
+        quasi_static_optional: false,
+        backward,
+    };
+    let built = py.detach(|| -> Result<(Resolved, Compiled), Error> {
+        let resolved = model::load(&path, &o)?;
+        let plain = Compiled::new(&resolved, false)?;
+        Ok((resolved, plain))
+    });
+    let (resolved, plain) = built.map_err(|e| to_py(py, e))?;
+    Ok(PyModel {
+        file: path,
+        resolved,
+        plain,
+        audited: OnceLock::new(),
+    })
+}
+
+#[pymodule]
+fn _shhs(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_class::<PyModel>()?;
+    Ok(())
+}

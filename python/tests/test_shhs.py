@@ -1,0 +1,148 @@
+"""The Python package against closed forms, the command line's own CSV, and its errors."""
+
+import csv
+import math
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+import shhs
+
+
+def rc():
+    return shhs.load("models/examples/rc.shhs")
+
+
+def test_rc_discharge_follows_the_closed_form():
+    r = rc().simulate(t_end="2 s", method="rodas4", rtol=1e-10, atol=1e-14)
+    t, v = r.time, r["v"]
+    assert t[0] == 0.0 and t[-1] == 2.0
+    # v = q/C = exp(-t / RC), RC = 2 s.
+    assert np.max(np.abs(v - np.exp(-t / 2.0))) < 1e-8
+    # The heat is what the capacitor lost: (1 - exp(-2t/RC)) / 2 J.
+    assert abs(r["E_heat"][-1] - 0.5 * (1 - math.exp(-2.0))) < 1e-8
+
+
+def test_a_run_sets_parameters_without_recompiling_and_checks_their_units():
+    m = rc()
+    for value, rc_time in [("0.5 ohm", 0.5), (8.0, 8.0)]:
+        r = m.simulate(t_end=2.0, method="rodas4", rtol=1e-10, atol=1e-14, R=value)
+        assert abs(r["v"][-1] - math.exp(-2.0 / rc_time)) < 1e-8
+    with pytest.raises(ValueError, match="is in"):
+        m.simulate(t_end=1.0, R="3 s")
+    with pytest.raises(ValueError, match="did you mean `R`"):
+        m.simulate(t_end=1.0, RR=3.0)
+    with pytest.raises(ValueError, match="method `euler`"):
+        m.simulate(t_end=1.0, method="euler")
+    with pytest.raises(ValueError, match="must be positive"):
+        m.simulate(t_end="-1 s")
+
+
+def test_the_model_describes_itself():
+    m = rc()
+    assert m.name == "RcDischarge"
+    params = {p["name"]: p for p in m.parameters}
+    assert params["R"]["value"] == 2.0 and params["C"]["value"] == 1.0
+    assert [s["name"] for s in m.states] == ["cap.q", "E_heat"]
+    assert {o["name"]: o["unit"] for o in m.outputs}["v"]
+    assert "cap.q" in m.equations()
+    assert m.graph().startswith("digraph")
+    hybrid = shhs.load("models/shhs.shhs")
+    designs = {p["name"]: p["design"] for p in hybrid.parameters if p["design"]}
+    assert set(designs) >= {"V_a", "P0"}
+    lo, hi, step = designs["V_a"]
+    assert lo < hi and step > 0
+
+
+def cli_csv(cli, tmp_path, *args):
+    out = tmp_path / "run.csv"
+    subprocess.run([cli, "simulate", *args, "-o", str(out), "--every", "step"],
+                   check=True, capture_output=True)
+    with open(out) as f:
+        rows = [r for r in csv.reader(f) if not r[0].startswith("#")]
+    header = [h.rsplit(" [", 1)[0] for h in rows[0]]
+    return header, np.array([[float(v) for v in r] for r in rows[1:]])
+
+
+@pytest.mark.parametrize("args,kwargs", [
+    (["models/examples/rc.shhs", "--method", "rodas4"], dict(method="rodas4")),
+    (["models/shhs.shhs", "--cycle", "udds"], dict(cycle="udds")),
+    (["models/shhs.shhs", "--backward", "--cycle", "hwfet"], dict(cycle="hwfet")),
+])
+def test_the_numbers_equal_the_command_lines_csv_exactly(cli, tmp_path, args, kwargs):
+    header, table = cli_csv(cli, tmp_path, *args)
+    m = shhs.load(args[0], backward="--backward" in args)
+    r = m.simulate(**kwargs)
+    assert header == ["t"] + r.columns[1:]
+    assert table.shape == r.to_numpy().shape
+    # The CSV writes the shortest text that reads back as the same f64.
+    assert np.array_equal(table, r.to_numpy(), equal_nan=True)
+
+
+def test_pandas_frame_has_time_index_and_units():
+    df = rc().simulate(t_end=1.0).to_pandas()
+    assert df.index.name == "t"
+    assert list(df.columns) == ["cap.q", "E_heat", "v", "i"]
+    assert df.attrs["units"]["t"] == "s" and df.attrs["units"]["E_heat"] == "J"
+
+
+def test_the_summary_and_audit_are_the_command_lines_json(cli):
+    r = shhs.load("models/shhs.shhs").simulate(audit=True)
+    out = subprocess.run([cli, "simulate", "models/shhs.shhs", "--audit", "--format", "json"],
+                         check=True, capture_output=True, text=True).stdout
+    import json
+    theirs = json.loads(out)
+    assert set(r.summary) == set(theirs)
+    for key in ("final_integrals_SI", "ratios", "fuel", "trace_miss_m_per_s", "steps"):
+        assert r.summary[key] == theirs[key], key
+    assert r.audit is not None and r.audit == theirs["audit"]
+    assert abs(r.audit["residual_relative"]) < 1e-6
+
+
+def test_model_errors_carry_structured_diagnostics():
+    with pytest.raises(shhs.ModelError) as e:
+        shhs.load("tests/errors/follow-demand-range.shhs")
+    d = e.value.diagnostics
+    assert [x["code"] for x in d] == ["shhs::dimension-mismatch", "shhs::bad-follow"]
+    assert "`mni`" in d[1]["message"]
+    assert all(x["file"].endswith("follow-demand-range.shhs") for x in d)
+    # Both are on the `follow` statement, line 12; the columns are where each label is.
+    assert [x["line"] for x in d] == [12, 12]
+    assert all(isinstance(x["column"], int) and x["column"] > 1 for x in d)
+    assert "2 errors in" in str(e.value)
+    with pytest.raises(ValueError, match="no such file"):
+        shhs.load("models/nothing-here.shhs")
+    with pytest.raises(ValueError, match="has no parameter `Q`"):
+        shhs.load("models/examples/rc.shhs", set={"Q": 1})
+
+
+def test_a_numerical_failure_raises_with_when_where_and_the_partial_result():
+    m = shhs.load("tests/models/blow-up.shhs")
+    with pytest.raises(shhs.SimulationError) as e:
+        m.simulate(t_end=2.0)
+    err = e.value
+    assert err.state == "mass.p"
+    assert 0.9 < err.time <= 1.0
+    part = err.partial
+    assert len(part.time) > 10 and part.time[-1] <= err.time
+    # p = 1/(1 - t) before the blow-up.
+    t, p = part.time, part["mass.p"]
+    ok = t < 0.9
+    assert np.max(np.abs(p[ok] - 1 / (1 - t[ok])) / p[ok]) < 1e-4
+
+
+def test_one_compiled_model_runs_on_several_threads_alike():
+    m = shhs.load("models/shhs.shhs")
+    results = [None] * 3
+
+    def run(k):
+        results[k] = m.simulate(t_end="200 s").to_numpy()
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(3)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert all(np.array_equal(results[0], r) for r in results[1:])
