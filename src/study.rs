@@ -24,6 +24,39 @@ pub struct Common {
     pub options: shhs_runtime::Options,
 }
 
+impl Common {
+    /// The settings of a study of the model at `file`: the problem's words, the cycle
+    /// (`--cycle`'s forms) and end time as written, the tolerances. The integrator is
+    /// Rodas4: the forward sensitivities need its block-triangular solve, and plain and
+    /// gradient runs must share one integrator for the line searches.
+    pub fn new(
+        file: &str,
+        spec: Spec,
+        cycle: Option<&str>,
+        t_end: Option<&str>,
+        (rtol, atol): (f64, f64),
+    ) -> Result<Common, Error> {
+        let t_end = crate::value::positive_time("t-end", t_end).map_err(Error::Usage)?;
+        if !(rtol > 0.0 && atol > 0.0) {
+            return Err(Error::Usage("--rtol and --atol must be positive".into()));
+        }
+        let cycle = (cycle.map(|c| crate::cycle::parse(file, c)))
+            .transpose()
+            .map_err(Error::Usage)?;
+        Ok(Common {
+            spec,
+            cycle,
+            t_end,
+            options: shhs_runtime::Options {
+                method: shhs_runtime::Method::Rodas4,
+                rtol,
+                atol,
+                ..Default::default()
+            },
+        })
+    }
+}
+
 pub enum Method {
     Bfgs,
     NelderMead,

@@ -11,6 +11,9 @@ Values with units are strings (``"28 cc/rev"``, ``"2 s"``); plain numbers are SI
 from __future__ import annotations
 
 import json
+import os
+import tempfile
+import types
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Union
 
 import numpy as np
@@ -18,7 +21,7 @@ import numpy as np
 from . import _shhs
 from .errors import ModelError, SimulationError
 
-__all__ = ["load", "Model", "Result", "ModelError", "SimulationError"]
+__all__ = ["load", "Model", "Result", "Optimum", "ModelError", "SimulationError"]
 
 Quantity = Union[str, float, int]
 
@@ -123,6 +126,78 @@ class Model:
             message, time, state = result.failure
             raise SimulationError(message, time, state, result)
         return result
+
+    def sweep(self, output: str, var: Union[None, str, Iterable[str]] = None,
+              objective: str = "eta", mass_penalty: float = 1e-4,
+              limit: Union[None, str, Iterable[str]] = None, no_default_limits: bool = False,
+              max_miss_rms: Optional[Quantity] = None, acc_mass: Optional[Quantity] = None,
+              precharge_rule: bool = False, cycle: Optional[str] = None,
+              t_end: Optional[Quantity] = None, rtol: float = 1e-6, atol: float = 1e-10,
+              method: str = "rodas4", resume: bool = False, shard: Optional[str] = None,
+              threads: Optional[int] = None):
+        """``shhs sweep``: every design of the grid (``var=["V_a=8L..20L:4L", …]``, or
+        the model's ``design`` ranges), on all cores, written to ``output`` as it goes
+        (``resume=True`` goes on with an interrupted one; ``shard="K/N"`` takes a part).
+        Returns the rows as a DataFrame, the report in ``df.attrs["report"]``. The
+        progress is printed on stderr."""
+        import pandas as pd
+
+        words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
+                       acc_mass, precharge_rule, cycle, t_end, rtol, atol)
+        report = self._core.sweep(words, str(output), method, bool(resume), shard, threads)
+        df = pd.read_csv(output, comment="#")
+        df.attrs["report"] = report
+        return df
+
+    def optimize(self, var: Union[None, str, Iterable[str]] = None, objective: str = "eta",
+                 mass_penalty: float = 1e-4, limit: Union[None, str, Iterable[str]] = None,
+                 no_default_limits: bool = False, max_miss_rms: Optional[Quantity] = None,
+                 acc_mass: Optional[Quantity] = None, precharge_rule: bool = False,
+                 cycle: Optional[str] = None, t_end: Optional[Quantity] = None,
+                 rtol: float = 1e-6, atol: float = 1e-10, method: str = "bfgs",
+                 max_evals: int = 60, starts: int = 1, history: Optional[str] = None,
+                 plot: Optional[str] = None) -> "Optimum":
+        """``shhs optimize``: projected BFGS with exact gradients (and/or Nelder–Mead)
+        over the design variables' box, with the command line's objective and limits.
+        The iterations are printed on stderr as they come. Returns an :class:`Optimum`;
+        ``history`` and ``plot`` also write the iterations' CSV and the figures' SVG."""
+        import pandas as pd
+
+        words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
+                       acc_mass, precharge_rule, cycle, t_end, rtol, atol)
+        with tempfile.TemporaryDirectory() as scratch:
+            path = str(history) if history else os.path.join(scratch, "history.csv")
+            report = self._core.optimize(words, method, int(max_evals), int(starts), path,
+                                         None if plot is None else str(plot))
+            table = pd.read_csv(path)
+        return Optimum(report, table)
+
+
+def _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms, acc_mass,
+           precharge_rule, cycle, t_end, rtol, atol):
+    """A study's words as the command line takes them (``--var``, ``--limit``, …)."""
+    return types.SimpleNamespace(
+        vars=_names(var) or [], objective=str(objective), mass_penalty=float(mass_penalty),
+        limits=_names(limit) or [], no_default_limits=bool(no_default_limits),
+        max_miss_rms=_text(max_miss_rms), acc_mass=_text(acc_mass),
+        precharge_rule=bool(precharge_rule), cycle=cycle, t_end=_text(t_end),
+        rtol=float(rtol), atol=float(atol))
+
+
+class Optimum:
+    """What ``Model.optimize`` found: ``report`` (the text ``shhs optimize`` prints),
+    ``history`` (a DataFrame, one row per iteration: evaluations, merit, η_EE, trace miss
+    and the design in SI), and ``design`` (the last iteration's design, SI)."""
+
+    def __init__(self, report: str, history):
+        self.report = report
+        self.history = history
+        last = history.iloc[-1] if len(history) else None
+        self.design: Dict[str, float] = {} if last is None else {
+            c[:-len(" [SI]")]: float(last[c]) for c in history.columns if c.endswith(" [SI]")}
+
+    def __repr__(self) -> str:
+        return f"<shhs.Optimum: {len(self.history)} iterations, design {self.design}>"
 
 
 class Result:

@@ -22,8 +22,9 @@ class SimulationError(Exception):
     """The integration failed numerically.
 
     ``time`` is when (s), ``state`` the state most to blame (its element's name and
-    variable, such as ``mass.p``), and ``partial`` the :class:`shhs.Result` up to the
-    failure.
+    variable, such as ``mass.p``; None where no one state is), ``element`` the element
+    it belongs to (``mass``; None for a model-level energy), and ``partial`` the
+    :class:`shhs.Result` up to the failure.
     """
 
     def __init__(self, message: str, time: Optional[float] = None,
@@ -31,4 +32,5 @@ class SimulationError(Exception):
         super().__init__(message)
         self.time = time
         self.state = state
+        self.element = state.rsplit(".", 1)[0] if state and "." in state else None
         self.partial = partial

@@ -20,6 +20,8 @@ use std::sync::OnceLock;
 #[pyclass(frozen, name = "CompiledModel", module = "shhs._shhs")]
 struct PyModel {
     file: String,
+    /// The parameter file it was loaded with: a study's output may not replace it.
+    params: Option<String>,
     resolved: Resolved,
     plain: Compiled,
     audited: OnceLock<Result<Compiled, String>>,
@@ -306,6 +308,137 @@ impl PyModel {
         out.set_item("failure", failure)?;
         Ok(out)
     }
+
+    /// `shhs sweep`: every design of the grid, the rows written to `output` (resumable,
+    /// shardable); the report.
+    #[pyo3(signature = (words, output, method, resume, shard, threads))]
+    fn sweep(
+        &self,
+        py: Python<'_>,
+        words: StudyWords,
+        output: String,
+        method: String,
+        resume: bool,
+        shard: Option<String>,
+        threads: Option<usize>,
+    ) -> PyResult<String> {
+        let run = || -> Result<String, Error> {
+            let mut common = self.common(words)?;
+            common.options.method = match method.as_str() {
+                "rodas4" => Method::Rodas4,
+                "bdf" => Method::Bdf,
+                m => return Err(Error::Usage(format!("method `{m}`: use `rodas4` or `bdf`"))),
+            };
+            let shard = (shard.as_deref())
+                .map(shhs::design::sweep::Shard::parse)
+                .transpose()
+                .map_err(Error::Usage)?
+                .unwrap_or(shhs::design::sweep::Shard::WHOLE);
+            if threads == Some(0) {
+                return Err(Error::Usage("threads must be at least 1".into()));
+            }
+            self.refuse(&common, &[Some(&output)])?;
+            let req = shhs::study::SweepRequest {
+                common,
+                out: output.clone(),
+                resume,
+                shard,
+                threads,
+                model_path: self.file.clone(),
+            };
+            let ss = &self.plain.ss;
+            py.detach(|| shhs::study::run_sweep(ss, &req))
+                .map(|(text, _)| text)
+        };
+        run().map_err(|e| to_py(py, e))
+    }
+
+    /// `shhs optimize`: the report; the iterations are written to `history` (CSV).
+    #[pyo3(signature = (words, method, max_evals, starts, history, plot))]
+    #[allow(clippy::too_many_arguments)]
+    fn optimize(
+        &self,
+        py: Python<'_>,
+        words: StudyWords,
+        method: String,
+        max_evals: usize,
+        starts: usize,
+        history: String,
+        plot: Option<String>,
+    ) -> PyResult<String> {
+        let run = || -> Result<String, Error> {
+            let common = self.common(words)?;
+            let method = match method.as_str() {
+                "bfgs" => shhs::study::Method::Bfgs,
+                "nelder-mead" => shhs::study::Method::NelderMead,
+                "both" => shhs::study::Method::Both,
+                m => {
+                    return Err(Error::Usage(format!(
+                        "method `{m}`: use `bfgs`, `nelder-mead` or `both`"
+                    )))
+                }
+            };
+            self.refuse(&common, &[Some(&history), plot.as_deref()])?;
+            let req = shhs::study::OptimizeRequest {
+                common,
+                method,
+                max_evaluations: max_evals.max(1),
+                starts: starts.max(1),
+                plot,
+                history: Some(history.clone()),
+            };
+            let ss = &self.plain.ss;
+            py.detach(|| shhs::study::optimize(ss, &req))
+        };
+        run().map_err(|e| to_py(py, e))
+    }
+}
+
+/// A design study's words, as `optimize` and `sweep` take them on the command line.
+#[derive(FromPyObject)]
+struct StudyWords {
+    vars: Vec<String>,
+    objective: String,
+    mass_penalty: f64,
+    limits: Vec<String>,
+    no_default_limits: bool,
+    max_miss_rms: Option<String>,
+    acc_mass: Option<String>,
+    precharge_rule: bool,
+    cycle: Option<String>,
+    t_end: Option<String>,
+    rtol: f64,
+    atol: f64,
+}
+
+impl PyModel {
+    /// The study's settings, refused for a backward model as on the command line.
+    fn common(&self, w: StudyWords) -> Result<shhs::study::Common, Error> {
+        if self.plain.ss.graph.backward.is_some() {
+            return Err(Error::Usage(
+                "the design studies run the forward model only, so far: load it without backward=True".into(),
+            ));
+        }
+        let spec = shhs::design::problem::Spec {
+            vars: w.vars,
+            objective: w.objective,
+            mass_penalty: w.mass_penalty,
+            limits: w.limits,
+            no_default_limits: w.no_default_limits,
+            max_miss_rms: w.max_miss_rms,
+            acc_mass: w.acc_mass,
+            precharge_rule: w.precharge_rule,
+        };
+        let (cycle, t_end) = (w.cycle.as_deref(), w.t_end.as_deref());
+        shhs::study::Common::new(&self.file, spec, cycle, t_end, (w.rtol, w.atol))
+    }
+
+    /// Refuse outputs that would replace what the study reads, or each other.
+    fn refuse(&self, common: &shhs::study::Common, outputs: &[Option<&str>]) -> Result<(), Error> {
+        let cycle = common.cycle.as_ref().map(|c| c.path.as_str());
+        let reads = [cycle, self.params.as_deref()];
+        shhs::files::refuse_sources(&self.resolved, &self.plain.ss, &reads, outputs)
+    }
 }
 
 /// The run's request, checked as the command line checks its options.
@@ -405,7 +538,7 @@ fn load(
     backward: bool,
 ) -> PyResult<PyModel> {
     let o = LoadOptions {
-        params,
+        params: params.clone(),
         set: set.unwrap_or_default(),
         quasi_static: quasi_static.unwrap_or_default(),
         quasi_static_optional: false,
@@ -419,6 +552,7 @@ fn load(
     let (resolved, plain) = built.map_err(|e| to_py(py, e))?;
     Ok(PyModel {
         file: path,
+        params,
         resolved,
         plain,
         audited: OnceLock::new(),

@@ -123,7 +123,7 @@ def test_a_numerical_failure_raises_with_when_where_and_the_partial_result():
     with pytest.raises(shhs.SimulationError) as e:
         m.simulate(t_end=2.0)
     err = e.value
-    assert err.state == "mass.p"
+    assert err.state == "mass.p" and err.element == "mass"
     assert 0.9 < err.time <= 1.0
     part = err.partial
     assert len(part.time) > 10 and part.time[-1] <= err.time
@@ -146,3 +146,50 @@ def test_one_compiled_model_runs_on_several_threads_alike():
     for th in threads:
         th.join()
     assert all(np.array_equal(results[0], r) for r in results[1:])
+
+
+def test_optimize_finds_the_dividers_optimum_known_by_hand(tmp_path):
+    # eta = R2/(R1 + R2) grows as R1 shrinks, until max(i) <= 2.5 A holds it at
+    # R1* = V/I_max - R2 = 3 ohm.
+    m = shhs.load("tests/models/divider.shhs")
+    o = m.optimize(t_end="1 s", limit="max(i) <= 2.5 A", acc_mass=0,
+                   history=str(tmp_path / "history.csv"))
+    assert 3.0 - 1e-6 <= o.design["R1"] <= 3.0 + 3e-3, o
+    assert list(o.history.columns[:4]) == ["iteration", "evaluations", "trials", "merit"]
+    assert abs(o.history["eta_EE"].iloc[-1] - 0.25) < 1e-3
+    assert "BFGS iterations" in o.report
+    assert (tmp_path / "history.csv").exists()
+
+
+def test_sweep_rows_equal_the_command_lines_file(cli, tmp_path):
+    ours, theirs = tmp_path / "py.csv", tmp_path / "cli.csv"
+    m = shhs.load("models/shhs.shhs")
+    df = m.sweep(str(ours), var="V_a=8L..12L:4L", t_end="100 s")
+    subprocess.run([cli, "sweep", "models/shhs.shhs", "--var", "V_a=8L..12L:4L",
+                    "--t-end", "100s", "-o", str(theirs)], check=True, capture_output=True)
+    import pandas as pd
+    cli_rows = pd.read_csv(theirs, comment="#")
+    assert len(df) == 2 and list(df["V_a [SI]"]) == [0.008, 0.012]
+    assert df.equals(cli_rows)
+    assert "best designs" in df.attrs["report"]
+    with pytest.raises(ValueError, match="a sweep needs a grid step"):
+        m.sweep(str(tmp_path / "x.csv"), var="V_a=8L..12L")
+    with pytest.raises(ValueError, match="a file this run reads"):
+        m.sweep("models/shhs.shhs", var="V_a=8L..12L:4L")
+
+
+def test_the_design_study_example_prints_figure_9_and_draws_figures_7_and_8(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("design_study", "python/examples/design_study.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    example.main(str(tmp_path))
+    printed = capsys.readouterr().out
+    sound = shhs.load("models/shhs.shhs").simulate(cycle="udds", every="1 s").summary
+    eta = f"{100 * sound['ratios']['eta_EE']:.1f} %"
+    line = next(l for l in printed.splitlines() if l.startswith("eta_EE"))
+    assert line.split()[-4:-2] == eta.split(), (line, eta)
+    for name in ("figure7.png", "figure8.png"):
+        png = (tmp_path / name).read_bytes()
+        assert png.startswith(b"\x89PNG") and len(png) > 20_000, name

@@ -103,42 +103,31 @@ pub struct StudyArgs {
 }
 
 impl StudyArgs {
-    /// The study's settings; the integrator is Rodas4 (the forward sensitivities need
-    /// its block-triangular solve, and plain and gradient runs must share one integrator
-    /// for the line searches).
+    /// The study's settings (`study::Common::new`).
     pub fn common(&self, file: &str) -> Result<crate::study::Common, Error> {
-        let t_end =
-            crate::value::positive_time("t-end", self.t_end.as_deref()).map_err(Error::Usage)?;
         let (rtol, atol) = self.tolerances.checked()?;
         if self.model.backward {
             // Its sensitivities and the studies' integrators are not yet the backward
             // evaluation's (issue 15): refused rather than run as something else.
             return Err(Error::Usage("--backward: the design studies run the forward model only, so far; screen designs with `simulate --backward --set …`".into()));
         }
-        let cycle = (self.cycle.as_ref())
-            .map(|c| crate::cycle::parse(file, c))
-            .transpose()
-            .map_err(Error::Usage)?;
-        Ok(crate::study::Common {
-            spec: crate::design::problem::Spec {
-                vars: self.vars.clone(),
-                objective: self.objective.clone(),
-                mass_penalty: self.mass_penalty,
-                limits: self.limits.clone(),
-                no_default_limits: self.no_default_limits,
-                max_miss_rms: self.max_miss_rms.clone(),
-                acc_mass: self.acc_mass.clone(),
-                precharge_rule: self.precharge_rule,
-            },
-            cycle,
-            t_end,
-            options: shhs_runtime::Options {
-                method: shhs_runtime::Method::Rodas4,
-                rtol,
-                atol,
-                ..Default::default()
-            },
-        })
+        let spec = crate::design::problem::Spec {
+            vars: self.vars.clone(),
+            objective: self.objective.clone(),
+            mass_penalty: self.mass_penalty,
+            limits: self.limits.clone(),
+            no_default_limits: self.no_default_limits,
+            max_miss_rms: self.max_miss_rms.clone(),
+            acc_mass: self.acc_mass.clone(),
+            precharge_rule: self.precharge_rule,
+        };
+        crate::study::Common::new(
+            file,
+            spec,
+            self.cycle.as_deref(),
+            self.t_end.as_deref(),
+            (rtol, atol),
+        )
     }
 }
 
