@@ -90,22 +90,6 @@ fn to_py(py: Python<'_>, e: Error) -> PyErr {
     }
 }
 
-/// A list of `{name, unit, …}` dicts.
-fn described<'py>(
-    py: Python<'py>,
-    items: impl Iterator<Item = Vec<(&'static str, Py<PyAny>)>>,
-) -> PyResult<Bound<'py, PyList>> {
-    let list = PyList::empty(py);
-    for fields in items {
-        let d = PyDict::new(py);
-        for (k, v) in fields {
-            d.set_item(k, v)?;
-        }
-        list.append(d)?;
-    }
-    Ok(list)
-}
-
 #[pymethods]
 impl PyModel {
     /// The model's name.
@@ -125,104 +109,46 @@ impl PyModel {
     #[getter]
     fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let g = &self.plain.ss.graph;
-        let rows = self.plain.ss.params.iter().map(|p| {
+        let list = PyList::empty(py);
+        for p in &self.plain.ss.params {
             let design = (g.designs.iter())
                 .find(|d| g.params[d.param as usize].name == p.name)
                 .map(|d| (d.lo, d.hi, d.step));
-            vec![
-                (
-                    "name",
-                    p.name
-                        .clone()
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-                (
-                    "value",
-                    p.value.into_pyobject(py).unwrap().into_any().unbind(),
-                ),
-                (
-                    "unit",
-                    p.dim
-                        .to_string()
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-                (
-                    "design",
-                    design.into_pyobject(py).unwrap().into_any().unbind(),
-                ),
-            ]
-        });
-        described(py, rows)
+            let d = PyDict::new(py);
+            d.set_item("name", &p.name)?;
+            d.set_item("value", p.value)?;
+            d.set_item("unit", p.dim.to_string())?;
+            d.set_item("design", design)?;
+            list.append(d)?;
+        }
+        Ok(list)
     }
 
     /// The states: name, unit, and what each is, in words.
     #[getter]
     fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
-        let rows = self.plain.ss.states.iter().map(|s| {
-            vec![
-                (
-                    "name",
-                    s.name
-                        .clone()
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-                (
-                    "unit",
-                    simulate::unit_of(s)
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-                (
-                    "meaning",
-                    s.meaning
-                        .clone()
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-            ]
-        });
-        described(py, rows)
+        let list = PyList::empty(py);
+        for s in &self.plain.ss.states {
+            let d = PyDict::new(py);
+            d.set_item("name", &s.name)?;
+            d.set_item("unit", simulate::unit_of(s))?;
+            d.set_item("meaning", &s.meaning)?;
+            list.append(d)?;
+        }
+        Ok(list)
     }
 
     /// The outputs: name and unit.
     #[getter]
     fn outputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
-        let rows = self.plain.ss.outputs.iter().map(|o| {
-            vec![
-                (
-                    "name",
-                    o.name
-                        .clone()
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-                (
-                    "unit",
-                    o.dim
-                        .to_string()
-                        .into_pyobject(py)
-                        .unwrap()
-                        .into_any()
-                        .unbind(),
-                ),
-            ]
-        });
-        described(py, rows)
+        let list = PyList::empty(py);
+        for o in &self.plain.ss.outputs {
+            let d = PyDict::new(py);
+            d.set_item("name", &o.name)?;
+            d.set_item("unit", o.dim.to_string())?;
+            list.append(d)?;
+        }
+        Ok(list)
     }
 
     /// The state equations, as `shhs equations` prints them.
