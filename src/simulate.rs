@@ -30,6 +30,29 @@ pub struct Request {
     pub json: bool,
 }
 
+/// The integrator of a run: the one asked for, else BDF forward and the midpoint rule
+/// backward. The midpoint rule is the backward evaluation's only method, and only its.
+pub fn method_for(asked: Option<Method>, backward: bool) -> Result<Method, Error> {
+    match (asked, backward) {
+        (None | Some(Method::Midpoint), true) => Ok(Method::Midpoint),
+        (None, false) => Ok(Method::Bdf),
+        // Their stages fall on the samples, where the imposed speed's slope jumps.
+        (Some(_), true) => Err(Error::Usage("--backward steps from sample to sample with `--method midpoint`; the other methods evaluate at the samples, where the table's slope (the vehicle's acceleration) jumps".into())),
+        // No error control: right for slow states at a cycle's samples only.
+        (Some(Method::Midpoint), false) => Err(Error::Usage("`--method midpoint` takes one step per table sample with no error control: it is the backward evaluation's (`--backward`); forward, use bdf, rodas4 or dopri5".into())),
+        (Some(m), false) => Ok(m),
+    }
+}
+
+/// A run's or a study's tolerances, checked: both positive.
+pub fn tolerances(rtol: f64, atol: f64) -> Result<(f64, f64), Error> {
+    if rtol > 0.0 && atol > 0.0 {
+        Ok((rtol, atol))
+    } else {
+        Err(Error::Usage("--rtol and --atol must be positive".into()))
+    }
+}
+
 /// The tables an input column reads, in SI; `cycle` replaces the file of the input named
 /// `cycle`.
 pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, Error> {

@@ -37,9 +37,7 @@ impl Common {
         (rtol, atol): (f64, f64),
     ) -> Result<Common, Error> {
         let t_end = crate::value::positive_time("t-end", t_end).map_err(Error::Usage)?;
-        if !(rtol > 0.0 && atol > 0.0) {
-            return Err(Error::Usage("--rtol and --atol must be positive".into()));
-        }
+        let (rtol, atol) = crate::simulate::tolerances(rtol, atol)?;
         let cycle = (cycle.map(|c| crate::cycle::parse(file, c)))
             .transpose()
             .map_err(Error::Usage)?;

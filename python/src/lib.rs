@@ -383,24 +383,20 @@ fn request(
     let usage = Error::Usage;
     let t_end = shhs::value::positive_time("t_end", t_end.as_deref()).map_err(usage)?;
     let every = shhs::value::positive_time("every", every.as_deref()).map_err(usage)?;
-    if !(rtol > 0.0 && atol > 0.0) {
-        return Err(usage("rtol and atol must be positive".into()));
-    }
-    let backward = ss.graph.backward.is_some();
-    let method = match (method.as_deref(), backward) {
-        (None, false) | (Some("bdf"), false) => Method::Bdf,
-        (Some("rodas4"), false) => Method::Rodas4,
-        (Some("dopri5"), false) => Method::Dopri5,
-        (None, true) | (Some("midpoint"), true) => Method::Midpoint,
-        (Some(m), _) => {
-            let offered = if backward {
-                "`midpoint` (the backward evaluation's only method)"
-            } else {
-                "`bdf`, `rodas4` or `dopri5`"
-            };
-            return Err(usage(format!("method `{m}`: use {offered}")));
+    let (rtol, atol) = simulate::tolerances(rtol, atol)?;
+    let asked = match method.as_deref() {
+        None => None,
+        Some("bdf") => Some(Method::Bdf),
+        Some("rodas4") => Some(Method::Rodas4),
+        Some("dopri5") => Some(Method::Dopri5),
+        Some("midpoint") => Some(Method::Midpoint),
+        Some(m) => {
+            return Err(usage(format!(
+                "method `{m}`: use `bdf`, `rodas4`, `dopri5` or (backward) `midpoint`"
+            )))
         }
     };
+    let method = simulate::method_for(asked, ss.graph.backward.is_some())?;
     let cycle = cycle
         .map(|c| shhs::cycle::parse(file, &c))
         .transpose()

@@ -52,11 +52,7 @@ pub struct Tolerances {
 
 impl Tolerances {
     pub fn checked(&self) -> Result<(f64, f64), Error> {
-        if self.rtol > 0.0 && self.atol > 0.0 {
-            Ok((self.rtol, self.atol))
-        } else {
-            Err(Error::Usage("--rtol and --atol must be positive".into()))
-        }
+        crate::simulate::tolerances(self.rtol, self.atol)
     }
 }
 

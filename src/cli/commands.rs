@@ -112,15 +112,7 @@ impl SimulateArgs {
         let every = crate::value::positive_time("every", every).map_err(usage)?;
         let (rtol, atol) = self.tolerances.checked()?;
         let backward = self.model.backward;
-        let method = match (self.method, backward) {
-            (None, true) | (Some(MethodArg::Midpoint), true) => MethodArg::Midpoint,
-            (None, false) => MethodArg::Bdf,
-            // Their stages fall on the samples, where the imposed speed's slope jumps.
-            (Some(_), true) => return Err(usage("--backward steps from sample to sample with `--method midpoint`; the other methods evaluate at the samples, where the table's slope (the vehicle's acceleration) jumps".into())),
-            // No error control: right for slow states at a cycle's samples only.
-            (Some(MethodArg::Midpoint), false) => return Err(usage("`--method midpoint` takes one step per table sample with no error control: it is the backward evaluation's (`--backward`); forward, use bdf, rodas4 or dopri5".into())),
-            (Some(m), false) => m,
-        };
+        let method = crate::simulate::method_for(self.method.map(Into::into), backward)?;
         let cycle = (self.cycle.as_ref())
             .map(|c| crate::cycle::parse(&self.file, c))
             .transpose()
@@ -131,7 +123,7 @@ impl SimulateArgs {
             audit: self.audit,
             t_end,
             options: shhs_runtime::Options {
-                method: method.into(),
+                method,
                 rtol,
                 atol,
                 every,
