@@ -9,6 +9,7 @@ pub mod cycle;
 pub mod design;
 pub mod error;
 pub mod files;
+pub mod fmu;
 pub mod generate;
 pub mod model;
 pub mod output;

@@ -7,7 +7,7 @@ use crate::files::{io_reason, FsLoader};
 use crate::params::{self, ParamItem};
 use shhs_compiler::diagnostic::Code;
 use shhs_compiler::equations::{DeriveOptions, StateSpace};
-use shhs_compiler::{Overrides, Resolved};
+use shhs_compiler::{Loader, Overrides, Resolved};
 
 /// How to load a model: the values and choices given beside its file.
 #[derive(Clone, Debug, Default)]
@@ -28,6 +28,12 @@ pub struct LoadOptions {
 /// Check the model at `file`; its diagnostics, or a reason it cannot be read, are the
 /// error.
 pub fn load(file: &str, o: &LoadOptions) -> Result<Resolved, Error> {
+    load_with(file, o, &FsLoader)
+}
+
+/// `load`, reading the model's imports, maps and tables through `loader` (the FMU export
+/// records what a model reads through it).
+pub fn load_with(file: &str, o: &LoadOptions, loader: &dyn Loader) -> Result<Resolved, Error> {
     match std::fs::metadata(file) {
         Err(e) => {
             return Err(Error::Usage(format!(
@@ -55,7 +61,7 @@ pub fn load(file: &str, o: &LoadOptions) -> Result<Resolved, Error> {
         }
     }
     let overrides = overrides(o).map_err(Error::Usage)?;
-    shhs_compiler::check(file, &FsLoader, &overrides).map_err(|failure| {
+    shhs_compiler::check(file, loader, &overrides).map_err(|failure| {
         // Mistakes in the values given beside the model alone are usage errors.
         let usage = (failure.diagnostics.iter()).all(|d| d.code == Code::BadOverride);
         Error::Diagnostics {

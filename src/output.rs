@@ -11,6 +11,11 @@ use std::path::{Path, PathBuf};
 
 /// Write `text` to `path`.
 pub fn write(path: &str, text: &str) -> Result<(), String> {
+    write_bytes(path, text.as_bytes())
+}
+
+/// Write `bytes` to `path` (an FMU, a zip): as `write`.
+pub fn write_bytes(path: &str, text: &[u8]) -> Result<(), String> {
     let fail = |why: String| format!("cannot write `{path}`: {why}");
     let target = follow(Path::new(path)).map_err(fail)?;
     match fs::metadata(&target) {
@@ -20,7 +25,7 @@ pub fn write(path: &str, text: &str) -> Result<(), String> {
                 .write(true)
                 .open(&target)
                 .map_err(|e| fail(reason(&e)))?;
-            f.write_all(text.as_bytes())
+            f.write_all(text)
                 .and_then(|()| f.flush())
                 .map_err(|e| fail(reason(&e)))
         }
@@ -59,7 +64,7 @@ fn follow(path: &Path) -> Result<PathBuf, String> {
 }
 
 /// A temporary in the same folder, written and synced, then renamed over `target`.
-fn replace(target: &Path, text: &str, perms: Option<fs::Permissions>) -> Result<(), String> {
+fn replace(target: &Path, text: &[u8], perms: Option<fs::Permissions>) -> Result<(), String> {
     let dir = match target.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -71,7 +76,7 @@ fn replace(target: &Path, text: &str, perms: Option<fs::Permissions>) -> Result<
     let tmp = dir.join(format!(".{name}.shhs-{}.tmp", std::process::id()));
     let written = (|| {
         let mut f = fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
+        f.write_all(text)?;
         if let Some(p) = perms {
             f.set_permissions(p)?;
         }

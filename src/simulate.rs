@@ -60,6 +60,16 @@ pub fn load_series(ss: &StateSpace) -> Result<Vec<Series>, Error> {
 }
 
 pub fn load_series_with(ss: &StateSpace, cycle: Option<&Cycle>) -> Result<Vec<Series>, Error> {
+    let read = |path: &str| std::fs::read_to_string(path).map_err(|e| e.to_string());
+    load_series_from(ss, cycle, &read)
+}
+
+/// `load_series_with`, the tables' texts from `read` (an FMU reads its own copies).
+pub fn load_series_from(
+    ss: &StateSpace,
+    cycle: Option<&Cycle>,
+    read: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<Vec<Series>, Error> {
     let mut cache: Vec<(String, Table)> = Vec::new();
     let mut out = Vec::new();
     let mut replaced = cycle.is_none();
@@ -75,8 +85,7 @@ pub fn load_series_with(ss: &StateSpace, cycle: Option<&Cycle>) -> Result<Vec<Se
             err = Error::Usage;
         }
         if !cache.iter().any(|(p, _)| p == &u.path) {
-            let text = std::fs::read_to_string(&u.path)
-                .map_err(|e| err(format!("cannot read `{}`: {e}", u.path)))?;
+            let text = read(&u.path).map_err(|e| err(format!("cannot read `{}`: {e}", u.path)))?;
             let t = Table::parse(&text).map_err(|e| err(format!("{}: {e}", u.path)))?;
             cache.push((u.path.clone(), t));
         }

@@ -9,5 +9,7 @@ pub mod map;
 pub mod system;
 pub mod table;
 
-pub use integrate::{integrate, Failure, FailureKind, Method, Options, Stats, Time, Unsupported};
+pub use integrate::{
+    integrate, integrate_on, Failure, FailureKind, Method, Options, Stats, Time, Unsupported,
+};
 pub use system::{RhsError, System};

@@ -298,3 +298,69 @@ pub fn compare(
         ))),
     }
 }
+
+/// The FMI version and interface types of `shhs fmu`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum FmuKind {
+    /// Model exchange: the importer integrates the derivatives.
+    Me,
+    /// Co-simulation: the FMU integrates (Rodas4) between communication points.
+    Cs,
+    Both,
+}
+
+#[derive(clap::Args)]
+pub struct FmuArgs {
+    pub file: String,
+    /// The FMU to write.
+    #[arg(short = 'o', long = "output", value_name = "FMU")]
+    pub output: String,
+    /// The FMI version: 2 (3 is not exported yet).
+    #[arg(long, default_value_t = 2)]
+    pub fmi: u8,
+    #[arg(long, value_enum, default_value = "both")]
+    pub kind: FmuKind,
+    #[command(flatten)]
+    pub model: ModelArgs,
+}
+
+pub fn fmu(a: &FmuArgs) -> Result<(), Error> {
+    use crate::fmu::description::Kind;
+    match a.fmi {
+        2 => {}
+        3 => return Err(Error::Usage("--fmi 3: shhs exports FMI 2.0 only so far; every FMI 3.0 importer we know of (FMPy, Dymola, Simulink, OpenModelica) also imports 2.0: use --fmi 2".into())),
+        v => return Err(Error::Usage(format!("--fmi {v}: FMI versions are 2 and 3"))),
+    }
+    let kind = match a.kind {
+        FmuKind::Me => Kind::ModelExchange,
+        FmuKind::Cs => Kind::CoSimulation,
+        FmuKind::Both => Kind::Both,
+    };
+    let req = crate::fmu::export::Request {
+        out: a.output.clone(),
+        kind,
+        load: a.model.load_options(),
+    };
+    let e = crate::fmu::export::export(&a.file, &req)?;
+    for w in &e.warnings {
+        eprintln!("warning: {w}");
+    }
+    let kinds = match kind {
+        Kind::ModelExchange => "model exchange",
+        Kind::CoSimulation => "co-simulation",
+        Kind::Both => "model exchange and co-simulation",
+    };
+    print(&format!(
+        "wrote {} ({:.1} MB): FMI 2.0 {kinds}, model identifier {}; {}, {}, {}, {}; {} of the model in resources/; default experiment 0 to {} s\n",
+        a.output,
+        e.bytes as f64 / 1e6,
+        e.identifier,
+        count(e.layout.params, "parameter"),
+        count(e.layout.states, "state"),
+        count(e.layout.outputs, "output"),
+        count(e.events, "event indicator"),
+        count(e.files, "file"),
+        shhs_compiler::graph::fmt_num(e.stop),
+    ));
+    Ok(())
+}

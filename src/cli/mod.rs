@@ -115,6 +115,9 @@ enum Command {
         #[arg(short = 'o', long = "output", value_name = "CSV")]
         output: String,
     },
+    /// Export the model as an FMU (FMI 2.0, model exchange and co-simulation) that other
+    /// tools simulate.
+    Fmu(commands::FmuArgs),
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
         file: String,
@@ -200,6 +203,7 @@ pub fn run() -> i32 {
             crate::study::merge(&inputs, &output).map(|text| commands::print(&text))
         }
         Command::Graph { file, model } => commands::graph(&file, &model),
+        Command::Fmu(a) => commands::fmu(&a),
     };
     match result {
         Ok(()) => 0,

@@ -6,6 +6,7 @@ mod cli;
 mod cycles;
 mod design;
 mod equations;
+mod fmu;
 mod frontend;
 mod fuzz;
 mod library;

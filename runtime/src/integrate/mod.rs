@@ -264,6 +264,23 @@ pub fn integrate(
     o: &Options,
     observe: &mut dyn FnMut(f64, &[f64]),
 ) -> Result<Stats, Failure> {
+    integrate_on(sys, t0, t1, x, o, &mut None, observe)
+}
+
+/// `integrate`, for a run cut into pieces (an FMU's communication steps): `next` is the
+/// step to try first (`None`: estimate it, as a run's start does) and, on return, the
+/// step the run would try next. Passed from one piece to the next, the pieces take the
+/// steps of one run stopping at their ends, as it stops at every table sample. BDF
+/// keeps its own step control and starts afresh.
+pub fn integrate_on(
+    sys: &mut dyn System,
+    t0: f64,
+    t1: f64,
+    x: &mut [f64],
+    o: &Options,
+    next: &mut Option<f64>,
+    observe: &mut dyn FnMut(f64, &[f64]),
+) -> Result<Stats, Failure> {
     if let Err(u) = o.supported_by(sys) {
         return Err(Failure {
             kind: FailureKind::Unsupported(u),
@@ -320,9 +337,10 @@ pub fn integrate(
     if let Err(e) = stepper.restart(sys, t, x, &mut stats) {
         return fail(FailureKind::Rhs(e), t, None, stats);
     }
-    let mut h = match o.fixed_step {
-        Some(h) => h,
-        None => initial_step(sys, t, x, stepper.f0(), o, &mut stats).min(o.h_max),
+    let mut h = match (o.fixed_step, *next) {
+        (Some(h), _) => h,
+        (None, Some(h)) if h > 0.0 && h.is_finite() => h.min(o.h_max),
+        (None, _) => initial_step(sys, t, x, stepper.f0(), o, &mut stats).min(o.h_max),
     };
     let mut gi = 0; // next grid point
                     // Discontinuities: the conditions at the start of the current step.
@@ -528,6 +546,9 @@ pub fn integrate(
                 }
             }
         }
+    }
+    if o.fixed_step.is_none() {
+        *next = Some(h);
     }
     Ok(stats)
 }

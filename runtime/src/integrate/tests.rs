@@ -608,3 +608,42 @@ fn unsupported_options_are_refused_before_integrating() {
         assert_eq!(o.supported_by(&Blocks).is_err(), refused, "{method:?}");
     }
 }
+
+/// A run cut into pieces at its table samples, each piece continuing with the step the
+/// last one would have taken (`integrate_on`, an FMU's communication steps), is the run
+/// in one piece, step for step: the same states to the last bit.
+#[test]
+fn a_run_cut_at_its_stops_is_the_run_in_one_piece() {
+    // A forced, kinked oscillator: x'' = -x - 0.1 x' + u(t), u a ramp that kinks every 0.5 s.
+    let f = |t: f64, x: &[f64], d: &mut [f64]| {
+        let u = (t / 0.5).floor() % 2.0 + (t % 0.5);
+        d[0] = x[1];
+        d[1] = -x[0] - 0.1 * x[1] + u;
+    };
+    let breaks: Vec<f64> = (1..10).map(|k| 0.5 * k as f64).collect();
+    for method in [Method::Dopri5, Method::Rodas4] {
+        let o = Options {
+            method,
+            rtol: 1e-7,
+            atol: 1e-10,
+            ..Options::default()
+        };
+        let mut whole = [1.0, 0.0];
+        let mut sys = Ode {
+            n: 2,
+            f,
+            breaks: breaks.clone(),
+        };
+        let one = run(&mut sys, 5.0, &mut whole, &o);
+        let mut pieces = [1.0, 0.0];
+        let (mut next, mut steps) = (None, 0);
+        for k in 0..10 {
+            let (t0, t1) = (0.5 * k as f64, 0.5 * (k + 1) as f64);
+            let s = integrate_on(&mut sys, t0, t1, &mut pieces, &o, &mut next, &mut |_, _| {})
+                .unwrap_or_else(|f| panic!("{f}"));
+            steps += s.steps;
+        }
+        assert_eq!(whole, pieces, "{method:?}");
+        assert_eq!(one.steps, steps, "{method:?}");
+    }
+}

@@ -1,0 +1,120 @@
+//! `shhs fmu`'s parts that need no importer: the model description, the bundle of the
+//! model's files and its reading back, and the export's refusals. FMPy checks and runs
+//! the units themselves (`python/tests/test_fmu.py`).
+
+use crate::temp;
+use shhs::fmu::bundle::{Bundle, MANIFEST};
+use shhs::fmu::description::{self, Kind};
+use shhs::model::LoadOptions;
+
+/// The RLC's description: its parameters tunable with their start values, the states with
+/// their nominals and descriptions, each derivative naming its state, the step's event
+/// indicator, the units with their base units and display units, the default experiment.
+#[test]
+fn the_model_description_of_the_rlc() {
+    let (xml, _, e) = shhs::fmu::export::describe(
+        "models/examples/rlc.shhs",
+        Kind::Both,
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(e.events, 1);
+    insta::assert_snapshot!(xml);
+}
+
+/// What the export writes into `resources/` reads back as the same bundle, which derives
+/// the same model (the same GUID), reading no file outside it.
+#[test]
+fn a_bundle_read_back_is_the_bundle_written() {
+    let o = LoadOptions {
+        set: vec!["D_p=12 cc/rev".into()],
+        ..LoadOptions::default()
+    };
+    let (_, b, _) =
+        shhs::fmu::export::describe("models/examples/hydrostatic-udds.shhs", Kind::Both, &o)
+            .unwrap();
+    // The model and the UDDS table it reads, by the paths the model reads them by.
+    let paths: Vec<&str> = b.files.iter().map(|(p, _)| p.as_str()).collect();
+    assert_eq!(
+        paths,
+        [
+            "models/examples/hydrostatic-udds.shhs",
+            "models/cycles/udds.csv"
+        ]
+    );
+    let dir = std::path::PathBuf::from(temp("bundle/resources"));
+    std::fs::create_dir_all(dir.join("shhs/files")).unwrap();
+    let manifest = b.manifest();
+    std::fs::write(dir.join(MANIFEST), &manifest).unwrap();
+    for k in 0..b.files.len() {
+        std::fs::write(dir.join(b.resource(k)), &b.files[k].1).unwrap();
+    }
+    let (read, text) = Bundle::read(&dir).unwrap();
+    assert!(
+        read == b,
+        "the bundle read back differs from the one written"
+    );
+    assert_eq!(text, manifest);
+    let (a, c) = (b.derive(&[]).unwrap(), read.derive(&[]).unwrap());
+    assert_eq!(
+        description::guid(&manifest, &a),
+        description::guid(&text, &c)
+    );
+    assert_eq!(
+        a.params.iter().find(|p| p.name == "D_p").map(|p| p.value),
+        Some(12e-6 / (2.0 * std::f64::consts::PI))
+    );
+
+    // A manifest is data: a resource outside `resources/` is refused, not read.
+    let hostile = manifest.replace(&b.resource(1), "../../../etc/passwd");
+    std::fs::write(dir.join(MANIFEST), hostile).unwrap();
+    let e = Bundle::read(&dir).unwrap_err();
+    assert!(e.contains("malformed"), "{e}");
+}
+
+/// A value the importer gives is checked as the model checks its own.
+#[test]
+fn an_importers_value_the_model_refuses_is_its_diagnostic() {
+    let (_, b, _) = shhs::fmu::export::describe(
+        "models/examples/rc.shhs",
+        Kind::Both,
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let Err(e) = b.derive(&[("C".into(), -1.0)]) else {
+        panic!("a negative capacitance derived");
+    };
+    let e = e.render(false);
+    assert!(e.contains("is -1 (SI): it must be positive"), "{e}");
+}
+
+fn fmu(args: &[&str], runtime: &str) -> (i32, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shhs"))
+        .arg("fmu")
+        .args(args)
+        .env(shhs::fmu::export::RUNTIME_ENV, runtime)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn the_export_refuses_what_it_cannot_do_with_exit_2_and_writes_nothing() {
+    let out = temp("refused.fmu");
+    let (code, err) = fmu(
+        &["models/examples/rc.shhs", "-o", &out],
+        "/nonexistent/libshhs_fmu.so",
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cargo build --release -p shhs-fmu"), "{err}");
+    let (code, err) = fmu(
+        &["models/examples/rc.shhs", "-o", &out, "--fmi", "3"],
+        "/nonexistent",
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("FMI 2.0 only"), "{err}");
+    assert!(!std::path::Path::new(&out).exists());
+}
