@@ -1,6 +1,6 @@
 //! One FMU instance, in safe Rust: the model loaded from the FMU's resources and compiled,
 //! its parameters, its time and states, and what each FMI call does to them. `fmi2.rs`
-//! is the C boundary around it.
+//! and `fmi3.rs` are the C boundary around it, one per FMI version.
 
 use shhs::error::Error;
 use shhs::fmu::bundle::Bundle;
@@ -43,7 +43,9 @@ pub struct Instance {
     x: Vec<f64>,
     dx: Vec<f64>,
     out: Vec<f64>,
-    /// Co-simulation's relative tolerance (`fmi2SetupExperiment`) and absolute one.
+    /// The event indicators (FMI 3.0 serves them as variables too).
+    g: Vec<f64>,
+    /// Co-simulation's relative tolerance (as the experiment is set up) and absolute one.
     rtol: f64,
     atol: f64,
     /// Co-simulation: the end of the last step that succeeded.
@@ -68,14 +70,15 @@ impl Instance {
         let ours = description::guid(&manifest, &ss);
         if ours != guid {
             return Err(format!(
-                "the FMU's GUID {guid} is not that of the model in its resources ({ours}): the model description and the resources come from different exports"
+                "the GUID (instantiation token) {guid} is not that of the model in the FMU's resources ({ours}): the model description and the resources come from different exports"
             ));
         }
         let model =
             CompiledModel::new(&ss, &CompileOptions::default()).map_err(|e| e.to_string())?;
         let series = bundle.series(&ss).map_err(words)?;
+        let events = model.fns.conditions.map_or(0, |f| f.outputs);
         let engine = Engine::try_new(model, |m| Simulation::new(m, series))?;
-        let layout = Layout::of(&ss);
+        let layout = Layout::of(&ss, events);
         let mut i = Instance {
             kind,
             bundle,
@@ -87,6 +90,7 @@ impl Instance {
             x: Vec::new(),
             dx: vec![0.0; layout.states],
             out: vec![0.0; layout.outputs],
+            g: vec![0.0; layout.events],
             rtol: 1e-6,
             atol: 1e-10,
             last_successful: 0.0,
@@ -116,7 +120,7 @@ impl Instance {
         self.layout
     }
 
-    /// `fmi2SetupExperiment`.
+    /// `fmi2SetupExperiment`, `fmi3EnterInitializationMode`.
     pub fn setup(&mut self, tolerance: Option<f64>, start: f64) -> Result<(), Failed> {
         if let Some(tol) = tolerance {
             if !(tol > 0.0 && tol.is_finite()) {
@@ -132,7 +136,7 @@ impl Instance {
         Ok(())
     }
 
-    /// `fmi2ExitInitializationMode`: the parameters the importer changed are checked as
+    /// `…ExitInitializationMode`: the parameters the importer changed are checked as
     /// the model checks its own (its `require`s, positive masses), then the initial
     /// states computed from them.
     pub fn start(&mut self) -> Result<(), Failed> {
@@ -150,7 +154,7 @@ impl Instance {
         self.bundle.derive(&self.changed).map(|_| ()).map_err(words)
     }
 
-    /// `fmi2Reset`: the exported parameter values, the instantiated state.
+    /// `…Reset`: the exported parameter values, the instantiated state.
     pub fn reset(&mut self) {
         let exported: Vec<f64> = self.ss().params.iter().map(|p| p.value).collect();
         self.engine
@@ -168,9 +172,13 @@ impl Instance {
             .role(vr)
             .ok_or_else(|| format!("no variable has value reference {vr}"))?;
         let Role::Parameter(k) = role else {
-            let name = &description::variables(self.ss())[vr as usize].name;
+            let name = match role {
+                Role::Time => "time".to_string(),
+                Role::Event(k) => format!("event indicator {}", k + 1),
+                _ => description::variables(self.ss())[vr as usize].name.clone(),
+            };
             return Err(format!(
-                "`{name}` is calculated by the model, not set: only parameters are (states through fmi2SetContinuousStates)"
+                "`{name}` is calculated by the model, not set: only parameters are (states through SetContinuousStates, time through SetTime)"
             ));
         };
         if self.phase == Phase::Terminated {
@@ -221,6 +229,14 @@ impl Instance {
                 self.outputs()?;
                 self.out[k]
             }
+            Role::Time => self.t,
+            Role::Event(k) => {
+                let mut g = std::mem::take(&mut self.g);
+                let r = self.event_indicators(&mut g);
+                self.g = g;
+                r?;
+                self.g[k]
+            }
         })
     }
 
@@ -270,15 +286,30 @@ impl Instance {
         Ok(())
     }
 
+    /// Model exchange: the time the importer's integrator is at.
+    pub fn set_time(&mut self, t: f64) -> Result<(), Failed> {
+        if !t.is_finite() {
+            return Err(format!("the time {t} is not a number"));
+        }
+        self.t = t;
+        Ok(())
+    }
+
     pub fn set_states(&mut self, x: &[f64]) {
         self.x.copy_from_slice(x);
     }
 
     pub fn event_indicators(&mut self, g: &mut [f64]) -> Result<(), Failed> {
         let (t, x) = (self.t, &self.x);
-        let r = self
-            .engine
-            .with_dependent_mut(|_, sim| sim.conditions(t, x, g));
+        let keep = self.kind == Kind::CoSimulation;
+        let r = self.engine.with_dependent_mut(|_, sim| {
+            let z = keep.then(|| sim.z.clone());
+            let r = sim.conditions(t, x, g);
+            if let Some(z) = z {
+                sim.z = z;
+            }
+            r
+        });
         r.map_err(|e| self.at(t, &e.message))
     }
 
@@ -299,6 +330,15 @@ impl Instance {
     /// samples and its switches located. On failure the states stay the last accepted
     /// ones and the time is the failure's.
     pub fn step(&mut self, t: f64, h: f64) -> Result<(), Failed> {
+        if self.kind != Kind::CoSimulation {
+            return Err("the instance is one of model exchange: instantiate it for co-simulation to step it".into());
+        }
+        if self.phase != Phase::Running {
+            return Err(match self.phase {
+                Phase::Failed => "an earlier step failed: reset the instance".into(),
+                p => format!("the instance is not initialised ({p:?})"),
+            });
+        }
         if !(h > 0.0 && h.is_finite()) {
             return Err(format!(
                 "the communication step {h} is not a positive number"

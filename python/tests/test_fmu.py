@@ -1,8 +1,10 @@
 """`shhs fmu` checked by an importer nobody here wrote: FMPy validates every exported
-model description and simulates the units, model exchange under its CVode and
-co-simulation with our Rodas4 inside, against `shhs simulate`'s CSV."""
+model description (FMI 2.0 and 3.0) and simulates the units, model exchange under its
+CVode and co-simulation with our Rodas4 inside, against `shhs simulate`'s CSV."""
 
+import ctypes
 import pathlib
+import shutil
 import subprocess
 
 import numpy as np
@@ -47,11 +49,16 @@ def worst(result, ref, times=None):
     return out
 
 
+VERSIONS = ["2", "3"]
+
+
+@pytest.mark.parametrize("fmi", VERSIONS, ids=lambda v: f"fmi{v}")
 @pytest.mark.parametrize("model", EXAMPLES, ids=lambda p: p.stem)
-def test_every_example_is_a_valid_fmu_that_agrees_with_simulate(cli, tmp_path, model):
-    fmu = export(cli, model, tmp_path / f"{model.stem}.fmu")
+def test_every_example_is_a_valid_fmu_that_agrees_with_simulate(cli, tmp_path, model, fmi):
+    fmu = export(cli, model, tmp_path / f"{model.stem}.fmu", "--fmi", fmi)
     assert validate_fmu(str(fmu)) == []
-    md = fmpy.read_model_description(str(fmu))
+    md = fmpy.read_model_description(str(fmu), validate=True)
+    assert md.fmiVersion == f"{fmi}.0"
     stop = float(md.defaultExperiment.stopTime)
     dt = stop / 200
     every = ["--every", f"{dt!r}"]
@@ -72,10 +79,10 @@ def test_every_example_is_a_valid_fmu_that_agrees_with_simulate(cli, tmp_path, m
     assert e < 1e-6, f"model exchange: `{name}` differs by {e:.2e} of its range"
 
 
-@pytest.fixture(scope="module")
-def hybrid_fmu(tmp_path_factory):
+@pytest.fixture(scope="module", params=VERSIONS, ids=lambda v: f"fmi{v}")
+def hybrid_fmu(tmp_path_factory, request):
     out = tmp_path_factory.mktemp("fmu") / "shhs.fmu"
-    return export(str(ROOT / "target/release/shhs"), ROOT / "models/shhs.shhs", out)
+    return export(str(ROOT / "target/release/shhs"), ROOT / "models/shhs.shhs", out, "--fmi", request.param)
 
 
 def test_the_hybrid_over_the_udds_in_co_simulation_is_simulates_run(cli, tmp_path, hybrid_fmu):
@@ -106,24 +113,59 @@ def test_the_hybrid_over_the_udds_in_model_exchange_under_cvode(cli, tmp_path, h
     assert e < 1e-3, f"`{name}` differs by {e:.2e} of its range"
 
 
-def test_parameters_set_by_the_importer_are_the_models(cli, tmp_path):
-    fmu = export(cli, "models/examples/rc.shhs", tmp_path / "rc.fmu")
-    r = fmpy.simulate_fmu(str(fmu), fmi_type="CoSimulation", start_values={"R": 4.0}, relative_tolerance=1e-10,
+@pytest.mark.parametrize("fmi", VERSIONS, ids=lambda v: f"fmi{v}")
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_parameters_set_by_the_importer_are_the_models(cli, tmp_path, fmi, kind):
+    fmu = export(cli, "models/examples/rc.shhs", tmp_path / "rc.fmu", "--fmi", fmi)
+    r = fmpy.simulate_fmu(str(fmu), fmi_type=kind, start_values={"R": 4.0}, relative_tolerance=1e-10,
                           output_interval=0.05)
     # v = exp(-t / RC), RC = 4 s now.
     assert np.max(np.abs(r["v"] - np.exp(-r["time"] / 4.0))) < 1e-8
 
 
-def test_a_value_the_model_refuses_is_an_fmi_error_that_says_why(cli, tmp_path):
-    fmu = export(cli, "models/examples/rc.shhs", tmp_path / "rc.fmu")
+@pytest.mark.parametrize("fmi", VERSIONS, ids=lambda v: f"fmi{v}")
+def test_a_value_the_model_refuses_is_an_fmi_error_that_says_why(cli, tmp_path, fmi):
+    fmu = export(cli, "models/examples/rc.shhs", tmp_path / "rc.fmu", "--fmi", fmi)
     said = []
 
-    def logger(component, instance, status, category, message):
-        said.append(message.decode())
+    def logger(*args):
+        # FMI 2.0: (environment, instance, status, category, message); 3.0: no instance.
+        said.append(args[-1].decode())
 
-    with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+    with pytest.raises(Exception, match=f"fmi{fmi}ExitInitializationMode"):
         fmpy.simulate_fmu(str(fmu), fmi_type="CoSimulation", start_values={"C": -1.0}, logger=logger)
     assert any("`cap` is -1" in m and "must be positive" in m for m in said), said
+
+
+def test_an_fmi3_unit_lists_its_time_and_event_indicators_as_variables(cli, tmp_path):
+    fmu = export(cli, "models/examples/rlc.shhs", tmp_path / "rlc.fmu", "--fmi", "3")
+    md = fmpy.read_model_description(str(fmu), validate=True)
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["time"].causality == "independent"
+    assert [e.variable.name for e in md.eventIndicators] == ["eventIndicator[1]"]
+    # Each derivative names its state by value reference.
+    assert by_name["der(cap.q)"].derivative is by_name["cap.q"]
+    # The runtime serves the event indicator as a variable and through
+    # fmi3GetEventIndicators, the same number.
+    from fmpy.fmi3 import FMU3Model
+    unzipped = fmpy.extract(str(fmu))
+    try:
+        m = FMU3Model(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.modelExchange.modelIdentifier)
+        m.instantiate()
+        m.enterInitializationMode(startTime=0.0)
+        m.exitInitializationMode()
+        m.enterContinuousTimeMode()
+        m.setTime(0.5)
+        g = (ctypes.c_double * 1)()
+        m.getEventIndicators(g, 1)
+        [v] = m.getFloat64([by_name["eventIndicator[1]"].valueReference])
+        assert v == g[0] != 0.0
+        assert m.getFloat64([by_name["time"].valueReference]) == [0.5]
+        assert m.getNumberOfContinuousStates() == 2
+        m.terminate()
+        m.freeInstance()
+    finally:
+        shutil.rmtree(unzipped, ignore_errors=True)
 
 
 def test_values_given_at_export_are_the_fmus_defaults(cli, tmp_path):
@@ -138,7 +180,38 @@ def test_what_an_fmu_cannot_carry_is_refused_at_export(cli, tmp_path):
         assert run.returncode == 2, run
         return run.stderr
 
-    assert "FMI 2.0 only" in refused("models/examples/rc.shhs", "-o", str(tmp_path / "x.fmu"), "--fmi", "3")
+    assert "FMI versions are 2 and 3" in refused("models/examples/rc.shhs", "-o", str(tmp_path / "x.fmu"), "--fmi", "4")
     assert "leave out --backward" in refused("models/shhs.shhs", "-o", str(tmp_path / "x.fmu"), "--backward")
     assert "a file this run reads" in refused("models/examples/rc.shhs", "-o", "models/examples/rc.shhs")
     assert not (tmp_path / "x.fmu").exists()
+
+
+@pytest.mark.parametrize("fmi", VERSIONS, ids=lambda v: f"fmi{v}")
+def test_an_instantiation_for_another_model_is_refused_and_says_why(cli, tmp_path, fmi):
+    fmu = export(cli, "models/examples/rc.shhs", tmp_path / "rc.fmu", "--fmi", fmi)
+    md = fmpy.read_model_description(str(fmu))
+    said = []
+
+    def logger(*args):
+        said.append(args[-1].decode())
+
+    unzipped = fmpy.extract(str(fmu))
+    try:
+        wrong = "{00000000-0000-0000-0000-000000000000}"
+        if fmi == "2":
+            from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+            slave = FMU2Slave(guid=wrong, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier)
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+            with pytest.raises(Exception, match="instantiate"):
+                slave.instantiate(callbacks=callbacks)
+        else:
+            from fmpy.fmi3 import FMU3Slave
+
+            slave = FMU3Slave(guid=wrong, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier)
+            with pytest.raises(Exception, match="instantiate"):
+                slave.instantiate(logMessage=logger)
+        assert any("different exports" in m for m in said), said
+    finally:
+        shutil.rmtree(unzipped, ignore_errors=True)

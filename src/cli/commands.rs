@@ -315,7 +315,7 @@ pub struct FmuArgs {
     /// The FMU to write.
     #[arg(short = 'o', long = "output", value_name = "FMU")]
     pub output: String,
-    /// The FMI version: 2 (3 is not exported yet).
+    /// The FMI version: 2 or 3.
     #[arg(long, default_value_t = 2)]
     pub fmi: u8,
     #[arg(long, value_enum, default_value = "both")]
@@ -325,12 +325,12 @@ pub struct FmuArgs {
 }
 
 pub fn fmu(a: &FmuArgs) -> Result<(), Error> {
-    use crate::fmu::description::Kind;
-    match a.fmi {
-        2 => {}
-        3 => return Err(Error::Usage("--fmi 3: shhs exports FMI 2.0 only so far; every FMI 3.0 importer we know of (FMPy, Dymola, Simulink, OpenModelica) also imports 2.0: use --fmi 2".into())),
+    use crate::fmu::description::{Kind, Version};
+    let version = match a.fmi {
+        2 => Version::Fmi2,
+        3 => Version::Fmi3,
         v => return Err(Error::Usage(format!("--fmi {v}: FMI versions are 2 and 3"))),
-    }
+    };
     let kind = match a.kind {
         FmuKind::Me => Kind::ModelExchange,
         FmuKind::Cs => Kind::CoSimulation,
@@ -338,6 +338,7 @@ pub fn fmu(a: &FmuArgs) -> Result<(), Error> {
     };
     let req = crate::fmu::export::Request {
         out: a.output.clone(),
+        version,
         kind,
         load: a.model.load_options(),
     };
@@ -351,9 +352,10 @@ pub fn fmu(a: &FmuArgs) -> Result<(), Error> {
         Kind::Both => "model exchange and co-simulation",
     };
     print(&format!(
-        "wrote {} ({:.1} MB): FMI 2.0 {kinds}, model identifier {}; {}, {}, {}, {}; {} of the model in resources/; default experiment 0 to {} s\n",
+        "wrote {} ({:.1} MB): FMI {}.0 {kinds}, model identifier {}; {}, {}, {}, {}; {} of the model in resources/; default experiment 0 to {} s\n",
         a.output,
         e.bytes as f64 / 1e6,
+        a.fmi,
         e.identifier,
         count(e.layout.params, "parameter"),
         count(e.layout.states, "state"),

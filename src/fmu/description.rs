@@ -1,7 +1,9 @@
-//! An FMU's variables and its `modelDescription.xml` (FMI 2.0), from the state space.
+//! An FMU's variables and its `modelDescription.xml` (FMI 2.0 or 3.0), from the state
+//! space.
 //!
 //! Value references, in this order: the independent parameters (`StateSpace::params`),
-//! the states, their derivatives, the outputs. The export writes the description and the
+//! the states, their derivatives, the outputs; then, listed by FMI 3.0 only, the time and
+//! the event indicators. The export writes the description and the
 //! runtime serves the variables from one `Layout`, and the GUID (a digest of the
 //! manifest and of this listing) is checked at instantiation, so the two cannot drift.
 
@@ -29,6 +31,26 @@ impl Kind {
     }
 }
 
+/// The FMI version an FMU follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Version {
+    Fmi2,
+    Fmi3,
+}
+
+impl Version {
+    /// The folder of the zip the shared library goes in (x86-64 Linux).
+    pub fn binaries(self) -> &'static str {
+        match self {
+            Version::Fmi2 => "binaries/linux64",
+            Version::Fmi3 => "binaries/x86_64-linux",
+        }
+    }
+}
+
+/// The name FMI 3.0 gives the independent variable.
+pub const TIME: &str = "time";
+
 /// What a value reference stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
@@ -36,25 +58,35 @@ pub enum Role {
     State(usize),
     Derivative(usize),
     Output(usize),
+    /// The independent variable (FMI 3.0 lists it; FMI 2.0 leaves it implicit).
+    Time,
+    /// A zero-crossing function of the model's switches (FMI 3.0 lists each as a
+    /// variable; FMI 2.0 counts them).
+    Event(usize),
 }
 
-/// How many variables of each role, and so their value references.
+/// How many variables of each role, and so their value references: parameters, states,
+/// derivatives, outputs, then time and the event indicators.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layout {
     pub params: usize,
     pub states: usize,
     pub outputs: usize,
+    pub events: usize,
 }
 
 impl Layout {
-    pub fn of(ss: &StateSpace) -> Layout {
+    /// `events`: the number of zero-crossing functions (the compiled model's conditions).
+    pub fn of(ss: &StateSpace, events: usize) -> Layout {
         Layout {
             params: ss.params.len(),
             states: ss.states.len(),
             outputs: ss.outputs.len(),
+            events,
         }
     }
 
+    /// The variables both FMI versions list: parameters, states, derivatives, outputs.
     pub fn len(&self) -> usize {
         self.params + 2 * self.states + self.outputs
     }
@@ -70,6 +102,8 @@ impl Layout {
             (self.states, Role::State),
             (self.states, Role::Derivative),
             (self.outputs, Role::Output),
+            (1, |_| Role::Time),
+            (self.events, Role::Event),
         ] {
             if k < n {
                 return Some(role(k));
@@ -80,12 +114,14 @@ impl Layout {
     }
 
     pub fn vr(&self, role: Role) -> u32 {
-        let (p, x) = (self.params, self.states);
+        let (p, x, n) = (self.params, self.states, self.len());
         (match role {
             Role::Parameter(k) => k,
             Role::State(k) => p + k,
             Role::Derivative(k) => p + x + k,
             Role::Output(k) => p + 2 * x + k,
+            Role::Time => n,
+            Role::Event(k) => n + 1 + k,
         }) as u32
     }
 }
@@ -103,7 +139,7 @@ pub struct Variable {
 /// Every variable, in value-reference order.
 pub fn variables(ss: &StateSpace) -> Vec<Variable> {
     let unit = |name: String| (name != "1").then_some(name);
-    let mut v = Vec::with_capacity(Layout::of(ss).len());
+    let mut v = Vec::with_capacity(ss.params.len() + 2 * ss.states.len() + ss.outputs.len());
     for (k, p) in ss.params.iter().enumerate() {
         v.push(Variable {
             name: p.name.clone(),
@@ -148,9 +184,12 @@ pub fn variables(ss: &StateSpace) -> Vec<Variable> {
 }
 
 /// Names the FMU cannot carry: FMI asks each variable's name to be unique.
-pub fn check_names(ss: &StateSpace) -> Result<(), Error> {
+pub fn check_names(ss: &StateSpace, version: Version) -> Result<(), Error> {
     let vars = variables(ss);
     let mut seen = std::collections::BTreeMap::new();
+    if version == Version::Fmi3 {
+        seen.insert(TIME, Role::Time);
+    }
     for v in &vars {
         if let Some(other) = seen.insert(v.name.as_str(), v.role) {
             return Err(Error::Model(format!(
@@ -171,6 +210,8 @@ fn role_word(r: Role) -> &'static str {
         Role::State(_) => "state",
         Role::Derivative(_) => "derivative",
         Role::Output(_) => "output",
+        Role::Time => "time",
+        Role::Event(_) => "event indicator",
     }
 }
 
@@ -238,7 +279,23 @@ fn display_units(unit: &str) -> &'static [(&'static str, f64)] {
 
 /// `modelDescription.xml`.
 /// `events`: the number of zero-crossing functions (the compiled model's conditions).
+#[allow(clippy::too_many_arguments)]
 pub fn xml(
+    ss: &StateSpace,
+    version: Version,
+    kind: Kind,
+    guid: &str,
+    nominals: &[f64],
+    events: usize,
+    e: &Experiment,
+) -> String {
+    match version {
+        Version::Fmi2 => xml2(ss, kind, guid, nominals, events, e),
+        Version::Fmi3 => xml3(ss, kind, guid, nominals, events, e),
+    }
+}
+
+fn xml2(
     ss: &StateSpace,
     kind: Kind,
     guid: &str,
@@ -247,7 +304,7 @@ pub fn xml(
     e: &Experiment,
 ) -> String {
     let vars = variables(ss);
-    let layout = Layout::of(ss);
+    let layout = Layout::of(ss, events);
     let id = identifier(&ss.name);
     let mut x = String::new();
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
@@ -271,48 +328,8 @@ pub fn xml(
             r#"  <CoSimulation modelIdentifier="{id}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" {common}/>"#
         );
     }
-    // One definition per unit name, in the order first used.
-    let mut units: Vec<(&str, Dim)> = Vec::new();
-    for v in &vars {
-        if let Some(u) = &v.unit {
-            if !units.iter().any(|(n, _)| n == u) {
-                units.push((u, v.dim));
-            }
-        }
-    }
-    if !units.is_empty() {
-        let _ = writeln!(x, "  <UnitDefinitions>");
-        for (name, dim) in &units {
-            let _ = write!(x, r#"    <Unit name="{}"><BaseUnit"#, esc(name));
-            for (k, sym) in ["m", "kg", "s", "A", "K", "mol", "cd", "rad"]
-                .iter()
-                .enumerate()
-            {
-                // The radian is one (SI): only a unit that writes it counts it.
-                if dim.0[k] != 0 && (k < 7 || name.contains("rad")) {
-                    let _ = write!(x, r#" {sym}="{}""#, dim.0[k]);
-                }
-            }
-            let _ = write!(x, "/>");
-            for (d, f) in display_units(name) {
-                let _ = write!(
-                    x,
-                    r#"<DisplayUnit name="{}" factor="{}"/>"#,
-                    esc(d),
-                    num(*f)
-                );
-            }
-            let _ = writeln!(x, "</Unit>");
-        }
-        let _ = writeln!(x, "  </UnitDefinitions>");
-    }
-    let _ = writeln!(
-        x,
-        r#"  <DefaultExperiment startTime="0" stopTime="{}" tolerance="{}" stepSize="{}"/>"#,
-        num(e.stop),
-        num(e.tolerance),
-        num(e.step)
-    );
+    unit_definitions(&mut x, &[], &vars);
+    default_experiment(&mut x, e);
     let _ = writeln!(x, "  <ModelVariables>");
     for v in &vars {
         let vr = layout.vr(v.role);
@@ -336,21 +353,14 @@ pub fn xml(
                 r#"causality="output" variability="continuous" initial="calculated""#.to_string(),
                 String::new(),
             ),
-        };
-        let unit = v
-            .unit
-            .as_ref()
-            .map(|u| format!(r#" unit="{}""#, esc(u)))
-            .unwrap_or_default();
-        let description = if v.description.is_empty() {
-            String::new()
-        } else {
-            format!(r#" description="{}""#, esc(&v.description))
+            Role::Time | Role::Event(_) => continue,
         };
         let _ = writeln!(
             x,
-            r#"    <ScalarVariable name="{}" valueReference="{vr}"{description} {attrs}><Real{unit}{real}/></ScalarVariable>"#,
+            r#"    <ScalarVariable name="{}" valueReference="{vr}"{} {attrs}><Real{}{real}/></ScalarVariable>"#,
             esc(&v.name),
+            description_attr(v),
+            unit_attr(v),
         );
     }
     let _ = writeln!(x, "  </ModelVariables>");
@@ -382,6 +392,186 @@ pub fn xml(
     let _ = writeln!(x, "  </ModelStructure>");
     let _ = writeln!(x, "</fmiModelDescription>");
     x
+}
+
+/// FMI 3.0: the same variables as `Float64`s, referenced by value reference, with the
+/// time and the event indicators listed as variables of their own.
+fn xml3(
+    ss: &StateSpace,
+    kind: Kind,
+    token: &str,
+    nominals: &[f64],
+    events: usize,
+    e: &Experiment,
+) -> String {
+    let vars = variables(ss);
+    let layout = Layout::of(ss, events);
+    let id = identifier(&ss.name);
+    let mut x = String::new();
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="3.0" modelName="{}" instantiationToken="{token}" description="{}" generationTool="shhs {}" variableNamingConvention="flat">"#,
+        esc(&ss.name),
+        esc(&format!("bond graph model {} compiled by shhs", ss.name)),
+        env!("CARGO_PKG_VERSION"),
+    );
+    let common = r#"canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false""#;
+    if kind.me() {
+        let _ = writeln!(
+            x,
+            r#"  <ModelExchange modelIdentifier="{id}" needsCompletedIntegratorStep="false" {common}/>"#
+        );
+    }
+    if kind.cs() {
+        let _ = writeln!(
+            x,
+            r#"  <CoSimulation modelIdentifier="{id}" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" hasEventMode="false" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" {common}/>"#
+        );
+    }
+    // The time's unit, which FMI 3.0 lists as a variable's.
+    unit_definitions(&mut x, &[("s", Dim::new(0, 0, 1, 0))], &vars);
+    default_experiment(&mut x, e);
+    let _ = writeln!(x, "  <ModelVariables>");
+    let _ = writeln!(
+        x,
+        r#"    <Float64 name="{TIME}" valueReference="{}" description="time" causality="independent" variability="continuous" unit="s"/>"#,
+        layout.vr(Role::Time)
+    );
+    for v in &vars {
+        let vr = layout.vr(v.role);
+        let attrs = match v.role {
+            Role::Parameter(k) => format!(
+                r#"causality="parameter" variability="tunable"{} start="{}""#,
+                unit_attr(v),
+                num(ss.params[k].value)
+            ),
+            Role::State(k) => format!(
+                r#"causality="local" variability="continuous" initial="calculated"{} nominal="{}""#,
+                unit_attr(v),
+                num(nominals.get(k).copied().unwrap_or(1.0))
+            ),
+            Role::Derivative(k) => format!(
+                r#"causality="local" variability="continuous" initial="calculated"{} derivative="{}""#,
+                unit_attr(v),
+                layout.vr(Role::State(k))
+            ),
+            Role::Output(_) => format!(
+                r#"causality="output" variability="continuous" initial="calculated"{}"#,
+                unit_attr(v)
+            ),
+            Role::Time | Role::Event(_) => continue,
+        };
+        let _ = writeln!(
+            x,
+            r#"    <Float64 name="{}" valueReference="{vr}"{} {attrs}/>"#,
+            esc(&v.name),
+            description_attr(v),
+        );
+    }
+    for k in 0..events {
+        let _ = writeln!(
+            x,
+            r#"    <Float64 name="{}" valueReference="{}" description="the zero-crossing function of switch condition {}" causality="local" variability="continuous" initial="calculated"/>"#,
+            event_name(k),
+            layout.vr(Role::Event(k)),
+            k + 1
+        );
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    let (nx, no) = (layout.states, layout.outputs);
+    let mut list = |tag: &str, roles: &mut dyn Iterator<Item = Role>| {
+        for r in roles {
+            let _ = writeln!(x, r#"    <{tag} valueReference="{}"/>"#, layout.vr(r));
+        }
+    };
+    list("Output", &mut (0..no).map(Role::Output));
+    list(
+        "ContinuousStateDerivative",
+        &mut (0..nx).map(Role::Derivative),
+    );
+    list(
+        "InitialUnknown",
+        &mut (0..nx)
+            .map(Role::State)
+            .chain((0..nx).map(Role::Derivative))
+            .chain((0..no).map(Role::Output)),
+    );
+    list("EventIndicator", &mut (0..events).map(Role::Event));
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    x
+}
+
+/// The name of event indicator `k` (FMI 3.0): brackets, which no name of a model has.
+pub fn event_name(k: usize) -> String {
+    format!("eventIndicator[{}]", k + 1)
+}
+
+fn unit_attr(v: &Variable) -> String {
+    (v.unit.as_ref())
+        .map(|u| format!(r#" unit="{}""#, esc(u)))
+        .unwrap_or_default()
+}
+
+fn description_attr(v: &Variable) -> String {
+    if v.description.is_empty() {
+        String::new()
+    } else {
+        format!(r#" description="{}""#, esc(&v.description))
+    }
+}
+
+/// `<UnitDefinitions>`, the same in both versions: one definition per unit name, in the
+/// order first used.
+/// `first`: units to define whether a variable uses them or not.
+fn unit_definitions(x: &mut String, first: &[(&str, Dim)], vars: &[Variable]) {
+    let mut units: Vec<(&str, Dim)> = first.to_vec();
+    for v in vars {
+        if let Some(u) = &v.unit {
+            if !units.iter().any(|(n, _)| n == u) {
+                units.push((u, v.dim));
+            }
+        }
+    }
+    if units.is_empty() {
+        return;
+    }
+    let _ = writeln!(x, "  <UnitDefinitions>");
+    for (name, dim) in &units {
+        let _ = write!(x, r#"    <Unit name="{}"><BaseUnit"#, esc(name));
+        for (k, sym) in ["m", "kg", "s", "A", "K", "mol", "cd", "rad"]
+            .iter()
+            .enumerate()
+        {
+            // The radian is one (SI): only a unit that writes it counts it.
+            if dim.0[k] != 0 && (k < 7 || name.contains("rad")) {
+                let _ = write!(x, r#" {sym}="{}""#, dim.0[k]);
+            }
+        }
+        let _ = write!(x, "/>");
+        for (d, f) in display_units(name) {
+            let _ = write!(
+                x,
+                r#"<DisplayUnit name="{}" factor="{}"/>"#,
+                esc(d),
+                num(*f)
+            );
+        }
+        let _ = writeln!(x, "</Unit>");
+    }
+    let _ = writeln!(x, "  </UnitDefinitions>");
+}
+
+fn default_experiment(x: &mut String, e: &Experiment) {
+    let _ = writeln!(
+        x,
+        r#"  <DefaultExperiment startTime="0" stopTime="{}" tolerance="{}" stepSize="{}"/>"#,
+        num(e.stop),
+        num(e.tolerance),
+        num(e.step)
+    );
 }
 
 /// A number as XML reads it back exactly.
@@ -423,12 +613,16 @@ mod tests {
             params: 3,
             states: 2,
             outputs: 4,
+            events: 2,
         };
-        for vr in 0..l.len() as u32 {
+        let all = l.len() as u32 + 1 + 2;
+        for vr in 0..all {
             assert_eq!(l.vr(l.role(vr).unwrap()), vr);
         }
-        assert_eq!(l.role(l.len() as u32), None);
+        assert_eq!(l.role(all), None);
         assert_eq!(l.role(5), Some(Role::Derivative(0)));
+        assert_eq!(l.role(l.len() as u32), Some(Role::Time));
+        assert_eq!(l.role(l.len() as u32 + 2), Some(Role::Event(1)));
     }
 
     #[test]

@@ -1,10 +1,11 @@
-//! `shhs fmu`: the model as an FMI 2.0 unit. The zip holds `modelDescription.xml`, the
-//! runtime library (`libshhs_fmu.so`, built with the workspace, copied to
-//! `binaries/linux64/<modelIdentifier>.so`) and the bundle in `resources/shhs/`, which
+//! `shhs fmu`: the model as an FMI 2.0 or 3.0 unit. The zip holds `modelDescription.xml`,
+//! the runtime library (`libshhs_fmu.so`, built with the workspace, which serves both
+//! versions, copied to `binaries/linux64/<modelIdentifier>.so` for FMI 2.0 and to
+//! `binaries/x86_64-linux/` for 3.0) and the bundle in `resources/shhs/`, which
 //! the library checks, derives and JIT-compiles when an importer instantiates it.
 
 use super::bundle::{Bundle, MANIFEST};
-use super::description::{self, Experiment, Kind, Layout};
+use super::description::{self, Experiment, Kind, Layout, Version};
 use crate::error::Error;
 use crate::model::LoadOptions;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
@@ -19,6 +20,7 @@ pub const RUNTIME_ENV: &str = "SHHS_FMU_RUNTIME";
 
 pub struct Request {
     pub out: String,
+    pub version: Version,
     pub kind: Kind,
     pub load: LoadOptions,
 }
@@ -57,13 +59,14 @@ pub fn runtime_library() -> Result<PathBuf, Error> {
 /// the export says about them: everything but the packing.
 pub fn describe(
     file: &str,
+    version: Version,
     kind: Kind,
     load: &LoadOptions,
 ) -> Result<(String, Bundle, Exported), Error> {
     let mut bundle = Bundle::gather(file, load)?;
     // From the bundle, as the runtime will: proof that it carries all the model reads.
     let ss = bundle.derive(&[])?;
-    description::check_names(&ss)?;
+    description::check_names(&ss, version)?;
     let model = CompiledModel::new(&ss, &CompileOptions::default())
         .map_err(|e| Error::Model(e.to_string()))?;
     let events = model.fns.conditions.map_or(0, |f| f.outputs);
@@ -112,10 +115,18 @@ pub fn describe(
         tolerance: 1e-6,
         step,
     };
-    let xml = description::xml(&ss, kind, &guid, &bundle.nominals, events, &experiment);
+    let xml = description::xml(
+        &ss,
+        version,
+        kind,
+        &guid,
+        &bundle.nominals,
+        events,
+        &experiment,
+    );
     let exported = Exported {
         identifier: description::identifier(&ss.name),
-        layout: Layout::of(&ss),
+        layout: Layout::of(&ss, events),
         events,
         files: bundle.files.len(),
         bytes: 0,
@@ -136,7 +147,7 @@ pub fn export(file: &str, req: &Request) -> Result<Exported, Error> {
         &[req.load.params.as_deref()],
         &[Some(&req.out)],
     )?;
-    let (xml, bundle, mut exported) = describe(file, req.kind, &req.load)?;
+    let (xml, bundle, mut exported) = describe(file, req.version, req.kind, &req.load)?;
     let so = std::fs::read(&library)
         .map_err(|e| Error::Usage(format!("cannot read `{}`: {e}", library.display())))?;
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
@@ -148,7 +159,10 @@ pub fn export(file: &str, req: &Request) -> Result<Exported, Error> {
         zip.write_all(bytes).map_err(|e| fail(&e))
     };
     add("modelDescription.xml", xml.as_bytes())?;
-    add(&format!("binaries/linux64/{}.so", exported.identifier), &so)?;
+    add(
+        &format!("{}/{}.so", req.version.binaries(), exported.identifier),
+        &so,
+    )?;
     add(
         &format!("resources/{MANIFEST}"),
         bundle.manifest().as_bytes(),

@@ -4,7 +4,7 @@
 
 use crate::temp;
 use shhs::fmu::bundle::{Bundle, MANIFEST};
-use shhs::fmu::description::{self, Kind};
+use shhs::fmu::description::{self, Kind, Version};
 use shhs::model::LoadOptions;
 
 /// The RLC's description: its parameters tunable with their start values, the states with
@@ -14,11 +14,32 @@ use shhs::model::LoadOptions;
 fn the_model_description_of_the_rlc() {
     let (xml, _, e) = shhs::fmu::export::describe(
         "models/examples/rlc.shhs",
+        Version::Fmi2,
         Kind::Both,
         &LoadOptions::default(),
     )
     .unwrap();
     assert_eq!(e.events, 1);
+    insta::assert_snapshot!(xml);
+}
+
+/// The same in FMI 3.0: `Float64`s referenced by value reference, the time and the event
+/// indicator as variables of their own, the derivative naming its state's value
+/// reference, the same units and experiment.
+#[test]
+fn the_fmi3_model_description_of_the_rlc() {
+    let load = LoadOptions::default();
+    let describe =
+        |v| shhs::fmu::export::describe("models/examples/rlc.shhs", v, Kind::Both, &load);
+    let (xml, _, e) = describe(Version::Fmi3).unwrap();
+    let (xml2, _, _) = describe(Version::Fmi2).unwrap();
+    // One model, one token: the runtime checks either against what it loads.
+    let token = |x: &str, attr: &str| {
+        let at = x.find(&format!("{attr}=\"")).unwrap() + attr.len() + 2;
+        x[at..at + 38].to_string()
+    };
+    assert_eq!(token(&xml, "instantiationToken"), token(&xml2, "guid"));
+    assert_eq!(e.layout.events, 1);
     insta::assert_snapshot!(xml);
 }
 
@@ -30,9 +51,13 @@ fn a_bundle_read_back_is_the_bundle_written() {
         set: vec!["D_p=12 cc/rev".into()],
         ..LoadOptions::default()
     };
-    let (_, b, _) =
-        shhs::fmu::export::describe("models/examples/hydrostatic-udds.shhs", Kind::Both, &o)
-            .unwrap();
+    let (_, b, _) = shhs::fmu::export::describe(
+        "models/examples/hydrostatic-udds.shhs",
+        Version::Fmi2,
+        Kind::Both,
+        &o,
+    )
+    .unwrap();
     // The model and the UDDS table it reads, by the paths the model reads them by.
     let paths: Vec<&str> = b.files.iter().map(|(p, _)| p.as_str()).collect();
     assert_eq!(
@@ -77,6 +102,7 @@ fn a_bundle_read_back_is_the_bundle_written() {
 fn an_importers_value_the_model_refuses_is_its_diagnostic() {
     let (_, b, _) = shhs::fmu::export::describe(
         "models/examples/rc.shhs",
+        Version::Fmi2,
         Kind::Both,
         &LoadOptions::default(),
     )
@@ -111,10 +137,10 @@ fn the_export_refuses_what_it_cannot_do_with_exit_2_and_writes_nothing() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cargo build --release -p shhs-fmu"), "{err}");
     let (code, err) = fmu(
-        &["models/examples/rc.shhs", "-o", &out, "--fmi", "3"],
+        &["models/examples/rc.shhs", "-o", &out, "--fmi", "4"],
         "/nonexistent",
     );
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("FMI 2.0 only"), "{err}");
+    assert!(err.contains("FMI versions are 2 and 3"), "{err}");
     assert!(!std::path::Path::new(&out).exists());
 }
