@@ -78,6 +78,8 @@ pub struct SweepRequest {
     pub shard: sweep::Shard,
     pub threads: Option<usize>,
     pub model_path: String,
+    /// Progress told to the caller instead of printed on stderr.
+    pub on_design: Option<sweep::OnDesign>,
 }
 
 struct Setup {
@@ -379,6 +381,7 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Bes
         resume: req.resume,
         shard: req.shard,
         log_every: Duration::from_secs(10),
+        on_design: req.on_design.clone(),
     };
     // Its failures are of files and sizes the command line named: usage, not the model.
     let sum = sweep::run(&ev, &signature, &o, &pool).map_err(usage)?;

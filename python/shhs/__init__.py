@@ -14,7 +14,7 @@ import json
 import os
 import tempfile
 import types
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Union
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Union
 
 import numpy as np
 
@@ -134,17 +134,47 @@ class Model:
               precharge_rule: bool = False, cycle: Optional[str] = None,
               t_end: Optional[Quantity] = None, rtol: float = 1e-6, atol: float = 1e-10,
               method: str = "rodas4", resume: bool = False, shard: Optional[str] = None,
-              threads: Optional[int] = None):
+              threads: Optional[int] = None,
+              progress: Union[None, bool, Callable[[int, int], Any]] = None):
         """``shhs sweep``: every design of the grid (``var=["V_a=8L..20L:4L", …]``, or
         the model's ``design`` ranges), on all cores, written to ``output`` as it goes
         (``resume=True`` goes on with an interrupted one; ``shard="K/N"`` takes a part).
-        Returns the rows as a DataFrame, the report in ``df.attrs["report"]``. The
-        progress is printed on stderr."""
+        Returns the rows as a DataFrame, the report in ``df.attrs["report"]``.
+
+        ``progress``: by default the command line's progress on stderr; ``True`` a tqdm
+        bar (in a notebook, its widget; tqdm must be installed); ``False`` nothing; or a
+        callable ``progress(done, total)``, called after every design with the designs
+        done and to do in this run (from the sweep's threads, one call at a time). An
+        exception it raises stops the sweep and is raised:
+        the rows done stay in ``output + ".partial"``, and ``resume=True`` goes on."""
         import pandas as pd
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
                        acc_mass, precharge_rule, cycle, t_end, rtol, atol)
-        report = self._core.sweep(words, str(output), method, bool(resume), shard, threads)
+        bar = None
+        if progress is True:
+            try:
+                from tqdm.auto import tqdm
+            except ImportError:
+                raise ImportError("progress=True draws a tqdm bar: `pip install tqdm`, or pass a callable") from None
+            bar = tqdm(desc="sweep", unit="design")
+
+            def callback(done, total):
+                if bar.total != total:
+                    bar.total = total
+                bar.update(done - bar.n)
+        elif progress is False:
+            def callback(done, total):
+                pass
+        elif progress is None or callable(progress):
+            callback = progress
+        else:
+            raise TypeError(f"progress={progress!r}: give True, False or a callable progress(done, total)")
+        try:
+            report = self._core.sweep(words, str(output), method, bool(resume), shard, threads, callback)
+        finally:
+            if bar is not None:
+                bar.close()
         df = pd.read_csv(output, comment="#")
         df.attrs["report"] = report
         return df

@@ -1,6 +1,6 @@
 """The compiled core of the package; use the wrappers in ``shhs`` instead."""
 
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 class CompiledModel:
     name: str
@@ -21,6 +21,25 @@ class CompiledModel:
         audit: bool = ...,
         set: Optional[List[Tuple[str, str]]] = ...,
     ) -> Dict[str, Any]: ...
+    def sweep(
+        self,
+        words: Dict[str, Any],
+        output: str,
+        method: str,
+        resume: bool,
+        shard: Optional[str],
+        threads: Optional[int],
+        progress: Optional[Callable[[int, int], Any]] = ...,
+    ) -> str: ...
+    def optimize(
+        self,
+        words: Dict[str, Any],
+        method: str,
+        max_evals: int,
+        starts: int,
+        history: str,
+        plot: Optional[str],
+    ) -> str: ...
 
 def load(
     path: str,

@@ -14,7 +14,7 @@ use shhs_compiler::codegen::{CompileOptions, CompiledModel};
 use shhs_compiler::equations::StateSpace;
 use shhs_compiler::Resolved;
 use shhs_runtime::{Method, Options};
-use std::sync::OnceLock;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// A model and its compiled code; with the energy audit's states compiled on first use.
 #[pyclass(frozen, name = "CompiledModel", module = "shhs._shhs")]
@@ -236,8 +236,12 @@ impl PyModel {
     }
 
     /// `shhs sweep`: every design of the grid, the rows written to `output` (resumable,
-    /// shardable); the report.
-    #[pyo3(signature = (words, output, method, resume, shard, threads))]
+    /// shardable); the report. `progress(done, total)`, if given, is called after every
+    /// design (from the sweep's threads, holding the GIL) instead of printing progress;
+    /// an exception it raises stops the sweep (the designs being simulated finish, their
+    /// rows stay in the `.partial` file) and is raised.
+    #[pyo3(signature = (words, output, method, resume, shard, threads, progress=None))]
+    #[allow(clippy::too_many_arguments)]
     fn sweep(
         &self,
         py: Python<'_>,
@@ -247,7 +251,23 @@ impl PyModel {
         resume: bool,
         shard: Option<String>,
         threads: Option<usize>,
+        progress: Option<Py<PyAny>>,
     ) -> PyResult<String> {
+        // The designs told so far (counted here, under the lock, so that the calls see
+        // them in order) and the callback's first exception.
+        let told: Arc<Mutex<(u64, Option<PyErr>)>> = Arc::default();
+        let on_design = progress.map(|f| {
+            let told = told.clone();
+            Arc::new(move |_: u64, total: u64| {
+                let mut t = told.lock().unwrap_or_else(|p| p.into_inner());
+                t.0 += 1;
+                if t.1.is_none() {
+                    let done = t.0;
+                    t.1 = Python::attach(|py| f.call1(py, (done, total)).err());
+                }
+                t.1.is_none()
+            }) as shhs::design::sweep::OnDesign
+        });
         let run = || -> Result<String, Error> {
             let mut common = self.common(words)?;
             common.options.method = match method.as_str() {
@@ -271,12 +291,17 @@ impl PyModel {
                 shard,
                 threads,
                 model_path: self.file.clone(),
+                on_design,
             };
             let ss = &self.plain.ss;
             py.detach(|| shhs::study::run_sweep(ss, &req))
                 .map(|(text, _)| text)
         };
-        run().map_err(|e| to_py(py, e))
+        let report = run().map_err(|e| to_py(py, e));
+        if let Some(e) = told.lock().unwrap_or_else(|p| p.into_inner()).1.take() {
+            return Err(e);
+        }
+        report
     }
 
     /// `shhs optimize`: the report; the iterations are written to `history` (CSV).

@@ -174,8 +174,43 @@ def test_sweep_rows_equal_the_command_lines_file(cli, tmp_path):
     assert "best designs" in df.attrs["report"]
     with pytest.raises(ValueError, match="a sweep needs a grid step"):
         m.sweep(str(tmp_path / "x.csv"), var="V_a=8L..12L")
+    with pytest.raises(TypeError, match="progress="):
+        m.sweep(str(tmp_path / "x.csv"), var="V_a=8L..12L:4L", progress="yes")
     with pytest.raises(ValueError, match="a file this run reads"):
         m.sweep("models/shhs.shhs", var="V_a=8L..12L:4L")
+
+
+def test_a_sweeps_progress_is_told_to_a_callback_in_order_and_its_exception_raised(tmp_path, capfd):
+    m = shhs.load("tests/models/divider.shhs")
+    told = []
+    df = m.sweep(str(tmp_path / "a.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0, threads=2,
+                 progress=lambda done, total: told.append((done, total)))
+    assert told == [(k, 8) for k in range(1, 9)]
+    assert len(df) == 8
+    # The callback replaces the progress on stderr; False silences it.
+    assert "designs/s, ETA" not in capfd.readouterr().err
+    m.sweep(str(tmp_path / "b.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0, progress=False)
+    assert "designs/s, ETA" not in capfd.readouterr().err
+    m.sweep(str(tmp_path / "c.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0)
+    assert "sweep: 8/8 designs" in capfd.readouterr().err
+
+    # An exception stops the calls and is the sweep's; the rows done are kept, and a
+    # resumed sweep finishes the grid.
+    calls = []
+
+    def fails(done, total):
+        calls.append(done)
+        if done == 3:
+            raise KeyError("stop here")
+
+    with pytest.raises(KeyError, match="stop here"):
+        m.sweep(str(tmp_path / "d.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0, threads=1, progress=fails)
+    assert calls == [1, 2, 3]
+    assert not (tmp_path / "d.csv").exists()
+    kept = (tmp_path / "d.csv.partial").read_text().splitlines()
+    assert len([r for r in kept if r and not r.startswith("#")]) == 1 + 3  # the column names, 3 rows
+    df = m.sweep(str(tmp_path / "d.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0, resume=True)
+    assert len(df) == 8 and "5 resumed" not in df.attrs["report"] and "3 resumed" in df.attrs["report"]
 
 
 def test_the_design_study_example_prints_figure_9_and_draws_figures_7_and_8(tmp_path, capsys):

@@ -237,6 +237,7 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
         shard,
         threads: a.threads,
         model_path: file.to_string(),
+        on_design: None,
     };
     let load = study.model.load_options();
     let r = model::load(file, &load)?;

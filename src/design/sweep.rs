@@ -97,12 +97,19 @@ pub fn row(index: u64, e: &Evaluation) -> String {
     r
 }
 
+/// Told after every design: (designs done in this run, designs this run does); returns
+/// whether to go on. A sweep stopped so keeps its rows in the `.partial` file.
+pub type OnDesign = std::sync::Arc<dyn Fn(u64, u64) -> bool + Send + Sync>;
+
 pub struct Options {
     pub out: String,
     pub resume: bool,
     pub shard: Shard,
     /// Print a progress line at most this often when stderr is not a terminal.
     pub log_every: Duration,
+    /// The caller's own progress report (the Python package's callback), which replaces
+    /// the bar and the lines on stderr.
+    pub on_design: Option<OnDesign>,
 }
 
 pub struct Summary {
@@ -207,11 +214,20 @@ pub fn run(
         .open(&partial)
         .map_err(|e| format!("cannot open `{partial}`: {e}"))?;
     let writer = Mutex::new(std::io::BufWriter::new(file));
-    let progress = Progress::new(todo_len, done.len() as u64, o.log_every);
+    let progress = Progress::new(
+        todo_len,
+        done.len() as u64,
+        o.log_every,
+        o.on_design.clone(),
+    );
     let failed_write: Mutex<Option<String>> = Mutex::new(None);
     let start = Instant::now();
+    let stopped = std::sync::atomic::AtomicBool::new(false);
     pool.install(|| {
         todo.par_bridge().for_each(|i| {
+            if stopped.load(std::sync::atomic::Ordering::Relaxed) {
+                return;
+            }
             let e = ev.evaluate(&problem.grid_point(i), false, false);
             let line = row(i, &e);
             let mut w = writer.lock().unwrap_or_else(|p| p.into_inner());
@@ -220,12 +236,19 @@ pub fn run(
                     Some(format!("cannot write `{partial}`: {err}"));
             }
             drop(w);
-            progress.inc();
+            if !progress.inc() {
+                stopped.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
         })
     });
     progress.finish();
     if let Some(e) = failed_write.into_inner().unwrap_or(None) {
         return Err(e);
+    }
+    if stopped.into_inner() {
+        return Err(format!(
+            "the sweep was stopped by its caller: `{partial}` holds the designs done; resume to go on"
+        ));
     }
     drop(writer);
     let wall = start.elapsed().as_secs_f64();
@@ -383,6 +406,7 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
 /// A progress bar on a terminal; otherwise a line now and then (cluster logs).
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
+    on_design: Option<OnDesign>,
     done: std::sync::atomic::AtomicU64,
     len: u64,
     start: Instant,
@@ -391,9 +415,9 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(len: u64, resumed: u64, every: Duration) -> Progress {
+    fn new(len: u64, resumed: u64, every: Duration, on_design: Option<OnDesign>) -> Progress {
         use std::io::IsTerminal;
-        let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = (on_design.is_none() && std::io::stderr().is_terminal()).then(|| {
             let b = indicatif::ProgressBar::new(len);
             b.set_style(
                 indicatif::ProgressStyle::with_template(
@@ -408,6 +432,7 @@ impl Progress {
         }
         Progress {
             bar,
+            on_design,
             done: Default::default(),
             len,
             start: Instant::now(),
@@ -416,11 +441,15 @@ impl Progress {
         }
     }
 
-    fn inc(&self) {
+    /// One more design done; whether to go on.
+    fn inc(&self) -> bool {
         let n = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if let Some(f) = &self.on_design {
+            return f(n, self.len);
+        }
         if let Some(b) = &self.bar {
             b.inc(1);
-            return;
+            return true;
         }
         let mut last = self.last.lock().unwrap_or_else(|p| p.into_inner());
         if last.elapsed() >= self.every || n == self.len {
@@ -434,6 +463,7 @@ impl Progress {
                 duration(eta)
             );
         }
+        true
     }
 
     fn finish(&self) {
