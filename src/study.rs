@@ -80,6 +80,8 @@ pub struct SweepRequest {
     pub model_path: String,
     /// Progress told to the caller instead of printed on stderr.
     pub on_design: Option<sweep::OnDesign>,
+    /// Set by the caller to stop the sweep.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 struct Setup {
@@ -382,6 +384,7 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Bes
         shard: req.shard,
         log_every: Duration::from_secs(10),
         on_design: req.on_design.clone(),
+        stop: req.stop.clone(),
     };
     // Its failures are of files and sizes the command line named: usage, not the model.
     let sum = sweep::run(&ev, &signature, &o, &pool).map_err(usage)?;

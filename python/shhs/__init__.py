@@ -145,7 +145,7 @@ class Model:
         bar (in a notebook, its widget; tqdm must be installed); ``False`` nothing; or a
         callable ``progress(done, total)``, called after every design with the designs
         done and to do in this run (from the sweep's threads, one call at a time). An
-        exception it raises stops the sweep and is raised:
+        exception it raises, or Ctrl-C (``KeyboardInterrupt``), stops the sweep and is raised:
         the rows done stay in ``output + ".partial"``, and ``resume=True`` goes on."""
         import pandas as pd
 

@@ -14,6 +14,7 @@ use shhs_compiler::codegen::{CompileOptions, CompiledModel};
 use shhs_compiler::equations::StateSpace;
 use shhs_compiler::Resolved;
 use shhs_runtime::{Method, Options};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// A model and its compiled code; with the energy audit's states compiled on first use.
@@ -268,6 +269,8 @@ impl PyModel {
                 t.1.is_none()
             }) as shhs::design::sweep::OnDesign
         });
+        let stop = Arc::new(AtomicBool::new(false));
+        let interrupted: Mutex<Option<PyErr>> = Mutex::new(None);
         let run = || -> Result<String, Error> {
             let mut common = self.common(words)?;
             common.options.method = match method.as_str() {
@@ -292,12 +295,19 @@ impl PyModel {
                 threads,
                 model_path: self.file.clone(),
                 on_design,
+                stop: Some(stop.clone()),
             };
             let ss = &self.plain.ss;
-            py.detach(|| shhs::study::run_sweep(ss, &req))
-                .map(|(text, _)| text)
+            let (r, interrupt) =
+                py.detach(|| interruptible(&stop, || shhs::study::run_sweep(ss, &req)));
+            *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
+            r.map(|(text, _)| text)
         };
         let report = run().map_err(|e| to_py(py, e));
+        // Ctrl-C first, then the callback's exception: either is why the sweep stopped.
+        if let Some(e) = interrupted.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            return Err(e);
+        }
         if let Some(e) = told.lock().unwrap_or_else(|p| p.into_inner()).1.take() {
             return Err(e);
         }
@@ -343,6 +353,35 @@ impl PyModel {
         };
         run().map_err(|e| to_py(py, e))
     }
+}
+
+/// Run `f` on a thread of its own while this one, the caller's (Python's main thread, where
+/// Ctrl-C is seen), checks for signals every 100 ms without holding the GIL. A
+/// `KeyboardInterrupt` sets `stop`, waits for `f` to wind down (no new design starts) and
+/// is returned beside `f`'s result.
+fn interruptible<T: Send>(stop: &AtomicBool, f: impl FnOnce() -> T + Send) -> (T, Option<PyErr>) {
+    let caller = std::thread::current();
+    std::thread::scope(|s| {
+        let worker = s.spawn(move || {
+            let r = f();
+            caller.unpark();
+            r
+        });
+        let mut raised = None;
+        while !worker.is_finished() {
+            std::thread::park_timeout(std::time::Duration::from_millis(100));
+            if raised.is_none() {
+                if let Err(e) = Python::attach(|py| py.check_signals()) {
+                    stop.store(true, Ordering::Relaxed);
+                    raised = Some(e);
+                }
+            }
+        }
+        match worker.join() {
+            Ok(r) => (r, raised),
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    })
 }
 
 /// A design study's words, as `optimize` and `sweep` take them on the command line.

@@ -213,6 +213,21 @@ def test_a_sweeps_progress_is_told_to_a_callback_in_order_and_its_exception_rais
     assert len(df) == 8 and "5 resumed" not in df.attrs["report"] and "3 resumed" in df.attrs["report"]
 
 
+def test_ctrl_c_stops_a_sweep_and_keeps_its_rows(tmp_path):
+    import _thread
+    import threading
+
+    m = shhs.load("tests/models/divider.shhs")
+    out = tmp_path / "big.csv"
+    # Ctrl-C, as the interpreter sees it, a moment into a sweep of 19,001 designs.
+    threading.Timer(0.5, _thread.interrupt_main).start()
+    with pytest.raises(KeyboardInterrupt):
+        m.sweep(str(out), var="R1=0.5..10:0.0005", t_end="1 s", acc_mass=0, progress=False)
+    rows = [r for r in (tmp_path / "big.csv.partial").read_text().splitlines() if r and not r.startswith("#")]
+    assert 1 < len(rows) < 1 + 19001
+    assert not out.exists()
+
+
 def test_the_design_study_example_prints_figure_9_and_draws_figures_7_and_8(tmp_path, capsys):
     import importlib.util
 

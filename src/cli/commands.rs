@@ -238,6 +238,7 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
         threads: a.threads,
         model_path: file.to_string(),
         on_design: None,
+        stop: None,
     };
     let load = study.model.load_options();
     let r = model::load(file, &load)?;

@@ -110,6 +110,8 @@ pub struct Options {
     /// The caller's own progress report (the Python package's callback), which replaces
     /// the bar and the lines on stderr.
     pub on_design: Option<OnDesign>,
+    /// Set by the caller to stop the sweep (Python's Ctrl-C): no design starts after it.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 pub struct Summary {
@@ -222,7 +224,7 @@ pub fn run(
     );
     let failed_write: Mutex<Option<String>> = Mutex::new(None);
     let start = Instant::now();
-    let stopped = std::sync::atomic::AtomicBool::new(false);
+    let stopped = o.stop.clone().unwrap_or_default();
     pool.install(|| {
         todo.par_bridge().for_each(|i| {
             if stopped.load(std::sync::atomic::Ordering::Relaxed) {
@@ -245,7 +247,7 @@ pub fn run(
     if let Some(e) = failed_write.into_inner().unwrap_or(None) {
         return Err(e);
     }
-    if stopped.into_inner() {
+    if stopped.load(std::sync::atomic::Ordering::Relaxed) {
         return Err(format!(
             "the sweep was stopped by its caller: `{partial}` holds the designs done; resume to go on"
         ));
