@@ -69,6 +69,8 @@ pub struct OptimizeRequest {
     pub starts: usize,
     pub plot: Option<String>,
     pub history: Option<String>,
+    /// Set by the caller to stop the searches at their next iterate (Python's Ctrl-C).
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 pub struct SweepRequest {
@@ -217,6 +219,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
         let t = Instant::now();
         let o = bfgs::Options {
             max_evaluations: req.max_evaluations,
+            stop: req.stop.clone(),
             ..Default::default()
         };
         let starts = starts(p, &x0, req.starts);
@@ -282,6 +285,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
             &x0,
             req.max_evaluations.max(4 * p.vars.len()),
             1.0,
+            req.stop.as_deref(),
             &mut |it| eprintln!("{}", report::line(p, it)),
         )
         .map_err(failed)?;

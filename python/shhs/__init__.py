@@ -190,7 +190,9 @@ class Model:
         """``shhs optimize``: projected BFGS with exact gradients (and/or Nelder–Mead)
         over the design variables' box, with the command line's objective and limits.
         The iterations are printed on stderr as they come. Returns an :class:`Optimum`;
-        ``history`` and ``plot`` also write the iterations' CSV and the figures' SVG."""
+        ``history`` and ``plot`` also write the iterations' CSV and the figures' SVG.
+        Ctrl-C (``KeyboardInterrupt``) stops the searches at their next iterate, writes
+        ``history`` as far as they got, and is raised."""
         import pandas as pd
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,

@@ -314,7 +314,8 @@ impl PyModel {
         report
     }
 
-    /// `shhs optimize`: the report; the iterations are written to `history` (CSV).
+    /// `shhs optimize`: the report; the iterations are written to `history` (CSV). Ctrl-C
+    /// stops the searches at their next iterate and is raised.
     #[pyo3(signature = (words, method, max_evals, starts, history, plot))]
     #[allow(clippy::too_many_arguments)]
     fn optimize(
@@ -327,6 +328,8 @@ impl PyModel {
         history: String,
         plot: Option<String>,
     ) -> PyResult<String> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let interrupted: Mutex<Option<PyErr>> = Mutex::new(None);
         let run = || -> Result<String, Error> {
             let common = self.common(words)?;
             let method = match method.as_str() {
@@ -347,11 +350,19 @@ impl PyModel {
                 starts: starts.max(1),
                 plot,
                 history: Some(history.clone()),
+                stop: Some(stop.clone()),
             };
             let ss = &self.plain.ss;
-            py.detach(|| shhs::study::optimize(ss, &req))
+            let (r, interrupt) =
+                py.detach(|| interruptible(&stop, || shhs::study::optimize(ss, &req)));
+            *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
+            r
         };
-        run().map_err(|e| to_py(py, e))
+        let report = run().map_err(|e| to_py(py, e));
+        if let Some(e) = interrupted.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            return Err(e);
+        }
+        report
     }
 }
 

@@ -228,6 +228,22 @@ def test_ctrl_c_stops_a_sweep_and_keeps_its_rows(tmp_path):
     assert not out.exists()
 
 
+def test_ctrl_c_stops_an_optimisation_at_its_next_iterate(tmp_path):
+    import _thread
+    import threading
+
+    import pandas as pd
+
+    # Uninterrupted, this search takes 10 iterations (34 s here).
+    m = shhs.load("models/shhs.shhs")
+    history = tmp_path / "history.csv"
+    threading.Timer(1.0, _thread.interrupt_main).start()
+    with pytest.raises(KeyboardInterrupt):
+        m.optimize(t_end="200 s", history=str(history))
+    # The search ended at the iterate after Ctrl-C, its history written as far as it got.
+    assert len(pd.read_csv(history)) <= 2
+
+
 def test_the_design_study_example_prints_figure_9_and_draws_figures_7_and_8(tmp_path, capsys):
     import importlib.util
 

@@ -160,6 +160,7 @@ pub fn run() -> i32 {
                 starts: starts.max(1),
                 plot,
                 history,
+                stop: None,
             };
             commands::optimize(&file, &study, req)
         }

@@ -33,6 +33,8 @@ pub struct Options {
     pub ftol: f64,
     /// Weight of the trace-miss penalty: μ·max(0, rms/bound − 1)².
     pub penalty: f64,
+    /// Set by the caller to stop the search at its next iterate.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for Options {
@@ -42,6 +44,7 @@ impl Default for Options {
             gtol: 1e-5,
             ftol: 1e-5,
             penalty: 1.0,
+            stop: None,
         }
     }
 }
@@ -365,6 +368,10 @@ pub fn minimise(
             eval: et,
         });
         progress(history.last().expect("just pushed"));
+        if (o.stop.as_ref()).is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+            reason = "stopped by the caller".into();
+            break;
+        }
         if slow >= 2 {
             reason = format!("converged: two iterations gained less than {:.0e}", o.ftol);
             break;

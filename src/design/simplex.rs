@@ -7,6 +7,7 @@ use super::evaluate::Evaluator;
 use argmin::core::{CostFunction, Error, Executor, State};
 use argmin::solver::neldermead::NelderMead;
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 struct Cost<'e, 'a> {
     ev: &'e Evaluator<'a>,
@@ -14,6 +15,7 @@ struct Cost<'e, 'a> {
     /// Hard constraints broken at the start: a point that breaks more is infeasible.
     hard: usize,
     max_evaluations: usize,
+    stop: Option<&'e AtomicBool>,
     history: RefCell<Vec<Iterate>>,
     evaluations: RefCell<usize>,
     progress: RefCell<&'e mut dyn FnMut(&Iterate)>,
@@ -38,8 +40,10 @@ impl CostFunction for Cost<'_, '_> {
     fn cost(&self, u: &Vec<f64>) -> Result<f64, Error> {
         let outside: f64 = u.iter().map(|v| (v - v.clamp(0.0, 1.0)).powi(2)).sum();
         let mut count = self.evaluations.borrow_mut();
-        if *count >= self.max_evaluations {
-            // Out of budget: no more simulations; the simplex stalls on this value.
+        let stopped = (self.stop).is_some_and(|s| s.load(Ordering::Relaxed));
+        if *count >= self.max_evaluations || stopped {
+            // Out of budget, or stopped: no more simulations; the simplex stalls on
+            // this value.
             return Ok(f64::MAX);
         }
         *count += 1;
@@ -71,13 +75,14 @@ impl CostFunction for Cost<'_, '_> {
     }
 }
 
-/// Minimise from `start` with at most `max_evaluations` simulations; the history holds
-/// each improvement of the best point.
+/// Minimise from `start` with at most `max_evaluations` simulations, none after `stop`
+/// is set; the history holds each improvement of the best point.
 pub fn minimise(
     ev: &Evaluator,
     start: &[f64],
     max_evaluations: usize,
     penalty: f64,
+    stop: Option<&AtomicBool>,
     progress: &mut dyn FnMut(&Iterate),
 ) -> Result<(Vec<Iterate>, usize), String> {
     let vars = &ev.problem.vars;
@@ -100,6 +105,7 @@ pub fn minimise(
         penalty,
         hard,
         max_evaluations,
+        stop,
         history: RefCell::new(Vec::new()),
         evaluations: RefCell::new(0),
         progress: RefCell::new(progress),
