@@ -19,20 +19,69 @@ pub fn print(text: &str) {
 }
 
 pub fn check(file: &str, emit: Option<Emit>, m: &ModelArgs) -> Result<(), Error> {
-    let r = model::load(file, &m.load_options())?;
+    let load = m.load_options();
+    let r = model::load(file, &load)?;
     let g = &r.graph;
     match emit {
         Some(Emit::Graph) => print(&g.to_string()),
-        None => print(&format!(
-            "ok: {file} — model {}: {}, {}, {}, {} (`shhs equations` says which keep a state)\n",
-            g.name,
-            count(g.elements.len() - g.junction_count(), "element"),
-            count(g.bonds.len(), "bond"),
-            count(g.junction_count(), "junction"),
-            count(g.storage_count(), "storage"),
-        )),
+        None => {
+            let mut out = format!(
+                "ok: {file} — model {}: {}, {}, {}, {} (`shhs equations` says which keep a state)\n",
+                g.name,
+                count(g.elements.len() - g.junction_count(), "element"),
+                count(g.bonds.len(), "bond"),
+                count(g.junction_count(), "junction"),
+                count(g.storage_count(), "storage"),
+            );
+            out.push_str(&overridden(file, &load, g));
+            print(&out);
+        }
     }
     Ok(())
+}
+
+/// What `--params` and `--set` changed, a line each, beside the model's own value: so
+/// that a check says which values a run would take.
+fn overridden(
+    file: &str,
+    load: &model::LoadOptions,
+    g: &shhs_compiler::graph::BondGraph,
+) -> String {
+    if load.params.is_none() && load.set.is_empty() {
+        return String::new();
+    }
+    let own = model::LoadOptions {
+        params: None,
+        set: Vec::new(),
+        ..load.clone()
+    };
+    let Ok(plain) = model::load(file, &own) else {
+        return String::new();
+    };
+    let mut out = String::new();
+    for (p, q) in g.params.iter().zip(&plain.graph.params) {
+        let (now, was) = (
+            g.show(&p.value).to_string(),
+            plain.graph.show(&q.value).to_string(),
+        );
+        // A value shows as `(4 ohm)`: the parentheses say nothing on a line of its own.
+        let bare = |s: &str| {
+            let inner = s.strip_prefix('(').and_then(|s| s.strip_suffix(')'));
+            inner
+                .filter(|i| !i.contains(['(', ')']))
+                .unwrap_or(s)
+                .to_string()
+        };
+        if p.name == q.name && now != was {
+            out.push_str(&format!(
+                "  set {} = {} (the model's: {})\n",
+                p.name,
+                bare(&now),
+                bare(&was)
+            ));
+        }
+    }
+    out
 }
 
 pub fn equations(file: &str, m: &ModelArgs) -> Result<(), Error> {

@@ -5,7 +5,7 @@ mod args;
 mod commands;
 
 use args::{Emit, Format, ModelArgs, OptMethod, StudyArgs, SweepMethod, Tolerances};
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use std::io::IsTerminal;
 
 #[derive(Parser)]
@@ -115,9 +115,14 @@ enum Command {
         #[arg(short = 'o', long = "output", value_name = "CSV")]
         output: String,
     },
-    /// Export the model as an FMU (FMI 2.0, model exchange and co-simulation) that other
-    /// tools simulate.
+    /// Export the model as an FMU (FMI 2.0 or 3.0, model exchange and co-simulation) that
+    /// other tools simulate.
     Fmu(commands::FmuArgs),
+    /// Print the shell's completion script: `shhs completions bash > ~/.local/share/bash-completion/completions/shhs`.
+    Completions {
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
     /// Print the flattened bond graph as Graphviz DOT.
     Graph {
         file: String,
@@ -205,12 +210,46 @@ pub fn run() -> i32 {
         }
         Command::Graph { file, model } => commands::graph(&file, &model),
         Command::Fmu(a) => commands::fmu(&a),
+        Command::Completions { shell } => {
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "shhs", &mut script);
+            commands::print(&String::from_utf8_lossy(&script));
+            Ok(())
+        }
     };
     match result {
         Ok(()) => 0,
         Err(e) => {
-            eprint!("{}", e.render(std::io::stderr().is_terminal()));
+            let color = colored(
+                std::io::stderr().is_terminal(),
+                std::env::var_os("NO_COLOR"),
+            );
+            eprint!("{}", e.render(color));
             e.exit_code()
         }
+    }
+}
+
+/// Diagnostics in colour on a terminal, unless `NO_COLOR` is set to something
+/// (no-color.org).
+fn colored(terminal: bool, no_color: Option<std::ffi::OsString>) -> bool {
+    terminal && no_color.is_none_or(|v| v.is_empty())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_color_set_to_anything_turns_colour_off() {
+        assert!(colored(true, None));
+        assert!(colored(true, Some("".into())));
+        assert!(!colored(true, Some("1".into())));
+        assert!(!colored(false, None));
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
     }
 }

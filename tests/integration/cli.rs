@@ -13,6 +13,59 @@ fn check_prints_a_one_line_summary() {
     );
 }
 
+/// `check` with `--params` and `--set` says which values it took, beside the model's;
+/// a value given that equals the model's is no change and not listed.
+#[test]
+fn check_echoes_what_it_overrode() {
+    let params = temp("echo.params");
+    std::fs::write(&params, "C = 500 mF\nR = 2 ohm\n").unwrap();
+    let (code, out, err) = shhs(&[
+        "check",
+        "models/examples/rc.shhs",
+        "--params",
+        &params,
+        "--set",
+        "R=4ohm",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let echoed: Vec<&str> = out.lines().skip(1).collect();
+    assert_eq!(
+        echoed,
+        [
+            "  set R = 4 ohm (the model's: 2 ohm)",
+            "  set C = 0.5 F (the model's: 1 F)"
+        ]
+    );
+    let (_, out, _) = shhs(&["check", "models/examples/rc.shhs", "--set", "R=2ohm"]);
+    assert_eq!(out.lines().count(), 1, "{out}");
+}
+
+/// `shhs completions bash` is a script bash reads, and it completes the commands and
+/// their options.
+#[test]
+fn the_bash_completions_complete_commands_and_options() {
+    let (code, script, err) = shhs(&["completions", "bash"]);
+    assert_eq!(code, 0, "{err}");
+    let path = temp("shhs.bash");
+    std::fs::write(&path, &script).unwrap();
+    let complete = |words: &str, cword: usize| {
+        let line = format!(
+            "source {path}; COMP_WORDS=({words}); COMP_CWORD={cword}; set -- ${{COMP_WORDS[@]:0:1}} ${{COMP_WORDS[$COMP_CWORD]}} ${{COMP_WORDS[$((COMP_CWORD-1))]}}; _shhs \"$@\"; echo \"${{COMPREPLY[@]}}\""
+        );
+        let out = Command::new("bash").arg("-c").arg(line).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    assert_eq!(complete("shhs sim", 1), "simulate");
+    assert_eq!(complete("shhs fmu m.shhs --ki", 3), "--kind");
+    let (code, _, err) = shhs(&["completions", "tcsh"]);
+    assert_eq!(code, 2, "{err}");
+}
+
 #[test]
 fn exit_codes_tell_model_errors_from_usage_errors() {
     let (code, _, err) = shhs(&["check", "tests/errors/unknown-unit.shhs"]);
