@@ -55,6 +55,14 @@ impl Row {
 /// What `compare` runs: every model over every cycle, with one integrator's settings.
 pub struct Request<'a> {
     pub files: &'a [String],
+    /// The names the rows and the SVG give the models, one per file; empty: the models'
+    /// own names.
+    pub labels: &'a [String],
+    /// A parameter file for every model (one), or one per model (`-`: none).
+    pub params: &'a [String],
+    /// `NAME=VALUE` items every model takes.
+    pub set: &'a [String],
+    pub method: shhs_runtime::Method,
     pub cycles: &'a [String],
     pub rtol: f64,
     pub atol: f64,
@@ -82,16 +90,44 @@ impl Comparison {
 /// ends it before anything is simulated; a run that fails numerically is a row that says
 /// so. `note` hears the progress and what each model holds quasi-static.
 pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Error> {
-    let load = crate::model::LoadOptions {
-        quasi_static: req.quasi_static.to_vec(),
-        quasi_static_optional: true,
-        ..Default::default()
+    let n = req.files.len();
+    let per_model = |given: &[String], what: &str| -> Result<(), Error> {
+        match given.len() {
+            0 => Ok(()),
+            k if k == n || (k == 1 && what == "--params") => Ok(()),
+            k => Err(Error::Usage(format!(
+                "{k} {what} given for {}: give {}one per model, in the models' order",
+                crate::error::count(n, "model"),
+                if what == "--params" {
+                    "one for all of them or "
+                } else {
+                    ""
+                }
+            ))),
+        }
     };
+    per_model(req.labels, "--label")?;
+    per_model(req.params, "--params")?;
     let mut models = Vec::new();
-    for file in req.files {
+    for (k, file) in req.files.iter().enumerate() {
+        let params = match req.params {
+            [] => None,
+            [all] => Some(all),
+            each => Some(&each[k]),
+        };
+        let load = crate::model::LoadOptions {
+            params: params.filter(|p| *p != "-").cloned(),
+            set: req.set.to_vec(),
+            quasi_static: req.quasi_static.to_vec(),
+            quasi_static_optional: true,
+            ..Default::default()
+        };
         let r = crate::model::load(file, &load)?;
-        let ss = crate::model::derive(&r, false)?;
-        crate::files::refuse_sources(&r, &ss, &[], &[req.plot])?;
+        let mut ss = crate::model::derive(&r, false)?;
+        crate::files::refuse_sources(&r, &ss, &[load.params.as_deref()], &[req.plot])?;
+        if let Some(label) = req.labels.get(k) {
+            ss.name = label.clone();
+        }
         models.push((file.clone(), ss));
     }
     quasi_static_somewhere(req.quasi_static, &models, note).map_err(Error::Usage)?;
@@ -114,7 +150,7 @@ pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Erro
                 audit: false,
                 t_end: None,
                 options: shhs_runtime::Options {
-                    method: shhs_runtime::Method::Bdf,
+                    method: req.method,
                     rtol: req.rtol,
                     atol: req.atol,
                     ..Default::default()

@@ -98,6 +98,20 @@ enum Command {
         /// Bars of fuel, E_in and η_EE, and the output power against time, as SVG.
         #[arg(long, value_name = "SVG")]
         plot: Option<String>,
+        /// The name of a model in the table and the SVG, once per model in their order
+        /// (to tell two runs of one model apart).
+        #[arg(long = "label", value_name = "NAME")]
+        labels: Vec<String>,
+        /// A parameter file: once for every model, or once per model in their order
+        /// (`-` for none).
+        #[arg(long = "params", value_name = "FILE")]
+        params: Vec<String>,
+        /// `NAME=VALUE` (units accepted) for every model; each model must have NAME.
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// The integrator.
+        #[arg(long, value_enum, default_value = "bdf")]
+        method: SweepMethod,
         #[command(flatten)]
         tolerances: Tolerances,
         #[arg(long, value_enum, default_value = "text")]
@@ -194,15 +208,25 @@ pub fn run() -> i32 {
             files,
             cycles,
             plot,
+            labels,
+            params,
+            set,
+            method,
             tolerances,
             format,
             quasi_static,
         } => commands::compare(
-            &files,
-            &cycles,
+            &commands::CompareArgs {
+                files: &files,
+                labels: &labels,
+                params: &params,
+                set: &set,
+                method: method.into(),
+                cycles: &cycles,
+                quasi_static: &quasi_static,
+            },
             plot.as_deref(),
             &tolerances,
-            &quasi_static,
             format == Format::Json,
         ),
         Command::Merge { inputs, output } => {

@@ -728,6 +728,70 @@ fn compare_tabulates_what_simulate_computes() {
     assert_eq!(code, 2, "{err}");
 }
 
+/// `compare` puts a baseline beside an optimum of the same model: a parameter file per
+/// model (`-` for none), a label per model, the integrator chosen; each row is what
+/// `simulate` gives with the same file and integrator.
+#[test]
+fn compare_tells_two_parameter_sets_of_one_model_apart() {
+    let (code, out, err) = shhs(&[
+        "compare",
+        "models/shhs.shhs",
+        "models/shhs.shhs",
+        "--params",
+        "-",
+        "--params",
+        "models/shhs-table5.params",
+        "--label",
+        "sound",
+        "--label",
+        "Table 5",
+        "--method",
+        "rodas4",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&out).expect("json");
+    let models: Vec<&str> = rows.iter().map(|r| r["model"].as_str().unwrap()).collect();
+    assert_eq!(models, ["sound", "Table 5"]);
+    let (code, alone, err) = shhs(&[
+        "simulate",
+        "models/shhs.shhs",
+        "--params",
+        "models/shhs-table5.params",
+        "--method",
+        "rodas4",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let alone: serde_json::Value = serde_json::from_str(&alone).unwrap();
+    assert_eq!(rows[1]["E_in_J"], alone["final_integrals_SI"]["E_in"]);
+    assert_ne!(rows[0]["E_in_J"], rows[1]["E_in_J"]);
+    // A label or parameter file short of one per model is a usage error, before any run.
+    let (code, _, err) = shhs(&[
+        "compare",
+        "models/shhs.shhs",
+        "models/phhs.shhs",
+        "--label",
+        "a",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("1 --label given for 2 models"), "{err}");
+    let (code, _, err) = shhs(&[
+        "compare",
+        "models/shhs.shhs",
+        "models/phhs.shhs",
+        "models/conventional.shhs",
+        "--params",
+        "-",
+        "--params",
+        "-",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(!err.contains("[1/"), "ran before refusing: {err}");
+}
+
 /// A `--params` file, a map's table and a second output of the same run are not written
 /// over either (issue 16, item 12): exit 2, every file as it was.
 #[test]
