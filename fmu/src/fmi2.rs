@@ -3,6 +3,7 @@
 
 use crate::boundary::*;
 use crate::instance::{Instance, Phase};
+use crate::shared;
 use shhs::fmu::description::Kind;
 use std::ffi::{c_char, c_int, c_void, CString};
 
@@ -95,10 +96,7 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
     _n: usize,
     _categories: *const *const c_char,
 ) -> Status {
-    with(c, "fmi2SetDebugLogging", |comp| {
-        comp.sink.logging = flag(on);
-        Ok(OK)
-    })
+    shared::set_debug_logging(c, "fmi2SetDebugLogging", on != 0)
 }
 
 /// # Safety
@@ -132,29 +130,21 @@ pub unsafe extern "C" fn fmi2EnterInitializationMode(c: *mut c_void) -> Status {
 /// `c` is a component from `fmi2Instantiate`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2ExitInitializationMode(c: *mut c_void) -> Status {
-    with(c, "fmi2ExitInitializationMode", |comp| {
-        comp.instance.start().map(|()| OK)
-    })
+    shared::exit_initialization_mode(c, "fmi2ExitInitializationMode")
 }
 
 /// # Safety
 /// `c` is a component from `fmi2Instantiate`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Terminate(c: *mut c_void) -> Status {
-    with(c, "fmi2Terminate", |comp| {
-        comp.instance.phase = Phase::Terminated;
-        Ok(OK)
-    })
+    shared::terminate(c, "fmi2Terminate")
 }
 
 /// # Safety
 /// `c` is a component from `fmi2Instantiate`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> Status {
-    with(c, "fmi2Reset", |comp| {
-        comp.instance.reset();
-        Ok(OK)
-    })
+    shared::reset(c, "fmi2Reset")
 }
 
 /// # Safety
@@ -166,13 +156,7 @@ pub unsafe extern "C" fn fmi2GetReal(
     n: usize,
     value: *mut f64,
 ) -> Status {
-    with(c, "fmi2GetReal", |comp| {
-        let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
-        for (r, v) in vr.iter().zip(value.iter_mut()) {
-            *v = comp.instance.get_real(*r)?;
-        }
-        Ok(OK)
-    })
+    shared::get_reals(c, "fmi2GetReal", vr, n, value, n)
 }
 
 /// # Safety
@@ -184,13 +168,7 @@ pub unsafe extern "C" fn fmi2SetReal(
     n: usize,
     value: *const f64,
 ) -> Status {
-    with(c, "fmi2SetReal", |comp| {
-        let (vr, value) = (slice(vr, n)?, slice(value, n)?);
-        for (r, v) in vr.iter().zip(value) {
-            comp.instance.set_real(*r, *v)?;
-        }
-        Ok(OK)
-    })
+    shared::set_reals(c, "fmi2SetReal", vr, n, value, n)
 }
 
 /// # Safety
@@ -396,9 +374,7 @@ pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
 /// `c` is a component from `fmi2Instantiate`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetTime(c: *mut c_void, t: f64) -> Status {
-    with(c, "fmi2SetTime", |comp| {
-        comp.instance.set_time(t).map(|()| OK)
-    })
+    shared::set_time(c, "fmi2SetTime", t)
 }
 
 /// # Safety
@@ -409,46 +385,28 @@ pub unsafe extern "C" fn fmi2SetContinuousStates(
     x: *const f64,
     nx: usize,
 ) -> Status {
-    with(c, "fmi2SetContinuousStates", |comp| {
-        expect(nx, comp.instance.layout().states, "states")?;
-        comp.instance.set_states(slice(x, nx)?);
-        Ok(OK)
-    })
+    shared::set_continuous_states(c, "fmi2SetContinuousStates", x, nx)
 }
 
 /// # Safety
 /// `dx` has room for `nx` values.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetDerivatives(c: *mut c_void, dx: *mut f64, nx: usize) -> Status {
-    with(c, "fmi2GetDerivatives", |comp| {
-        expect(nx, comp.instance.layout().states, "derivatives")?;
-        comp.instance
-            .get_derivatives(slice_mut(dx, nx)?)
-            .map(|()| OK)
-    })
+    shared::get_derivatives(c, "fmi2GetDerivatives", dx, nx)
 }
 
 /// # Safety
 /// `g` has room for `ni` values.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetEventIndicators(c: *mut c_void, g: *mut f64, ni: usize) -> Status {
-    with(c, "fmi2GetEventIndicators", |comp| {
-        expect(ni, comp.instance.events(), "event indicators")?;
-        comp.instance
-            .event_indicators(slice_mut(g, ni)?)
-            .map(|()| OK)
-    })
+    shared::get_event_indicators(c, "fmi2GetEventIndicators", g, ni)
 }
 
 /// # Safety
 /// `x` has room for `nx` values.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetContinuousStates(c: *mut c_void, x: *mut f64, nx: usize) -> Status {
-    with(c, "fmi2GetContinuousStates", |comp| {
-        expect(nx, comp.instance.layout().states, "states")?;
-        slice_mut(x, nx)?.copy_from_slice(comp.instance.states());
-        Ok(OK)
-    })
+    shared::get_continuous_states(c, "fmi2GetContinuousStates", x, nx)
 }
 
 /// # Safety
@@ -459,11 +417,7 @@ pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
     x: *mut f64,
     nx: usize,
 ) -> Status {
-    with(c, "fmi2GetNominalsOfContinuousStates", |comp| {
-        expect(nx, comp.instance.layout().states, "states")?;
-        slice_mut(x, nx)?.copy_from_slice(comp.instance.nominals());
-        Ok(OK)
-    })
+    shared::get_nominals(c, "fmi2GetNominalsOfContinuousStates", x, nx)
 }
 
 // ---- Co-simulation ----

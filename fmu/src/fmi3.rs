@@ -6,6 +6,7 @@
 
 use crate::boundary::*;
 use crate::instance::{Instance, Phase};
+use crate::shared;
 use shhs::fmu::description::Kind;
 use std::ffi::{c_char, c_void, CString};
 
@@ -141,10 +142,7 @@ pub unsafe extern "C" fn fmi3SetDebugLogging(
     _n: usize,
     _categories: *const *const c_char,
 ) -> Status {
-    with(c, "fmi3SetDebugLogging", |comp| {
-        comp.sink.logging = on != 0;
-        Ok(OK)
-    })
+    shared::set_debug_logging(c, "fmi3SetDebugLogging", on != 0)
 }
 
 /// # Safety
@@ -170,9 +168,7 @@ pub unsafe extern "C" fn fmi3EnterInitializationMode(
 /// `c` is an instance from an `fmi3Instantiate…`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3ExitInitializationMode(c: *mut c_void) -> Status {
-    with(c, "fmi3ExitInitializationMode", |comp| {
-        comp.instance.start().map(|()| OK)
-    })
+    shared::exit_initialization_mode(c, "fmi3ExitInitializationMode")
 }
 
 /// # Safety
@@ -186,20 +182,14 @@ pub unsafe extern "C" fn fmi3EnterEventMode(c: *mut c_void) -> Status {
 /// `c` is an instance from an `fmi3Instantiate…`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3Terminate(c: *mut c_void) -> Status {
-    with(c, "fmi3Terminate", |comp| {
-        comp.instance.phase = Phase::Terminated;
-        Ok(OK)
-    })
+    shared::terminate(c, "fmi3Terminate")
 }
 
 /// # Safety
 /// `c` is an instance from an `fmi3Instantiate…`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3Reset(c: *mut c_void) -> Status {
-    with(c, "fmi3Reset", |comp| {
-        comp.instance.reset();
-        Ok(OK)
-    })
+    shared::reset(c, "fmi3Reset")
 }
 
 /// # Safety
@@ -212,18 +202,7 @@ pub unsafe extern "C" fn fmi3GetFloat64(
     value: *mut f64,
     n_values: usize,
 ) -> Status {
-    with(c, "fmi3GetFloat64", |comp| {
-        expect(
-            n_values,
-            n,
-            "values for the value references (every variable is a scalar)",
-        )?;
-        let (vr, value) = (slice(vr, n)?, slice_mut(value, n)?);
-        for (r, v) in vr.iter().zip(value.iter_mut()) {
-            *v = comp.instance.get_real(*r)?;
-        }
-        Ok(OK)
-    })
+    shared::get_reals(c, "fmi3GetFloat64", vr, n, value, n_values)
 }
 
 /// # Safety
@@ -236,18 +215,7 @@ pub unsafe extern "C" fn fmi3SetFloat64(
     value: *const f64,
     n_values: usize,
 ) -> Status {
-    with(c, "fmi3SetFloat64", |comp| {
-        expect(
-            n_values,
-            n,
-            "values for the value references (every variable is a scalar)",
-        )?;
-        let (vr, value) = (slice(vr, n)?, slice(value, n)?);
-        for (r, v) in vr.iter().zip(value) {
-            comp.instance.set_real(*r, *v)?;
-        }
-        Ok(OK)
-    })
+    shared::set_reals(c, "fmi3SetFloat64", vr, n, value, n_values)
 }
 
 /// The getters and setters of the types the model has no variable of: any value
@@ -426,9 +394,7 @@ pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
 /// `c` is an instance from an `fmi3Instantiate…`.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3SetTime(c: *mut c_void, t: f64) -> Status {
-    with(c, "fmi3SetTime", |comp| {
-        comp.instance.set_time(t).map(|()| OK)
-    })
+    shared::set_time(c, "fmi3SetTime", t)
 }
 
 /// # Safety
@@ -439,11 +405,7 @@ pub unsafe extern "C" fn fmi3SetContinuousStates(
     x: *const f64,
     nx: usize,
 ) -> Status {
-    with(c, "fmi3SetContinuousStates", |comp| {
-        expect(nx, comp.instance.layout().states, "states")?;
-        comp.instance.set_states(slice(x, nx)?);
-        Ok(OK)
-    })
+    shared::set_continuous_states(c, "fmi3SetContinuousStates", x, nx)
 }
 
 /// # Safety
@@ -454,35 +416,21 @@ pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
     dx: *mut f64,
     nx: usize,
 ) -> Status {
-    with(c, "fmi3GetContinuousStateDerivatives", |comp| {
-        expect(nx, comp.instance.layout().states, "derivatives")?;
-        comp.instance
-            .get_derivatives(slice_mut(dx, nx)?)
-            .map(|()| OK)
-    })
+    shared::get_derivatives(c, "fmi3GetContinuousStateDerivatives", dx, nx)
 }
 
 /// # Safety
 /// `g` has room for `ni` values.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3GetEventIndicators(c: *mut c_void, g: *mut f64, ni: usize) -> Status {
-    with(c, "fmi3GetEventIndicators", |comp| {
-        expect(ni, comp.instance.events(), "event indicators")?;
-        comp.instance
-            .event_indicators(slice_mut(g, ni)?)
-            .map(|()| OK)
-    })
+    shared::get_event_indicators(c, "fmi3GetEventIndicators", g, ni)
 }
 
 /// # Safety
 /// `x` has room for `nx` values.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3GetContinuousStates(c: *mut c_void, x: *mut f64, nx: usize) -> Status {
-    with(c, "fmi3GetContinuousStates", |comp| {
-        expect(nx, comp.instance.layout().states, "states")?;
-        slice_mut(x, nx)?.copy_from_slice(comp.instance.states());
-        Ok(OK)
-    })
+    shared::get_continuous_states(c, "fmi3GetContinuousStates", x, nx)
 }
 
 /// # Safety
@@ -493,11 +441,7 @@ pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
     x: *mut f64,
     nx: usize,
 ) -> Status {
-    with(c, "fmi3GetNominalsOfContinuousStates", |comp| {
-        expect(nx, comp.instance.layout().states, "states")?;
-        slice_mut(x, nx)?.copy_from_slice(comp.instance.nominals());
-        Ok(OK)
-    })
+    shared::get_nominals(c, "fmi3GetNominalsOfContinuousStates", x, nx)
 }
 
 /// # Safety

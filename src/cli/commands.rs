@@ -313,38 +313,9 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
 
 /// Every model over every cycle: the table (or JSON) printed and the SVG written even
 /// when a run failed (its row says where); that is then the error.
-/// What `compare` runs, as its options say.
-pub struct CompareArgs<'a> {
-    pub files: &'a [String],
-    pub labels: &'a [String],
-    pub params: &'a [String],
-    pub set: &'a [String],
-    pub method: shhs_runtime::Method,
-    pub cycles: &'a [String],
-    pub quasi_static: &'a [String],
-}
-
-pub fn compare(
-    a: &CompareArgs,
-    plot: Option<&str>,
-    tolerances: &Tolerances,
-    json: bool,
-) -> Result<(), Error> {
-    let (rtol, atol) = tolerances.checked()?;
-    let cycles = a.cycles;
-    let req = crate::compare::Request {
-        files: a.files,
-        labels: a.labels,
-        params: a.params,
-        set: a.set,
-        method: a.method,
-        cycles,
-        rtol,
-        atol,
-        quasi_static: a.quasi_static,
-        plot,
-    };
-    let c = crate::compare::run(&req, &mut |note| eprintln!("{note}"))?;
+pub fn compare(req: &crate::compare::Request, json: bool) -> Result<(), Error> {
+    let (plot, cycles) = (req.plot, req.cycles);
+    let c = crate::compare::run(req, &mut |note| eprintln!("{note}"))?;
     if let Some(path) = plot {
         let svg = crate::compare::svg(&c.rows, &c.names, cycles);
         crate::output::write(path, &svg).map_err(Error::Usage)?;

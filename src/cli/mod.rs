@@ -215,20 +215,21 @@ pub fn run() -> i32 {
             tolerances,
             format,
             quasi_static,
-        } => commands::compare(
-            &commands::CompareArgs {
+        } => tolerances.checked().and_then(|(rtol, atol)| {
+            let req = crate::compare::Request {
                 files: &files,
                 labels: &labels,
                 params: &params,
                 set: &set,
                 method: method.into(),
                 cycles: &cycles,
+                rtol,
+                atol,
                 quasi_static: &quasi_static,
-            },
-            plot.as_deref(),
-            &tolerances,
-            format == Format::Json,
-        ),
+                plot: plot.as_deref(),
+            };
+            commands::compare(&req, format == Format::Json)
+        }),
         Command::Merge { inputs, output } => {
             crate::study::merge(&inputs, &output).map(|text| commands::print(&text))
         }

@@ -305,29 +305,20 @@ fn xml2(
 ) -> String {
     let vars = variables(ss);
     let layout = Layout::of(ss, events);
-    let id = identifier(&ss.name);
     let mut x = String::new();
-    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        x,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{guid}" description="{}" generationTool="shhs {}" variableNamingConvention="flat" numberOfEventIndicators="{events}">"#,
-        esc(&ss.name),
-        esc(&format!("bond graph model {} compiled by shhs", ss.name)),
-        env!("CARGO_PKG_VERSION"),
-    );
     let common = r#"canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="false" canSerializeFMUstate="false" providesDirectionalDerivative="false""#;
-    if kind.me() {
-        let _ = writeln!(
-            x,
-            r#"  <ModelExchange modelIdentifier="{id}" completedIntegratorStepNotNeeded="true" {common}/>"#
-        );
-    }
-    if kind.cs() {
-        let _ = writeln!(
-            x,
-            r#"  <CoSimulation modelIdentifier="{id}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" {common}/>"#
-        );
-    }
+    opening(
+        &mut x,
+        ss,
+        kind,
+        "2.0",
+        &format!(r#"guid="{guid}""#),
+        &format!(r#"numberOfEventIndicators="{events}""#),
+        &format!(r#"completedIntegratorStepNotNeeded="true" {common}"#),
+        &format!(
+            r#"canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" {common}"#
+        ),
+    );
     unit_definitions(&mut x, &[], &vars);
     default_experiment(&mut x, e);
     let _ = writeln!(x, "  <ModelVariables>");
@@ -406,29 +397,20 @@ fn xml3(
 ) -> String {
     let vars = variables(ss);
     let layout = Layout::of(ss, events);
-    let id = identifier(&ss.name);
     let mut x = String::new();
-    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        x,
-        r#"<fmiModelDescription fmiVersion="3.0" modelName="{}" instantiationToken="{token}" description="{}" generationTool="shhs {}" variableNamingConvention="flat">"#,
-        esc(&ss.name),
-        esc(&format!("bond graph model {} compiled by shhs", ss.name)),
-        env!("CARGO_PKG_VERSION"),
-    );
     let common = r#"canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false""#;
-    if kind.me() {
-        let _ = writeln!(
-            x,
-            r#"  <ModelExchange modelIdentifier="{id}" needsCompletedIntegratorStep="false" {common}/>"#
-        );
-    }
-    if kind.cs() {
-        let _ = writeln!(
-            x,
-            r#"  <CoSimulation modelIdentifier="{id}" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" hasEventMode="false" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" {common}/>"#
-        );
-    }
+    opening(
+        &mut x,
+        ss,
+        kind,
+        "3.0",
+        &format!(r#"instantiationToken="{token}""#),
+        "",
+        &format!(r#"needsCompletedIntegratorStep="false" {common}"#),
+        &format!(
+            r#"canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" hasEventMode="false" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" {common}"#
+        ),
+    );
     // The time's unit, which FMI 3.0 lists as a variable's.
     unit_definitions(&mut x, &[("s", Dim::new(0, 0, 1, 0))], &vars);
     default_experiment(&mut x, e);
@@ -502,6 +484,43 @@ fn xml3(
     let _ = writeln!(x, "  </ModelStructure>");
     let _ = writeln!(x, "</fmiModelDescription>");
     x
+}
+
+/// The XML declaration, the root element's opening and the interface elements, which both
+/// versions write alike but for their attributes: `identity` (the GUID or the token) after
+/// the model's name, `more` at the end; `me` and `cs` those of the `ModelExchange` and
+/// `CoSimulation` elements after `modelIdentifier`.
+#[allow(clippy::too_many_arguments)]
+fn opening(
+    x: &mut String,
+    ss: &StateSpace,
+    kind: Kind,
+    version: &str,
+    identity: &str,
+    more: &str,
+    me: &str,
+    cs: &str,
+) {
+    let id = identifier(&ss.name);
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="{version}" modelName="{}" {identity} description="{}" generationTool="shhs {}" variableNamingConvention="flat"{}>"#,
+        esc(&ss.name),
+        esc(&format!("bond graph model {} compiled by shhs", ss.name)),
+        env!("CARGO_PKG_VERSION"),
+        if more.is_empty() {
+            String::new()
+        } else {
+            format!(" {more}")
+        },
+    );
+    if kind.me() {
+        let _ = writeln!(x, r#"  <ModelExchange modelIdentifier="{id}" {me}/>"#);
+    }
+    if kind.cs() {
+        let _ = writeln!(x, r#"  <CoSimulation modelIdentifier="{id}" {cs}/>"#);
+    }
 }
 
 /// The name of event indicator `k` (FMI 3.0): brackets, which no name of a model has.
