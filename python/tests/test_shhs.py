@@ -213,22 +213,37 @@ def test_a_sweeps_progress_is_told_to_a_callback_in_order_and_its_exception_rais
     assert len(df) == 8 and "5 resumed" not in df.attrs["report"] and "3 resumed" in df.attrs["report"]
 
 
-def test_ctrl_c_stops_a_sweep_and_keeps_its_rows(tmp_path):
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT raising KeyboardInterrupt, as in an interactive interpreter or a notebook.
+    A process started in the background inherits SIGINT ignored, and then Python leaves
+    it so and `_thread.interrupt_main()` does nothing."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_stops_a_sweep_and_keeps_its_rows(tmp_path, ctrl_c_raises):
     import _thread
-    import threading
 
     m = shhs.load("tests/models/divider.shhs")
     out = tmp_path / "big.csv"
-    # Ctrl-C, as the interpreter sees it, a moment into a sweep of 19,001 designs.
-    threading.Timer(0.5, _thread.interrupt_main).start()
+
+    def ctrl_c_at_the_100th(done, total):
+        # Ctrl-C, as the interpreter sees it, 100 designs into a sweep of 19,001.
+        if done == 100:
+            _thread.interrupt_main()
+
     with pytest.raises(KeyboardInterrupt):
-        m.sweep(str(out), var="R1=0.5..10:0.0005", t_end="1 s", acc_mass=0, progress=False)
+        m.sweep(str(out), var="R1=0.5..10:0.0005", t_end="1 s", acc_mass=0, progress=ctrl_c_at_the_100th)
     rows = [r for r in (tmp_path / "big.csv.partial").read_text().splitlines() if r and not r.startswith("#")]
     assert 1 < len(rows) < 1 + 19001
     assert not out.exists()
 
 
-def test_ctrl_c_stops_an_optimisation_at_its_next_iterate(tmp_path):
+def test_ctrl_c_stops_an_optimisation_at_its_next_iterate(tmp_path, ctrl_c_raises):
     import _thread
     import threading
 
