@@ -55,6 +55,21 @@ pub struct Instance {
     next_step: Option<f64>,
 }
 
+/// Evaluate at the current point with `f`. In co-simulation the loops' last solution
+/// (the next Newton iteration's start) is put back as the step left it, so reading
+/// derivatives, outputs or event indicators between steps changes nothing of the run: it
+/// is `shhs simulate`'s.
+fn evaluate<R>(engine: &mut Engine, kind: Kind, f: impl FnOnce(&mut Simulation) -> R) -> R {
+    engine.with_dependent_mut(|_, sim| {
+        let z = (kind == Kind::CoSimulation).then(|| sim.z.clone());
+        let r = f(sim);
+        if let Some(z) = z {
+            sim.z = z;
+        }
+        r
+    })
+}
+
 /// A failure, in words for the importer's log.
 pub type Failed = String;
 
@@ -247,32 +262,14 @@ impl Instance {
 
     fn derivatives(&mut self) -> Result<(), Failed> {
         let (t, x, dx) = (self.t, &self.x, &mut self.dx);
-        let keep = self.kind == Kind::CoSimulation;
-        let r = self.engine.with_dependent_mut(|_, sim| {
-            let z = keep.then(|| sim.z.clone());
-            let r = sim.rhs(t, x, dx);
-            if let Some(z) = z {
-                sim.z = z;
-            }
-            r
-        });
+        let r = evaluate(&mut self.engine, self.kind, |sim| sim.rhs(t, x, dx));
         r.map_err(|e| self.at(t, &e.message))
     }
 
-    /// The outputs at the current point. In co-simulation the loops' last solution (the
-    /// next Newton iteration's start) is left as the step left it, so reading the
-    /// outputs between steps changes nothing of the run: it is `shhs simulate`'s.
+    /// The outputs at the current point.
     fn outputs(&mut self) -> Result<(), Failed> {
         let (t, x, out) = (self.t, &self.x, &mut self.out);
-        let keep = self.kind == Kind::CoSimulation;
-        let r = self.engine.with_dependent_mut(|_, sim| {
-            let z = keep.then(|| sim.z.clone());
-            let r = sim.outputs(t, x, out);
-            if let Some(z) = z {
-                sim.z = z;
-            }
-            r
-        });
+        let r = evaluate(&mut self.engine, self.kind, |sim| sim.outputs(t, x, out));
         r.map_err(|e| self.at(t, &e.message))
     }
 
@@ -301,15 +298,7 @@ impl Instance {
 
     pub fn event_indicators(&mut self, g: &mut [f64]) -> Result<(), Failed> {
         let (t, x) = (self.t, &self.x);
-        let keep = self.kind == Kind::CoSimulation;
-        let r = self.engine.with_dependent_mut(|_, sim| {
-            let z = keep.then(|| sim.z.clone());
-            let r = sim.conditions(t, x, g);
-            if let Some(z) = z {
-                sim.z = z;
-            }
-            r
-        });
+        let r = evaluate(&mut self.engine, self.kind, |sim| sim.conditions(t, x, g));
         r.map_err(|e| self.at(t, &e.message))
     }
 
