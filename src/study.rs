@@ -71,7 +71,24 @@ pub struct OptimizeRequest {
     pub history: Option<String>,
     /// Set by the caller to stop the searches at their next iterate (Python's Ctrl-C).
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// The caller's own progress report (the Python package's callback), told every
+    /// iterate instead of the lines on stderr.
+    pub on_iterate: Option<OnIterate>,
 }
+
+/// Where an iterate told to [`OnIterate`] comes from.
+#[derive(Clone, Copy, Debug)]
+pub struct Origin {
+    /// `"bfgs"` or `"nelder-mead"`.
+    pub method: &'static str,
+    /// Which start (0 for the model's design), for BFGS from several starts.
+    pub start: usize,
+}
+
+/// Told after every iterate of a search (from the searches' threads, one at a time per
+/// search), with the problem that names its design variables; returns whether to go on. A search stopped so ends at that iterate, as by
+/// `stop`.
+pub type OnIterate = std::sync::Arc<dyn Fn(Origin, &Problem, &bfgs::Iterate) -> bool + Send + Sync>;
 
 pub struct SweepRequest {
     pub common: Common,
@@ -213,9 +230,12 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
     }
     let mut best_hist: Option<Vec<bfgs::Iterate>> = None;
     let mut timing = String::new();
+    let quiet = req.on_iterate.is_some();
     if matches!(req.method, Method::Bfgs | Method::Both) {
-        eprintln!("BFGS (exact gradients from forward sensitivities):");
-        eprintln!("{}", report::history(p, &[]).trim_end());
+        if !quiet {
+            eprintln!("BFGS (exact gradients from forward sensitivities):");
+            eprintln!("{}", report::history(p, &[]).trim_end());
+        }
         let t = Instant::now();
         let o = bfgs::Options {
             max_evaluations: req.max_evaluations,
@@ -229,12 +249,17 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
             .par_iter()
             .enumerate()
             .map(|(k, x)| {
+                let origin = Origin {
+                    method: "bfgs",
+                    start: k,
+                };
                 bfgs::minimise(&ev, x, &o, &mut |it| {
-                    let line = report::line(p, it);
-                    if several {
-                        eprintln!("[start {}] {line}", k + 1);
+                    if req.on_iterate.is_some() {
+                        tell(req, p, origin, it);
+                    } else if several {
+                        eprintln!("[start {}] {}", k + 1, report::line(p, it));
                     } else {
-                        eprintln!("{line}");
+                        eprintln!("{}", report::line(p, it));
                     }
                 })
             })
@@ -278,15 +303,27 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
         best_hist = Some(outcome.history);
     }
     if matches!(req.method, Method::NelderMead | Method::Both) {
-        eprintln!("Nelder–Mead (derivative-free):");
+        if !quiet {
+            eprintln!("Nelder–Mead (derivative-free):");
+        }
         let t = Instant::now();
+        let origin = Origin {
+            method: "nelder-mead",
+            start: 0,
+        };
         let (hist, n) = simplex::minimise(
             &ev,
             &x0,
             req.max_evaluations.max(4 * p.vars.len()),
             1.0,
             req.stop.as_deref(),
-            &mut |it| eprintln!("{}", report::line(p, it)),
+            &mut |it| {
+                if quiet {
+                    tell(req, p, origin, it);
+                } else {
+                    eprintln!("{}", report::line(p, it));
+                }
+            },
         )
         .map_err(failed)?;
         let wall = t.elapsed().as_secs_f64();
@@ -336,6 +373,18 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
         crate::output::write(path, &csv).map_err(failed)?;
     }
     Ok(out)
+}
+
+/// An iterate told to the caller's `on_iterate`; a refusal stops the searches as `stop`
+/// does (so `stop` must be given with `on_iterate`).
+fn tell(req: &OptimizeRequest, p: &Problem, origin: Origin, it: &bfgs::Iterate) {
+    if let Some(f) = &req.on_iterate {
+        if !f(origin, p, it) {
+            if let Some(stop) = &req.stop {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
 }
 
 /// The model compiled, with the sensitivities to these parameters.
@@ -434,8 +483,13 @@ pub struct Best {
 
 /// `sweep --quasi-static … --verify N`: the best designs simulated again with the model as
 /// written (`ss`: no storage held), beside the reduced model's objective. The reduced
-/// model is for the search, the full one for the verdict.
-pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<String, Error> {
+/// model is for the search, the full one for the verdict. The report, and each design's
+/// full evaluation (in `best`'s order).
+pub fn verify(
+    ss: &StateSpace,
+    req: &SweepRequest,
+    best: &[Best],
+) -> Result<(String, Vec<crate::design::Evaluation>), Error> {
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let model = compile(ss, Vec::new())?;
@@ -448,8 +502,11 @@ pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Stri
         "the {} best designs again with the model as written (no storage quasi-static):\n",
         best.len()
     );
+    let mut full = Vec::with_capacity(best.len());
     for b in best {
-        eprintln!("verify: design #{}", b.index);
+        if req.on_design.is_none() {
+            eprintln!("verify: design #{}", b.index);
+        }
         let e = ev.evaluate(&b.design, false, false);
         let mut line = format!(
             "  #{:<8} quasi-static {:.6}  full {:.6}  ({:+.2e})",
@@ -468,8 +525,9 @@ pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Stri
         }
         out.push_str(&line);
         out.push('\n');
+        full.push(e);
     }
-    Ok(out)
+    Ok((out, full))
 }
 
 fn best_table(p: &Problem, best: &[Best]) -> String {

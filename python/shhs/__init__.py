@@ -135,7 +135,8 @@ class Model:
               t_end: Optional[Quantity] = None, rtol: float = 1e-6, atol: float = 1e-10,
               method: str = "rodas4", resume: bool = False, shard: Optional[str] = None,
               threads: Optional[int] = None,
-              progress: Union[None, bool, Callable[[int, int], Any]] = None):
+              progress: Union[None, bool, Callable[[int, int], Any]] = None,
+              verify: int = 0):
         """``shhs sweep``: every design of the grid (``var=["V_a=8L..20L:4L", …]``, or
         the model's ``design`` ranges), on all cores, written to ``output`` as it goes
         (``resume=True`` goes on with an interrupted one; ``shard="K/N"`` takes a part).
@@ -146,7 +147,13 @@ class Model:
         callable ``progress(done, total)``, called after every design with the designs
         done and to do in this run (from the sweep's threads, one call at a time). An
         exception it raises, or Ctrl-C (``KeyboardInterrupt``), stops the sweep and is raised:
-        the rows done stay in ``output + ".partial"``, and ``resume=True`` goes on."""
+        the rows done stay in ``output + ".partial"``, and ``resume=True`` goes on.
+
+        ``verify=N`` (a model loaded with ``quasi_static``): the N best designs are
+        simulated again with the model as written, the reduced model having done the
+        searching. ``df.attrs["verified"]`` lists them, best first: ``index`` (the row's),
+        ``quasi_static`` and ``full`` (the objective of each), ``eta`` (full),
+        ``feasible`` and ``why`` (what the full model violates)."""
         import pandas as pd
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
@@ -171,12 +178,14 @@ class Model:
         else:
             raise TypeError(f"progress={progress!r}: give True, False or a callable progress(done, total)")
         try:
-            report = self._core.sweep(words, str(output), method, bool(resume), shard, threads, callback)
+            report, verified = self._core.sweep(words, str(output), method, bool(resume), shard,
+                                                threads, callback, int(verify))
         finally:
             if bar is not None:
                 bar.close()
         df = pd.read_csv(output, comment="#")
         df.attrs["report"] = report
+        df.attrs["verified"] = verified
         return df
 
     def optimize(self, var: Union[None, str, Iterable[str]] = None, objective: str = "eta",
@@ -186,22 +195,57 @@ class Model:
                  cycle: Optional[str] = None, t_end: Optional[Quantity] = None,
                  rtol: float = 1e-6, atol: float = 1e-10, method: str = "bfgs",
                  max_evals: int = 60, starts: int = 1, history: Optional[str] = None,
-                 plot: Optional[str] = None) -> "Optimum":
+                 plot: Optional[str] = None,
+                 progress: Union[None, bool, Callable[[Dict[str, Any]], Any]] = None) -> "Optimum":
         """``shhs optimize``: projected BFGS with exact gradients (and/or Nelder–Mead)
         over the design variables' box, with the command line's objective and limits.
-        The iterations are printed on stderr as they come. Returns an :class:`Optimum`;
-        ``history`` and ``plot`` also write the iterations' CSV and the figures' SVG.
-        Ctrl-C (``KeyboardInterrupt``) stops the searches at their next iterate, writes
-        ``history`` as far as they got, and is raised."""
+        Returns an :class:`Optimum`; ``history`` and ``plot`` also write the iterations'
+        CSV and the figures' SVG.
+
+        ``progress``: by default the iterations are printed on stderr as they come;
+        ``True`` a tqdm bar of the evaluations spent against the budget, with the last
+        iterate's η_EE and merit (tqdm must be installed); ``False``
+        nothing; or a callable ``progress(iterate)``, called at every iterate with a dict:
+        ``method`` ("bfgs" or "nelder-mead"), ``start`` (which start, 0 for the model's
+        design), ``iteration``, ``evaluations``, ``trials``, ``merit``, ``eta``,
+        ``miss_rms``, ``feasible``, ``failure`` and ``design`` (SI, by name). An exception
+        it raises, or Ctrl-C (``KeyboardInterrupt``), stops the searches at that iterate,
+        writes ``history`` as far as they got, and is raised."""
         import pandas as pd
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
                        acc_mass, precharge_rule, cycle, t_end, rtol, atol)
-        with tempfile.TemporaryDirectory() as scratch:
-            path = str(history) if history else os.path.join(scratch, "history.csv")
-            report = self._core.optimize(words, method, int(max_evals), int(starts), path,
-                                         None if plot is None else str(plot))
-            table = pd.read_csv(path)
+        bar = None
+        if progress is True:
+            try:
+                from tqdm.auto import tqdm
+            except ImportError:
+                raise ImportError("progress=True draws a tqdm bar: `pip install tqdm`, or pass a callable") from None
+            # The evaluations' budget: max_evals per BFGS start, and as many for Nelder–Mead.
+            searches = (max(1, int(starts)) if method in ("bfgs", "both") else 0) + (method != "bfgs")
+            bar = tqdm(desc="optimize", unit="evaluation", total=int(max_evals) * searches)
+            spent: Dict[Any, int] = {}
+
+            def callback(it):
+                spent[(it["method"], it["start"])] = it["evaluations"]
+                bar.update(sum(spent.values()) - bar.n)
+                bar.set_postfix(eta=f"{100 * it['eta']:.2f} %", merit=f"{it['merit']:.6g}")
+        elif progress is False:
+            def callback(it):
+                pass
+        elif progress is None or callable(progress):
+            callback = progress
+        else:
+            raise TypeError(f"progress={progress!r}: give True, False or a callable progress(iterate)")
+        try:
+            with tempfile.TemporaryDirectory() as scratch:
+                path = str(history) if history else os.path.join(scratch, "history.csv")
+                report = self._core.optimize(words, method, int(max_evals), int(starts), path,
+                                             None if plot is None else str(plot), callback)
+                table = pd.read_csv(path)
+        finally:
+            if bar is not None:
+                bar.close()
         return Optimum(report, table)
 
 

@@ -30,7 +30,8 @@ class CompiledModel:
         shard: Optional[str],
         threads: Optional[int],
         progress: Optional[Callable[[int, int], Any]] = ...,
-    ) -> str: ...
+        verify: int = ...,
+    ) -> Tuple[str, List[Dict[str, Any]]]: ...
     def optimize(
         self,
         words: Dict[str, Any],
@@ -39,6 +40,7 @@ class CompiledModel:
         starts: int,
         history: str,
         plot: Optional[str],
+        progress: Optional[Callable[[Dict[str, Any]], Any]] = ...,
     ) -> str: ...
 
 def load(

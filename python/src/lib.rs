@@ -21,8 +21,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 #[pyclass(frozen, name = "CompiledModel", module = "shhs._shhs")]
 struct PyModel {
     file: String,
-    /// The parameter file it was loaded with: a study's output may not replace it.
-    params: Option<String>,
+    /// How it was loaded (its parameter file, which a study's output may not replace;
+    /// `sweep`'s `verify` loads it again without the storages held).
+    load: LoadOptions,
     resolved: Resolved,
     plain: Compiled,
     audited: OnceLock<Result<Compiled, String>>,
@@ -240,8 +241,10 @@ impl PyModel {
     /// shardable); the report. `progress(done, total)`, if given, is called after every
     /// design (from the sweep's threads, holding the GIL) instead of printing progress;
     /// an exception it raises stops the sweep (the designs being simulated finish, their
-    /// rows stay in the `.partial` file) and is raised.
-    #[pyo3(signature = (words, output, method, resume, shard, threads, progress=None))]
+    /// rows stay in the `.partial` file) and is raised. `verify` of the best designs are
+    /// simulated again with the model as written (the storages not held); the report,
+    /// and one dict per design verified.
+    #[pyo3(signature = (words, output, method, resume, shard, threads, progress=None, verify=0))]
     #[allow(clippy::too_many_arguments)]
     fn sweep(
         &self,
@@ -253,7 +256,8 @@ impl PyModel {
         shard: Option<String>,
         threads: Option<usize>,
         progress: Option<Py<PyAny>>,
-    ) -> PyResult<String> {
+        verify: usize,
+    ) -> PyResult<(String, Vec<Verified>)> {
         // The designs told so far (counted here, under the lock, so that the calls see
         // them in order) and the callback's first exception.
         let told: Arc<Mutex<(u64, Option<PyErr>)>> = Arc::default();
@@ -271,7 +275,13 @@ impl PyModel {
         });
         let stop = Arc::new(AtomicBool::new(false));
         let interrupted: Mutex<Option<PyErr>> = Mutex::new(None);
-        let run = || -> Result<String, Error> {
+        let run = || -> Result<(String, Vec<Verified>), Error> {
+            let held = !model::storage_names(&self.load.quasi_static).is_empty();
+            if verify > 0 && !held {
+                return Err(Error::Usage(
+                    "verify re-scores the best designs with the full model: load it with quasi_static".into(),
+                ));
+            }
             let mut common = self.common(words)?;
             common.options.method = match method.as_str() {
                 "rodas4" => Method::Rodas4,
@@ -301,7 +311,24 @@ impl PyModel {
             let (r, interrupt) =
                 py.detach(|| interruptible(&stop, || shhs::study::run_sweep(ss, &req)));
             *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
-            r.map(|(text, _)| text)
+            let (text, mut best) = r?;
+            if verify == 0 || best.is_empty() {
+                return Ok((text, Vec::new()));
+            }
+            let full = LoadOptions {
+                quasi_static: Vec::new(),
+                ..self.load.clone()
+            };
+            best.truncate(verify);
+            let checked = py.detach(|| -> Result<_, Error> {
+                let ss = model::derive(&model::load(&self.file, &full)?, false)?;
+                shhs::study::verify(&ss, &req, &best)
+            });
+            let (more, evaluations) = checked?;
+            let rows = (best.iter().zip(&evaluations))
+                .map(|(b, e)| Verified::new(b, e))
+                .collect();
+            Ok((text + &more, rows))
         };
         let report = run().map_err(|e| to_py(py, e));
         // Ctrl-C first, then the callback's exception: either is why the sweep stopped.
@@ -315,8 +342,11 @@ impl PyModel {
     }
 
     /// `shhs optimize`: the report; the iterations are written to `history` (CSV). Ctrl-C
-    /// stops the searches at their next iterate and is raised.
-    #[pyo3(signature = (words, method, max_evals, starts, history, plot))]
+    /// stops the searches at their next iterate and is raised. `progress(iterate)`, if
+    /// given, is called with a dict for every iterate (from the searches' threads,
+    /// holding the GIL) instead of printing them; an exception it raises stops the
+    /// searches at that iterate and is raised.
+    #[pyo3(signature = (words, method, max_evals, starts, history, plot, progress=None))]
     #[allow(clippy::too_many_arguments)]
     fn optimize(
         &self,
@@ -327,7 +357,27 @@ impl PyModel {
         starts: usize,
         history: String,
         plot: Option<String>,
+        progress: Option<Py<PyAny>>,
     ) -> PyResult<String> {
+        let raised: Arc<Mutex<Option<PyErr>>> = Arc::default();
+        let on_iterate = progress.map(|f| {
+            let raised = raised.clone();
+            Arc::new(
+                move |o: shhs::study::Origin,
+                      p: &shhs::design::Problem,
+                      it: &shhs::design::bfgs::Iterate| {
+                    let mut first = raised.lock().unwrap_or_else(|p| p.into_inner());
+                    if first.is_none() {
+                        *first = Python::attach(|py| {
+                            let told = iterate(py, o, p, it)?;
+                            f.call1(py, (told,)).map(drop)
+                        })
+                        .err();
+                    }
+                    first.is_none()
+                },
+            ) as shhs::study::OnIterate
+        });
         let stop = Arc::new(AtomicBool::new(false));
         let interrupted: Mutex<Option<PyErr>> = Mutex::new(None);
         let run = || -> Result<String, Error> {
@@ -351,6 +401,7 @@ impl PyModel {
                 plot,
                 history: Some(history.clone()),
                 stop: Some(stop.clone()),
+                on_iterate,
             };
             let ss = &self.plain.ss;
             let (r, interrupt) =
@@ -362,8 +413,38 @@ impl PyModel {
         if let Some(e) = interrupted.lock().unwrap_or_else(|p| p.into_inner()).take() {
             return Err(e);
         }
+        if let Some(e) = raised.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            return Err(e);
+        }
         report
     }
+}
+
+/// An iterate of a search as `optimize`'s `progress` gets it: where it comes from, its
+/// counts, merit, η_EE, trace miss, feasibility and design (SI, by name).
+fn iterate<'py>(
+    py: Python<'py>,
+    o: shhs::study::Origin,
+    p: &shhs::design::Problem,
+    it: &shhs::design::bfgs::Iterate,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("method", o.method)?;
+    d.set_item("start", o.start)?;
+    d.set_item("iteration", it.iteration)?;
+    d.set_item("evaluations", it.evaluations)?;
+    d.set_item("trials", it.trials)?;
+    d.set_item("merit", it.merit)?;
+    d.set_item("eta", it.eval.eta)?;
+    d.set_item("miss_rms", it.eval.miss_rms)?;
+    d.set_item("feasible", it.eval.feasible())?;
+    d.set_item("failure", it.eval.failure.as_deref())?;
+    let design = PyDict::new(py);
+    for (v, x) in p.vars.iter().zip(&it.eval.design) {
+        design.set_item(&v.name, x)?;
+    }
+    d.set_item("design", design)?;
+    Ok(d)
 }
 
 /// Run `f` on a thread of its own while this one, the caller's (Python's main thread, where
@@ -393,6 +474,36 @@ fn interruptible<T: Send>(stop: &AtomicBool, f: impl FnOnce() -> T + Send) -> (T
             Err(panic) => std::panic::resume_unwind(panic),
         }
     })
+}
+
+/// A design of a sweep's best simulated again with the model as written: a dict in Python.
+#[derive(IntoPyObject)]
+struct Verified {
+    /// The design's index in the grid (the row's `index`).
+    index: u64,
+    /// The objective found with the storages held, and with the model as written.
+    quasi_static: f64,
+    full: f64,
+    /// η_EE with the model as written.
+    eta: f64,
+    feasible: bool,
+    /// What makes it infeasible: violated limits, or the simulation's failure.
+    why: Vec<String>,
+}
+
+impl Verified {
+    fn new(b: &shhs::study::Best, e: &shhs::design::Evaluation) -> Verified {
+        Verified {
+            index: b.index,
+            quasi_static: b.objective,
+            full: e.objective,
+            eta: e.eta,
+            feasible: e.feasible(),
+            why: (e.violations.iter().cloned())
+                .chain(e.failure.clone())
+                .collect(),
+        }
+    }
 }
 
 /// A design study's words, as `optimize` and `sweep` take them on the command line.
@@ -437,7 +548,7 @@ impl PyModel {
     /// Refuse outputs that would replace what the study reads, or each other.
     fn refuse(&self, common: &shhs::study::Common, outputs: &[Option<&str>]) -> Result<(), Error> {
         let cycle = common.cycle.as_ref().map(|c| c.path.as_str());
-        let reads = [cycle, self.params.as_deref()];
+        let reads = [cycle, self.load.params.as_deref()];
         shhs::files::refuse_sources(&self.resolved, &self.plain.ss, &reads, outputs)
     }
 }
@@ -535,7 +646,7 @@ fn load(
     backward: bool,
 ) -> PyResult<PyModel> {
     let o = LoadOptions {
-        params: params.clone(),
+        params,
         set: set.unwrap_or_default(),
         quasi_static: quasi_static.unwrap_or_default(),
         quasi_static_optional: false,
@@ -549,7 +660,7 @@ fn load(
     let (resolved, plain) = built.map_err(|e| to_py(py, e))?;
     Ok(PyModel {
         file: path,
-        params,
+        load: o,
         resolved,
         plain,
         audited: OnceLock::new(),

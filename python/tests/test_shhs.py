@@ -193,6 +193,9 @@ def test_a_sweeps_progress_is_told_to_a_callback_in_order_and_its_exception_rais
     assert "designs/s, ETA" not in capfd.readouterr().err
     m.sweep(str(tmp_path / "c.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0)
     assert "sweep: 8/8 designs" in capfd.readouterr().err
+    m.sweep(str(tmp_path / "e.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0, progress=True)
+    bar = capfd.readouterr().err
+    assert "sweep: 100%" in bar and "8/8" in bar, bar
 
     # An exception stops the calls and is the sweep's; the rows done are kept, and a
     # resumed sweep finishes the grid.
@@ -211,6 +214,66 @@ def test_a_sweeps_progress_is_told_to_a_callback_in_order_and_its_exception_rais
     assert len([r for r in kept if r and not r.startswith("#")]) == 1 + 3  # the column names, 3 rows
     df = m.sweep(str(tmp_path / "d.csv"), var="R1=1..8:1", t_end="1 s", acc_mass=0, resume=True)
     assert len(df) == 8 and "5 resumed" not in df.attrs["report"] and "3 resumed" in df.attrs["report"]
+
+
+def test_a_sweeps_verify_rescores_its_best_with_the_model_as_written_as_the_cli(cli, tmp_path):
+    # The reduced model (oil held quasi-static) searches; the model as written gives the
+    # verdict. Python's verified designs equal `shhs sweep --verify`'s lines.
+    words = ["--var", "V_a=8L..16L:4L", "--t-end", "100s"]
+    done = subprocess.run([cli, "sweep", "models/shhs.shhs", "--quasi-static", "*.oil", *words,
+                           "--verify", "2", "-o", str(tmp_path / "cli.csv")],
+                          check=True, capture_output=True, text=True)
+    lines = [l.split() for l in done.stdout.splitlines() if l.startswith("  #") and "full" in l]
+    m = shhs.load("models/shhs.shhs", quasi_static="*.oil")
+    df = m.sweep(str(tmp_path / "py.csv"), var="V_a=8L..16L:4L", t_end="100 s", verify=2, progress=False)
+    verified = df.attrs["verified"]
+    assert len(verified) == len(lines) == 2
+    for v, l in zip(verified, lines):
+        assert l[0] == f"#{v['index']}"
+        assert l[2] == f"{v['quasi_static']:.6f}" and l[4] == f"{v['full']:.6f}"
+        assert (l[6] == "feasible") == v["feasible"] and v["feasible"] == (v["why"] == [])
+        # The search's objective is the reduced model's row; the verdict differs from it.
+        row = df[df["index"] == v["index"]].iloc[0]
+        assert row["objective"] == pytest.approx(v["quasi_static"], rel=1e-12)
+        assert 0 < v["eta"] < 1
+    assert "again with the model as written" in df.attrs["report"]
+    with pytest.raises(ValueError, match="load it with quasi_static"):
+        shhs.load("models/shhs.shhs").sweep(str(tmp_path / "x.csv"), var="V_a=8L..16L:4L", verify=1)
+
+
+def test_an_optimisations_iterates_are_told_to_a_callback_and_its_exception_raised(tmp_path, capfd):
+    m = shhs.load("tests/models/divider.shhs")
+    told = []
+    o = m.optimize(t_end="1 s", limit="max(i) <= 2.5 A", acc_mass=0, progress=told.append)
+    # One call per iterate of the history, with its numbers and design.
+    assert [t["iteration"] for t in told] == list(o.history["iteration"])
+    assert [t["design"]["R1"] for t in told] == list(o.history["R1 [SI]"])
+    assert [t["eta"] for t in told] == list(o.history["eta_EE"])
+    assert {t["method"] for t in told} == {"bfgs"} and {t["start"] for t in told} == {0}
+    assert told[-1]["feasible"] and told[-1]["failure"] is None
+    # The callback replaces the iterations on stderr.
+    assert "merit" not in capfd.readouterr().err
+    m.optimize(t_end="1 s", limit="max(i) <= 2.5 A", acc_mass=0, method="nelder-mead",
+               progress=told.append)
+    assert told[-1]["method"] == "nelder-mead"
+    with pytest.raises(TypeError, match="progress="):
+        m.optimize(t_end="1 s", acc_mass=0, progress="yes")
+    # True: a tqdm bar of the evaluations against the budget (two starts of 60 each).
+    capfd.readouterr()
+    m.optimize(t_end="1 s", limit="max(i) <= 2.5 A", acc_mass=0, starts=2, progress=True)
+    bar = capfd.readouterr().err
+    assert "optimize:" in bar and "/120" in bar and "eta=" in bar and "iter" not in bar, bar
+
+    # An exception stops the search at that iterate, the history written so far.
+    def fails(it):
+        if it["iteration"] == 2:
+            raise KeyError("enough")
+
+    history = tmp_path / "history.csv"
+    with pytest.raises(KeyError, match="enough"):
+        m.optimize(t_end="1 s", limit="max(i) <= 2.5 A", acc_mass=0, history=str(history), progress=fails)
+    import pandas as pd
+    assert list(pd.read_csv(history)["iteration"]) == [0, 1, 2]
 
 
 @pytest.fixture

@@ -307,7 +307,7 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     };
     let ss = model::derive(&model::load(file, &full)?, false)?;
     best.truncate(a.verify);
-    print(&crate::study::verify(&ss, &req, &best)?);
+    print(&crate::study::verify(&ss, &req, &best)?.0);
     Ok(())
 }
 

@@ -180,6 +180,7 @@ pub fn run() -> i32 {
                 plot,
                 history,
                 stop: None,
+                on_iterate: None,
             };
             commands::optimize(&file, &study, req)
         }
