@@ -22,10 +22,18 @@ pub struct Row {
     pub failure: Option<String>,
     /// `P_out` (or, where a model has none, nothing) against time.
     pub power: Option<(Vec<f64>, Vec<f64>)>,
+    /// The run's record, as `simulate --format json` prints it.
+    pub run: serde_json::Value,
 }
 
 impl Row {
-    pub fn of(ss: &StateSpace, cycle: &str, o: &Outcome, failure: Option<String>) -> Row {
+    pub fn of(
+        ss: &StateSpace,
+        cycle: &str,
+        o: &Outcome,
+        method: shhs_runtime::Method,
+        failure: Option<String>,
+    ) -> Row {
         let integral = |name: &str| crate::simulate::integral(ss, &o.final_x, name).map(|(v, _)| v);
         let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(a), Some(b)) if b > 0.0 => Some(a / b),
@@ -48,6 +56,7 @@ impl Row {
             trace: o.trace,
             failure,
             power,
+            run: crate::simulate::summary_json(ss, o, method),
         }
     }
 }
@@ -162,7 +171,7 @@ pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Erro
             let (o, _, _) = crate::simulate::run(ss, &sim)
                 .map_err(|e| Error::Model(format!("{} over {c}: {e}", ss.name)))?;
             let why = (o.failure.as_ref()).map(|f| crate::simulate::describe_failure(ss, f));
-            rows.push(Row::of(ss, c, &o, why));
+            rows.push(Row::of(ss, c, &o, req.method, why));
         }
     }
     let names = models.iter().map(|(_, ss)| ss.name.clone()).collect();
@@ -284,29 +293,12 @@ pub fn table(rows: &[Row]) -> String {
     s
 }
 
+/// `--format json`: `{"command": "compare", "runs": [...]}`, a run's record per model and
+/// cycle (cycles outer, models inner), each as `simulate --format json` prints it.
 pub fn json(rows: &[Row]) -> String {
-    let list: Vec<serde_json::Value> = rows
-        .iter()
-        .map(|r| {
-            serde_json::json!({
-                "model": r.model,
-                "cycle": r.cycle,
-                "E_in_J": r.e_in,
-                "E_out_J": r.e_out,
-                "eta_EE": r.eta_ee,
-                "eta_RE": r.eta_re,
-                "fuel": r.fuel.map(|f| serde_json::json!({
-                    "kg": f.kg,
-                    "l_per_100km": f.l_per_100km,
-                    "co2_g_per_km": f.co2_g_per_km,
-                    "mean_bsfc_g_per_kwh": f.bsfc_g_per_kwh,
-                })),
-                "trace_miss_m_per_s": r.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
-                "failure": r.failure,
-            })
-        })
-        .collect();
-    format!("{:#}\n", serde_json::Value::Array(list))
+    let runs: Vec<serde_json::Value> = rows.iter().map(|r| r.run.clone()).collect();
+    let v = serde_json::json!({"command": "compare", "runs": runs});
+    format!("{v:#}\n")
 }
 
 /// `values` at `t` by linear interpolation in `times` (NaN outside).

@@ -40,6 +40,14 @@ pub fn write_bytes(path: &str, text: &[u8]) -> Result<(), String> {
     }
 }
 
+/// Whether `path` is (or would be) a regular file, not a device, FIFO or socket: where a
+/// result's sidecar (`OUT.json`) goes beside it.
+pub fn is_regular(path: &str) -> bool {
+    follow(Path::new(path))
+        .ok()
+        .is_none_or(|t| fs::metadata(t).map_or(true, |m| !is_special(&m.file_type())))
+}
+
 fn is_special(t: &fs::FileType) -> bool {
     t.is_char_device() || t.is_block_device() || t.is_fifo() || t.is_socket()
 }

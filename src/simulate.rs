@@ -235,6 +235,33 @@ fn header(ss: &StateSpace) -> String {
     h
 }
 
+/// What `simulate -o OUT.csv` writes beside it as `OUT.csv.json`: the summary of
+/// `--format json` with the table's columns (name, unit, what each is) and row count.
+pub fn csv_sidecar(ss: &StateSpace, o: &Outcome, method: Method, csv: &str) -> String {
+    let mut columns =
+        vec![serde_json::json!({"name": "t", "unit": "s", "header": "t [s]", "kind": "time"})];
+    for s in &ss.states {
+        let unit = unit_of(s);
+        columns.push(serde_json::json!({
+            "name": s.name, "unit": unit, "header": format!("{} [{unit}]", s.name), "kind": "state",
+        }));
+    }
+    for out in &ss.outputs {
+        columns.push(serde_json::json!({
+            "name": out.name, "unit": out.dim.to_string(),
+            "header": format!("{} [{}]", out.name, out.dim), "kind": "output",
+        }));
+    }
+    let mut v = summary_json(ss, o, method);
+    if let Some(m) = v.as_object_mut() {
+        m.insert("command".into(), "simulate".into());
+        m.insert("format".into(), "shhs simulate v1".into());
+        m.insert("rows".into(), csv.lines().count().saturating_sub(1).into());
+        m.insert("columns".into(), columns.into());
+    }
+    format!("{v:#}\n")
+}
+
 /// The end of a run when none is asked for: the end of the input tables, else 10 s.
 pub fn default_t_end(series: &[Series]) -> f64 {
     let last = series
@@ -259,6 +286,8 @@ pub struct Outcome {
     pub wall: f64,
     pub compile: f64,
     pub t_end: f64,
+    /// The table that drove the model's `cycle` input (`--cycle`'s, else the model's own).
+    pub cycle: Option<String>,
     pub final_x: Vec<f64>,
     /// The recorded times, and each output (`ss.outputs` order) and state at them.
     pub times: Vec<f64>,
@@ -474,9 +503,6 @@ pub fn run_compiled(
             csv.push('\n');
         }
     }
-    if let (Some(f), true) = (&failure, req.csv.is_some()) {
-        let _ = writeln!(csv, "# incomplete: {}", describe_failure(ss, f));
-    }
     let output = |name: &str| ss.outputs.iter().position(|o| o.name == name);
     let trace = match (output("v_ref"), output("v")) {
         (Some(r), Some(v)) if cut > 1 => {
@@ -526,6 +552,11 @@ pub fn run_compiled(
             wall,
             compile: 0.0,
             t_end,
+            cycle: (req.cycle.as_ref().map(|c| c.path.clone())).or_else(|| {
+                (ss.inputs.iter())
+                    .find(|u| u.name.split('.').next() == Some("cycle"))
+                    .map(|u| u.path.clone())
+            }),
             // The summary's energies are the last valid row's.
             final_x: if cut < rows.len() {
                 rows[cut - 1].1.clone()
@@ -618,76 +649,97 @@ impl Fuel {
     }
 }
 
-pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> String {
+/// A run's summary in JSON, the one record of every command's `--format json` that
+/// reports simulations (`simulate` prints it, `compare` lists one per model and cycle):
+/// the run's settings, counts and results.
+pub fn summary_json(ss: &StateSpace, o: &Outcome, method: Method) -> serde_json::Value {
     let fuel = Fuel::of(ss, &o.final_x);
-    // Energies (and other integrals) at the end, with their units.
     let audit = Audit::of(ss, &o.final_x);
-    let energies: Vec<(String, f64, String)> = ss
-        .states
-        .iter()
-        .zip(&o.final_x)
+    let energies = final_integrals(ss, o);
+    let ratios = figure9_ratios(&energies);
+    let mut e = serde_json::Map::new();
+    for (n, v, _) in &energies {
+        e.insert(n.clone(), serde_json::json!(v));
+    }
+    let mut r = serde_json::Map::new();
+    for (n, v) in &ratios {
+        r.insert(
+            n.split(' ').next().unwrap_or(n).to_string(),
+            serde_json::json!(v),
+        );
+    }
+    serde_json::json!({
+        "model": ss.name,
+        "cycle": o.cycle,
+        "method": method.name(),
+        "t_end": o.t_end,
+        "complete": o.failure.is_none(),
+        "failure": o.failure.as_ref().map(|f| describe_failure(ss, f)),
+        "steps": o.stats.steps,
+        "rejected_steps": o.stats.rejected,
+        "rhs_evaluations": o.stats.rhs,
+        "jacobian_evaluations": o.stats.jacobians,
+        "factorizations": o.stats.factorizations,
+        "compile_seconds": o.compile,
+        "wall_seconds": o.wall,
+        "final_integrals_SI": e,
+        "ratios": r,
+        "fuel": fuel.map(|f| serde_json::json!({
+            "kg": f.kg,
+            "l_per_100km": f.l_per_100km,
+            "co2_g_per_km": f.co2_g_per_km,
+            "mean_bsfc_g_per_kwh": f.bsfc_g_per_kwh,
+        })),
+        "trace_miss_m_per_s": o.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
+        "shortfall": o.shortfall.as_ref().map(|f| serde_json::json!({
+            "seconds": f.seconds,
+            "first_s": (f.seconds > 0.0).then_some(f.first),
+            "worst": f.worst,
+            "worst_at_s": (f.seconds > 0.0).then_some(f.at),
+            "unit": f.unit,
+        })),
+        "audit": audit.as_ref().map(|a| serde_json::json!({
+            "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
+            "delivered_J": a.delivered,
+            "residual_J": a.residual,
+            "residual_relative": a.relative(),
+        })),
+    })
+}
+
+/// The energies (and other integrals) at the end: name, value, unit.
+fn final_integrals(ss: &StateSpace, o: &Outcome) -> Vec<(String, f64, String)> {
+    (ss.states.iter().zip(&o.final_x))
         .filter(|(s, _)| matches!(s.kind, StateKind::Energy { .. }))
         .map(|(s, v)| (s.name.clone(), *v, unit_of(s)))
-        .collect();
-    // Figure 9's ratios, where the model has its energies.
+        .collect()
+}
+
+/// Figure 9's ratios, where the model has its energies: `eta_EE = E_out/E_in`, ….
+fn figure9_ratios(energies: &[(String, f64, String)]) -> Vec<(&'static str, f64)> {
     let energy = |name: &str| energies.iter().find(|(n, _, _)| n == name).map(|e| e.1);
-    let mut ratios: Vec<(&str, f64)> = Vec::new();
+    let mut ratios = Vec::new();
     if let (Some(i), Some(o)) = (energy("E_in"), energy("E_out")) {
         ratios.push(("eta_EE = E_out/E_in", o / i));
     }
     if let (Some(r), Some(b)) = (energy("R_E"), energy("B_E")) {
         ratios.push(("eta_RE = R_E/B_E", r / b));
     }
+    ratios
+}
+
+pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> String {
     if json {
-        let mut e = serde_json::Map::new();
-        for (n, v, _) in &energies {
-            e.insert(n.clone(), serde_json::json!(v));
+        let mut v = summary_json(ss, o, method);
+        if let Some(m) = v.as_object_mut() {
+            m.insert("command".into(), "simulate".into());
         }
-        let mut r = serde_json::Map::new();
-        for (n, v) in &ratios {
-            r.insert(
-                n.split(' ').next().unwrap_or(n).to_string(),
-                serde_json::json!(v),
-            );
-        }
-        let v = serde_json::json!({
-            "model": ss.name,
-            "method": method.name(),
-            "t_end": o.t_end,
-            "complete": o.failure.is_none(),
-            "failure": o.failure.as_ref().map(|f| describe_failure(ss, f)),
-            "steps": o.stats.steps,
-            "rejected_steps": o.stats.rejected,
-            "rhs_evaluations": o.stats.rhs,
-            "jacobian_evaluations": o.stats.jacobians,
-            "factorizations": o.stats.factorizations,
-            "compile_seconds": o.compile,
-            "wall_seconds": o.wall,
-            "final_integrals_SI": e,
-            "ratios": r,
-            "fuel": fuel.map(|f| serde_json::json!({
-                "kg": f.kg,
-                "l_per_100km": f.l_per_100km,
-                "co2_g_per_km": f.co2_g_per_km,
-                "mean_bsfc_g_per_kwh": f.bsfc_g_per_kwh,
-            })),
-            "trace_miss_m_per_s": o.trace.map(|(rms, max)| serde_json::json!({"rms": rms, "max": max})),
-            "shortfall": o.shortfall.as_ref().map(|f| serde_json::json!({
-                "seconds": f.seconds,
-                "first_s": (f.seconds > 0.0).then_some(f.first),
-                "worst": f.worst,
-                "worst_at_s": (f.seconds > 0.0).then_some(f.at),
-                "unit": f.unit,
-            })),
-            "audit": audit.as_ref().map(|a| serde_json::json!({
-                "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
-                "delivered_J": a.delivered,
-                "residual_J": a.residual,
-                "residual_relative": a.relative(),
-            })),
-        });
         return format!("{v:#}\n");
     }
+    let fuel = Fuel::of(ss, &o.final_x);
+    let audit = Audit::of(ss, &o.final_x);
+    let energies = final_integrals(ss, o);
+    let ratios = figure9_ratios(&energies);
     let mut s = String::new();
     let status = match &o.failure {
         None => "complete".to_string(),

@@ -158,7 +158,50 @@ fn starts(p: &Problem, x0: &[f64], n: usize) -> Vec<Vec<f64>> {
     out
 }
 
-pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error> {
+/// A study's report: the text it prints, and the same as `--format json` prints it.
+pub struct Report {
+    pub text: String,
+    pub json: serde_json::Value,
+}
+
+/// A design's record in a study's JSON: its variables (SI, by name) and how it scored.
+pub fn design_json(p: &Problem, e: &crate::design::Evaluation) -> serde_json::Value {
+    serde_json::json!({
+        "design": by_name(p, &e.design),
+        "objective": e.objective,
+        "eta_EE": e.eta,
+        "E_in_J": e.e_in,
+        "E_out_J": e.e_out,
+        "miss_rms_m_per_s": e.miss_rms,
+        "feasible": e.feasible(),
+        "violations": e.violations,
+        "failure": e.failure,
+    })
+}
+
+/// Design values (SI) keyed by their variables' names.
+fn by_name(p: &Problem, x: &[f64]) -> serde_json::Map<String, serde_json::Value> {
+    (p.vars.iter().zip(x))
+        .map(|(v, x)| (v.name.clone(), serde_json::json!(x)))
+        .collect()
+}
+
+/// What a study's JSON says of its problem: the objective, the variables and limits.
+fn study_json(ss: &StateSpace, p: &Problem, cycle: &str) -> serde_json::Value {
+    let vars: Vec<serde_json::Value> = (p.vars.iter())
+        .map(|v| serde_json::json!({"name": v.name, "min": v.lo, "max": v.hi, "step": v.step}))
+        .collect();
+    serde_json::json!({
+        "model": ss.name,
+        "cycle": (!cycle.is_empty()).then_some(cycle),
+        "t_end": p.t_end,
+        "objective": p.objective.to_string(),
+        "variables": vars,
+        "limits": p.limits.iter().map(|l| l.text.clone()).collect::<Vec<_>>(),
+    })
+}
+
+pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error> {
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let t0 = Instant::now();
@@ -229,6 +272,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
         }
     }
     let mut best_hist: Option<Vec<bfgs::Iterate>> = None;
+    let mut searches: Vec<serde_json::Value> = Vec::new();
     let mut timing = String::new();
     let quiet = req.on_iterate.is_some();
     if matches!(req.method, Method::Bfgs | Method::Both) {
@@ -288,6 +332,18 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
                 rayon::current_num_threads()
             ));
         }
+        for (k, o) in outcomes.iter().enumerate() {
+            searches.push(serde_json::json!({
+                "method": "bfgs",
+                "start": k,
+                "from": by_name(p, &starts[k]),
+                "reason": o.reason,
+                "evaluations": o.evaluations,
+                "trials": o.trials,
+                "best": k == k_best,
+                "iterations": iterations_json(p, &o.history),
+            }));
+        }
         let outcome = outcomes.into_iter().nth(k_best).expect("in range");
         if !several {
             timing.push_str(&format!(
@@ -330,6 +386,13 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
         timing.push_str(&format!(
             "Nelder–Mead: {n} evaluations (objective only), {wall:.1} s\n"
         ));
+        searches.push(serde_json::json!({
+            "method": "nelder-mead",
+            "start": 0,
+            "from": by_name(p, &x0),
+            "evaluations": n,
+            "iterations": iterations_json(p, &hist),
+        }));
         out.push_str("\nNelder–Mead improvements\n");
         out.push_str(&report::history(p, &hist));
         if let Some(b) = hist.last() {
@@ -372,7 +435,39 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<String, Error>
         }
         crate::output::write(path, &csv).map_err(failed)?;
     }
-    Ok(out)
+    let designs: Vec<serde_json::Value> = (columns.iter())
+        .map(|(name, e)| {
+            let mut d = design_json(p, e);
+            if let Some(m) = d.as_object_mut() {
+                m.insert("name".into(), name.as_str().into());
+            }
+            d
+        })
+        .collect();
+    let json = serde_json::json!({
+        "command": "optimize",
+        "study": study_json(ss, p, &s.cycle),
+        "searches": searches,
+        "designs": designs,
+        "wall_seconds": t0.elapsed().as_secs_f64(),
+    });
+    Ok(Report { text: out, json })
+}
+
+/// A search's iterates in JSON: counts, merit, and the design's record.
+fn iterations_json(p: &Problem, hist: &[bfgs::Iterate]) -> Vec<serde_json::Value> {
+    (hist.iter())
+        .map(|it| {
+            let mut d = design_json(p, &it.eval);
+            if let Some(m) = d.as_object_mut() {
+                m.insert("iteration".into(), it.iteration.into());
+                m.insert("evaluations".into(), it.evaluations.into());
+                m.insert("trials".into(), it.trials.into());
+                m.insert("merit".into(), serde_json::json!(it.merit));
+            }
+            d
+        })
+        .collect()
 }
 
 /// An iterate told to the caller's `on_iterate`; a refusal stops the searches as `stop`
@@ -400,7 +495,7 @@ fn compile(ss: &StateSpace, sensitivities: Vec<usize>) -> Result<CompiledModel, 
 }
 
 /// A sweep's report, and its best feasible designs (SI values, best first).
-pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Best>), Error> {
+pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(Report, Vec<Best>), Error> {
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     if let Some(v) = p.vars.iter().find(|v| v.step.is_none()) {
@@ -469,7 +564,23 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(String, Vec<Bes
         })
         .collect();
     out.push_str(&best_table(p, &best));
-    Ok((out, best))
+    let json = serde_json::json!({
+        "command": "sweep",
+        "study": study_json(ss, p, &s.cycle),
+        "output": req.out,
+        "designs_simulated": sum.simulated,
+        "designs_resumed": sum.resumed,
+        "designs": sum.total,
+        "feasible": sum.feasible,
+        "wall_seconds": sum.wall,
+        "best": best.iter().map(|b| serde_json::json!({
+            "index": b.index,
+            "design": by_name(p, &b.design),
+            "objective": b.objective,
+            "eta_EE": b.eta,
+        })).collect::<Vec<_>>(),
+    });
+    Ok((Report { text: out, json }, best))
 }
 
 /// A design a sweep found among its best.
@@ -530,6 +641,26 @@ pub fn verify(
     Ok((out, full))
 }
 
+/// `--verify`'s designs in a sweep's JSON: each design's index, the reduced model's
+/// objective, and the full model's record.
+pub fn verified_json(
+    ss: &StateSpace,
+    req: &SweepRequest,
+    best: &[Best],
+    full: &[crate::design::Evaluation],
+) -> Result<serde_json::Value, Error> {
+    let s = setup(ss, &req.common)?;
+    Ok((best.iter().zip(full))
+        .map(|(b, e)| {
+            serde_json::json!({
+                "index": b.index,
+                "quasi_static_objective": b.objective,
+                "full": design_json(&s.problem, e),
+            })
+        })
+        .collect())
+}
+
 fn best_table(p: &Problem, best: &[Best]) -> String {
     if best.is_empty() {
         return "no feasible design\n".into();
@@ -551,8 +682,15 @@ fn best_table(p: &Problem, best: &[Best]) -> String {
     s
 }
 
-pub fn merge(inputs: &[String], out: &str) -> Result<String, Error> {
+pub fn merge(inputs: &[String], out: &str) -> Result<Report, Error> {
     let (n, best) = sweep::merge(inputs, out).map_err(failed)?;
+    let json = serde_json::json!({
+        "command": "merge",
+        "inputs": inputs,
+        "output": out,
+        "designs": n,
+        "best": best.iter().map(|(obj, i, _)| serde_json::json!({"index": i, "objective": obj})).collect::<Vec<_>>(),
+    });
     let mut s = format!("merged {} files: {n} designs into {out}\n", inputs.len());
     if best.is_empty() {
         s.push_str("no feasible design\n");
@@ -562,5 +700,5 @@ pub fn merge(inputs: &[String], out: &str) -> Result<String, Error> {
             s.push_str(&format!("  #{i:<8} {obj:.6}\n"));
         }
     }
-    Ok(s)
+    Ok(Report { text: s, json })
 }

@@ -140,7 +140,8 @@ class Model:
         """``shhs sweep``: every design of the grid (``var=["V_a=8L..20L:4L", …]``, or
         the model's ``design`` ranges), on all cores, written to ``output`` as it goes
         (``resume=True`` goes on with an interrupted one; ``shard="K/N"`` takes a part).
-        Returns the rows as a DataFrame, the report in ``df.attrs["report"]``.
+        Returns the rows as a DataFrame, the report in ``df.attrs["report"]`` (the file is
+        a plain table; what study it is of is in ``output + ".json"``).
 
         ``progress``: by default the command line's progress on stderr; ``True`` a tqdm
         bar (in a notebook, its widget; tqdm must be installed); ``False`` nothing; or a
@@ -183,7 +184,7 @@ class Model:
         finally:
             if bar is not None:
                 bar.close()
-        df = pd.read_csv(output, comment="#")
+        df = pd.read_csv(output)
         df.attrs["report"] = report
         df.attrs["verified"] = verified
         return df
@@ -240,13 +241,13 @@ class Model:
         try:
             with tempfile.TemporaryDirectory() as scratch:
                 path = str(history) if history else os.path.join(scratch, "history.csv")
-                report = self._core.optimize(words, method, int(max_evals), int(starts), path,
-                                             None if plot is None else str(plot), callback)
+                report, summary = self._core.optimize(words, method, int(max_evals), int(starts), path,
+                                                      None if plot is None else str(plot), callback)
                 table = pd.read_csv(path)
         finally:
             if bar is not None:
                 bar.close()
-        return Optimum(report, table)
+        return Optimum(report, table, json.loads(summary))
 
 
 def _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms, acc_mass,
@@ -262,11 +263,15 @@ def _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
 
 class Optimum:
     """What ``Model.optimize`` found: ``report`` (the text ``shhs optimize`` prints),
-    ``history`` (a DataFrame, one row per iteration: evaluations, merit, η_EE, trace miss
-    and the design in SI), and ``design`` (the last iteration's design, SI)."""
+    ``summary`` (the JSON ``shhs optimize --format json`` prints: the study, every
+    search with its iterates, and the designs compared: start, the paper's, the optimum),
+    ``history`` (a DataFrame, one row per iteration of the best search: evaluations,
+    merit, η_EE, trace miss and the design in SI), and ``design`` (the last iteration's
+    design, SI)."""
 
-    def __init__(self, report: str, history):
+    def __init__(self, report: str, history, summary: Optional[Dict[str, Any]] = None):
         self.report = report
+        self.summary = summary or {}
         self.history = history
         last = history.iloc[-1] if len(history) else None
         self.design: Dict[str, float] = {} if last is None else {

@@ -41,7 +41,7 @@ class CompiledModel:
         history: str,
         plot: Optional[str],
         progress: Optional[Callable[[Dict[str, Any]], Any]] = ...,
-    ) -> str: ...
+    ) -> Tuple[str, str]: ...
 
 def load(
     path: str,

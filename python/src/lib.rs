@@ -296,7 +296,8 @@ impl PyModel {
             if threads == Some(0) {
                 return Err(Error::Usage("threads must be at least 1".into()));
             }
-            self.refuse(&common, &[Some(&output)])?;
+            let sidecar = shhs::design::sweep::sidecar(&output);
+            self.refuse(&common, &[Some(&output), Some(&sidecar)])?;
             let req = shhs::study::SweepRequest {
                 common,
                 out: output.clone(),
@@ -311,7 +312,8 @@ impl PyModel {
             let (r, interrupt) =
                 py.detach(|| interruptible(&stop, || shhs::study::run_sweep(ss, &req)));
             *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
-            let (text, mut best) = r?;
+            let (report, mut best) = r?;
+            let text = report.text;
             if verify == 0 || best.is_empty() {
                 return Ok((text, Vec::new()));
             }
@@ -341,7 +343,8 @@ impl PyModel {
         report
     }
 
-    /// `shhs optimize`: the report; the iterations are written to `history` (CSV). Ctrl-C
+    /// `shhs optimize`: the report, as text and as `--format json`'s JSON; the iterations
+    /// are written to `history` (CSV). Ctrl-C
     /// stops the searches at their next iterate and is raised. `progress(iterate)`, if
     /// given, is called with a dict for every iterate (from the searches' threads,
     /// holding the GIL) instead of printing them; an exception it raises stops the
@@ -358,7 +361,7 @@ impl PyModel {
         history: String,
         plot: Option<String>,
         progress: Option<Py<PyAny>>,
-    ) -> PyResult<String> {
+    ) -> PyResult<(String, String)> {
         let raised: Arc<Mutex<Option<PyErr>>> = Arc::default();
         let on_iterate = progress.map(|f| {
             let raised = raised.clone();
@@ -380,7 +383,7 @@ impl PyModel {
         });
         let stop = Arc::new(AtomicBool::new(false));
         let interrupted: Mutex<Option<PyErr>> = Mutex::new(None);
-        let run = || -> Result<String, Error> {
+        let run = || -> Result<(String, String), Error> {
             let common = self.common(words)?;
             let method = match method.as_str() {
                 "bfgs" => shhs::study::Method::Bfgs,
@@ -407,7 +410,7 @@ impl PyModel {
             let (r, interrupt) =
                 py.detach(|| interruptible(&stop, || shhs::study::optimize(ss, &req)));
             *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
-            r
+            r.map(|r| (r.text, r.json.to_string()))
         };
         let report = run().map_err(|e| to_py(py, e));
         if let Some(e) = interrupted.lock().unwrap_or_else(|p| p.into_inner()).take() {

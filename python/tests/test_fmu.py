@@ -29,7 +29,7 @@ def reference(cli, tmp_path, model, *args):
     out = tmp_path / "ref.csv"
     run = subprocess.run([cli, "simulate", str(model), "-o", str(out), *args], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
-    frame = pd.read_csv(out, comment="#")
+    frame = pd.read_csv(out)
     frame.columns = [c.split(" [")[0] for c in frame.columns]
     return frame
 

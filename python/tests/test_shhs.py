@@ -159,6 +159,10 @@ def test_optimize_finds_the_dividers_optimum_known_by_hand(tmp_path):
     assert abs(o.history["eta_EE"].iloc[-1] - 0.25) < 1e-3
     assert "BFGS iterations" in o.report
     assert (tmp_path / "history.csv").exists()
+    # The summary is `shhs optimize --format json`'s: its best search's iterates are the history.
+    assert o.summary["command"] == "optimize"
+    best = next(x for x in o.summary["searches"] if x["best"])
+    assert [it["design"]["R1"] for it in best["iterations"]] == list(o.history["R1 [SI]"])
 
 
 def test_sweep_rows_equal_the_command_lines_file(cli, tmp_path):
@@ -168,7 +172,7 @@ def test_sweep_rows_equal_the_command_lines_file(cli, tmp_path):
     subprocess.run([cli, "sweep", "models/shhs.shhs", "--var", "V_a=8L..12L:4L",
                     "--t-end", "100s", "-o", str(theirs)], check=True, capture_output=True)
     import pandas as pd
-    cli_rows = pd.read_csv(theirs, comment="#")
+    cli_rows = pd.read_csv(theirs)
     assert len(df) == 2 and list(df["V_a [SI]"]) == [0.008, 0.012]
     assert df.equals(cli_rows)
     assert "best designs" in df.attrs["report"]

@@ -8,6 +8,15 @@ use crate::model;
 
 /// Standard output that a closed pipe (`shhs equations m.shhs | head`) ends quietly
 /// instead of panicking; other write errors are reported on stderr.
+/// A study's report on standard output: its text, or its JSON (`--format json`).
+pub fn print_report(r: &crate::study::Report, json: bool) {
+    if json {
+        print(&format!("{:#}\n", r.json));
+    } else {
+        print(&r.text);
+    }
+}
+
 pub fn print(text: &str) {
     use std::io::Write;
     let mut o = std::io::stdout().lock();
@@ -191,7 +200,11 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
     let req = a.request()?;
     let r = model::load(&a.file, &a.model.load_options())?;
     let ss = model::derive(&r, req.audit)?;
-    let outs = [req.csv.as_deref(), req.plot.as_deref()];
+    // Beside a CSV file, what run it is of (none beside a device: `-o /dev/stdout`).
+    let sidecar = (req.csv.as_deref())
+        .filter(|p| crate::output::is_regular(p))
+        .map(|p| format!("{p}.json"));
+    let outs = [req.csv.as_deref(), req.plot.as_deref(), sidecar.as_deref()];
     refuse_sources(
         &r,
         &ss,
@@ -202,7 +215,14 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
         &outs,
     )?;
     let (outcome, csv, svg) = crate::simulate::run(&ss, &req)?;
-    for (path, text) in [(&req.csv, Some(&csv)), (&req.plot, svg.as_ref())] {
+    let about = (sidecar.as_ref())
+        .map(|_| crate::simulate::csv_sidecar(&ss, &outcome, req.options.method, &csv));
+    let files = [
+        (&req.csv, Some(&csv)),
+        (&sidecar, about.as_ref()),
+        (&req.plot, svg.as_ref()),
+    ];
+    for (path, text) in files {
         if let (Some(path), Some(text)) = (path, text) {
             crate::output::write(path, text).map_err(Error::Usage)?;
         }
@@ -214,7 +234,7 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
         req.json,
     ));
     if let (Some(path), false) = (&req.csv, req.json) {
-        let rows = csv.lines().filter(|l| !l.starts_with('#')).count() - 1;
+        let rows = csv.lines().count() - 1;
         if rows < outcome.times.len() {
             print(&format!(
                 "  {path}: {rows} rows at the input tables' samples (`--every step` for all {})\n",
@@ -227,8 +247,11 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
         Some(f) => {
             let mut why = crate::simulate::describe_failure(&ss, f);
             if let Some(path) = &req.csv {
-                why +=
-                    &format!("\n  the results up to the failure are in {path}, marked incomplete");
+                let about = match &sidecar {
+                    Some(s) => format!(" (`{s}` says `\"complete\": false`)"),
+                    None => String::new(),
+                };
+                why += &format!("\n  the results up to the failure are in {path}{about}");
             }
             Err(Error::Numerical(why))
         }
@@ -239,6 +262,7 @@ pub fn optimize(
     file: &str,
     study: &StudyArgs,
     req: impl FnOnce(crate::study::Common) -> crate::study::OptimizeRequest,
+    json: bool,
 ) -> Result<(), Error> {
     let req = req(study.common(file)?);
     let r = model::load(file, &study.model.load_options())?;
@@ -247,7 +271,7 @@ pub fn optimize(
     let cycle = req.common.cycle.as_ref().map(|c| c.path.as_str());
     let reads = [cycle, study.model.params.as_deref()];
     refuse_sources(&r, &ss, &reads, &outs)?;
-    print(&crate::study::optimize(&ss, &req)?);
+    print_report(&crate::study::optimize(&ss, &req)?, json);
     Ok(())
 }
 
@@ -259,6 +283,8 @@ pub struct SweepArgs {
     pub threads: Option<usize>,
     pub method: SweepMethod,
     pub verify: usize,
+    /// Print the report as JSON (`--format json`).
+    pub json: bool,
 }
 
 pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
@@ -294,10 +320,11 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     let ss = model::derive(&r, false)?;
     let cycle = req.common.cycle.as_ref().map(|c| c.path.as_str());
     let reads = [cycle, study.model.params.as_deref()];
-    refuse_sources(&r, &ss, &reads, &[Some(&req.out)])?;
-    let (text, mut best) = crate::study::run_sweep(&ss, &req)?;
-    print(&text);
+    let sidecar = crate::design::sweep::sidecar(&req.out);
+    refuse_sources(&r, &ss, &reads, &[Some(&req.out), Some(&sidecar)])?;
+    let (mut report, mut best) = crate::study::run_sweep(&ss, &req)?;
     if a.verify == 0 || best.is_empty() {
+        print_report(&report, a.json);
         return Ok(());
     }
     // The same study on the model as written.
@@ -307,7 +334,13 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     };
     let ss = model::derive(&model::load(file, &full)?, false)?;
     best.truncate(a.verify);
-    print(&crate::study::verify(&ss, &req, &best)?.0);
+    let (text, full) = crate::study::verify(&ss, &req, &best)?;
+    report.text += &text;
+    let verified = crate::study::verified_json(&ss, &req, &best, &full)?;
+    if let Some(m) = report.json.as_object_mut() {
+        m.insert("verified".into(), verified);
+    }
+    print_report(&report, a.json);
     Ok(())
 }
 

@@ -60,6 +60,9 @@ enum Command {
         /// Write the iteration history as CSV.
         #[arg(long, value_name = "CSV")]
         history: Option<String>,
+        /// `text`, or `json`: one object, as every command's `--format json` (see the README).
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
     },
     /// Simulate every design of the variables' grid on all cores, streaming results to CSV.
     Sweep {
@@ -86,6 +89,9 @@ enum Command {
         /// written (no storage held), and report both verdicts (at most 5).
         #[arg(long, value_name = "N", default_value_t = 0)]
         verify: usize,
+        /// `text`, or `json`: one object, as every command's `--format json` (see the README).
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
     },
     /// Simulate several models over the same cycles; one table and one SVG across them.
     Compare {
@@ -128,6 +134,9 @@ enum Command {
         inputs: Vec<String>,
         #[arg(short = 'o', long = "output", value_name = "CSV")]
         output: String,
+        /// `text`, or `json`: one object, as every command's `--format json` (see the README).
+        #[arg(long, value_enum, default_value = "text")]
+        format: Format,
     },
     /// Export the model as an FMU (FMI 2.0 or 3.0, model exchange and co-simulation) that
     /// other tools simulate.
@@ -171,6 +180,7 @@ pub fn run() -> i32 {
             starts,
             plot,
             history,
+            format,
         } => {
             let req = |common| crate::study::OptimizeRequest {
                 common,
@@ -182,7 +192,7 @@ pub fn run() -> i32 {
                 stop: None,
                 on_iterate: None,
             };
-            commands::optimize(&file, &study, req)
+            commands::optimize(&file, &study, req, format == Format::Json)
         }
         Command::Sweep {
             file,
@@ -193,6 +203,7 @@ pub fn run() -> i32 {
             threads,
             method,
             verify,
+            format,
         } => commands::sweep(
             &file,
             &study,
@@ -203,6 +214,7 @@ pub fn run() -> i32 {
                 threads,
                 method,
                 verify,
+                json: format == Format::Json,
             },
         ),
         Command::Compare {
@@ -231,9 +243,12 @@ pub fn run() -> i32 {
             };
             commands::compare(&req, format == Format::Json)
         }),
-        Command::Merge { inputs, output } => {
-            crate::study::merge(&inputs, &output).map(|text| commands::print(&text))
-        }
+        Command::Merge {
+            inputs,
+            output,
+            format,
+        } => crate::study::merge(&inputs, &output)
+            .map(|r| commands::print_report(&r, format == Format::Json)),
         Command::Graph { file, model } => commands::graph(&file, &model),
         Command::Fmu(a) => commands::fmu(&a),
         Command::Completions { shell } => {

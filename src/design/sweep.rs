@@ -4,6 +4,10 @@
 //! can take one shard of the grid (`K/N`: the indices ≡ K mod N, interleaved so that
 //! shards cost alike), and `merge` joins the shards' files into exactly the file one
 //! run of the whole grid writes.
+//!
+//! `OUT` is a plain table (the column names, then a row per design) that any CSV reader
+//! takes as it is; what identifies the study is in `OUT.json` beside it. The `.partial`
+//! file, for `--resume` only, carries the same in `#` lines above its columns.
 
 use super::evaluate::{Evaluation, Evaluator};
 use super::problem::Problem;
@@ -40,7 +44,7 @@ impl Shard {
     }
 }
 
-/// The header of a sweep file: what identifies the study, then the column names.
+/// The header of a `.partial` file: what identifies the study, then the column names.
 pub fn header(problem: &Problem, signature: &str, shard: Shard) -> String {
     let mut h = String::new();
     let _ = writeln!(h, "{MAGIC}");
@@ -264,7 +268,7 @@ pub fn run(
         out.push_str(r);
         out.push('\n');
     }
-    crate::output::write(&o.out, &out)?;
+    write_table(&o.out, &out)?;
     let _ = std::fs::remove_file(&partial);
     let (best, feasible) = best_rows(&sorted, problem.vars.len(), 5);
     Ok(Summary {
@@ -277,8 +281,70 @@ pub fn run(
     })
 }
 
+/// Where a sweep file's study is said: `OUT.json`.
+pub fn sidecar(out: &str) -> String {
+    format!("{out}.json")
+}
+
+/// Write a sweep's file from its `.partial` form (`#` lines, columns, rows): the table to
+/// `out`, the `#` lines' study as JSON to `out.json` (nothing there when `out` is a
+/// device, as `-o /dev/stdout`).
+fn write_table(out: &str, text: &str) -> Result<(), String> {
+    let mut lines = text.split_inclusive('\n');
+    let head: Vec<&str> = lines.by_ref().take(4).map(str::trim_end).collect();
+    let value = |k: usize, key: &str| head.get(k).and_then(|l| l.strip_prefix(key)).unwrap_or("");
+    let grid: u64 = (value(2, "# grid: ").trim_end_matches(" designs").parse())
+        .map_err(|_| "a sweep's header without its grid size".to_string())?;
+    let meta = serde_json::json!({
+        "format": MAGIC.trim_start_matches("# "),
+        "study": value(1, "# study: "),
+        "grid_designs": grid,
+        "shard": value(3, "# shard: "),
+    });
+    crate::output::write(out, &lines.collect::<String>())?;
+    if crate::output::is_regular(out) {
+        crate::output::write(&sidecar(out), &format!("{meta:#}\n"))?;
+    }
+    Ok(())
+}
+
+/// A sweep file's `#` lines: its own for a `.partial` (or a file of an earlier version,
+/// which carried them inline), else made from its `OUT.json`.
+fn study_lines(text: &str, path: &str) -> Result<String, String> {
+    if text.starts_with(MAGIC) {
+        return Ok(String::new());
+    }
+    let side = sidecar(path);
+    let meta = std::fs::read_to_string(&side)
+        .map_err(|e| format!("cannot read `{side}`, which says what study `{path}` is of: {e}"))?;
+    let meta: serde_json::Value =
+        serde_json::from_str(&meta).map_err(|e| format!("`{side}` is not a sweep's JSON: {e}"))?;
+    let field = |k: &str| meta.get(k).ok_or_else(|| format!("`{side}` has no `{k}`"));
+    if field("format")?.as_str() != Some(MAGIC.trim_start_matches("# ")) {
+        return Err(format!(
+            "`{side}` is not of a sweep file (its `format` is not `{}`)",
+            MAGIC.trim_start_matches("# ")
+        ));
+    }
+    let text_of = |k: &str| -> Result<String, String> {
+        Ok(field(k)?
+            .as_str()
+            .ok_or_else(|| format!("`{side}`: `{k}` is not text"))?
+            .to_string())
+    };
+    let grid = (field("grid_designs")?.as_u64())
+        .ok_or_else(|| format!("`{side}`: `grid_designs` is not a count"))?;
+    Ok(format!(
+        "{MAGIC}\n# study: {}\n# grid: {grid} designs\n# shard: {}\n",
+        text_of("study")?,
+        text_of("shard")?
+    ))
+}
+
 /// The header (through the column names) and the complete rows by index.
 fn split(text: &str, path: &str) -> Result<(String, Vec<(u64, String)>), String> {
+    let study = study_lines(text, path)?;
+    let text = format!("{study}{text}");
     let mut lines = text.split_inclusive('\n');
     let mut head = String::new();
     for _ in 0..5 {
@@ -338,6 +404,14 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
             "`{out}` is the input `{same}`: write the merged file elsewhere"
         ));
     }
+    let side = sidecar(out);
+    if let Some(same) =
+        (inputs.iter()).find(|i| std::path::Path::new(i) == std::path::Path::new(&side))
+    {
+        return Err(format!(
+            "`{same}` is where `{out}`'s study is written: write the merged file elsewhere"
+        ));
+    }
     let mut study: Option<(String, String)> = None;
     let mut rows: BTreeMap<u64, String> = BTreeMap::new();
     let mut total = 0u64;
@@ -395,7 +469,7 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
         text.push_str(r);
         text.push('\n');
     }
-    crate::output::write(out, &text)?;
+    write_table(out, &text)?;
     // Columns: index, the variables, `feasible`, …
     let nvars = columns
         .split(',')

@@ -221,14 +221,61 @@ fn a_numerical_failure_names_time_and_state_and_keeps_the_partial_csv() {
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.lines().count() > 3, "the computed part is kept");
-    assert!(
-        text.trim_end()
-            .lines()
-            .last()
-            .unwrap()
-            .starts_with("# incomplete:"),
-        "{text}"
-    );
+    assert_plain_table(&text);
+    let about = incomplete(&csv);
+    assert!(about.contains("mass.p"), "{about}");
+}
+
+/// `simulate -o` writes a plain table and, beside it, what run it is of: the summary of
+/// `--format json`, the rows, and each column's name, unit and header, in the table's order.
+#[test]
+fn a_simulations_csv_is_a_plain_table_and_its_json_says_what_it_is() {
+    let csv = temp("plain-rc.csv");
+    let (code, out, err) = shhs(&["simulate", "models/examples/rc.shhs", "-o", &csv]);
+    assert_eq!(code, 0, "{out}{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_plain_table(&text);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{csv}.json")).unwrap()).unwrap();
+    assert_eq!(v["complete"], true, "{v}");
+    assert_eq!(v["model"], "RcDischarge", "{v}");
+    assert_eq!(v["rows"].as_u64(), Some(text.lines().count() as u64 - 1));
+    let headers: Vec<&str> = (v["columns"].as_array().unwrap().iter())
+        .map(|c| c["header"].as_str().unwrap())
+        .collect();
+    assert_eq!(headers.join(","), text.lines().next().unwrap());
+    // The summary's keys are those `--format json` prints.
+    let (_, json, _) = shhs(&["simulate", "models/examples/rc.shhs", "--format", "json"]);
+    let printed: serde_json::Value = serde_json::from_str(&json).unwrap();
+    for key in printed.as_object().unwrap().keys() {
+        assert!(v.get(key).is_some(), "{key}");
+    }
+    // Beside a device, nothing: `-o /dev/null` writes no `/dev/null.json`.
+    let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "-o", "/dev/null"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!std::path::Path::new("/dev/null.json").exists());
+}
+
+/// A CSV as any reader takes it: a header, then rows of as many fields, all numbers.
+fn assert_plain_table(text: &str) {
+    let mut lines = text.lines();
+    let n = lines.next().unwrap().split(',').count();
+    for l in lines {
+        let fields: Vec<&str> = l.split(',').collect();
+        assert_eq!(fields.len(), n, "{l}");
+        assert!(fields.iter().all(|f| f.parse::<f64>().is_ok()), "{l}");
+    }
+}
+
+/// The failure that `OUT.csv.json` says a run ended with (`complete` false).
+fn incomplete(csv: &str) -> String {
+    let text = std::fs::read_to_string(format!("{csv}.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["complete"], false, "{v}");
+    assert_eq!(v["format"], "shhs simulate v1", "{v}");
+    let rows = std::fs::read_to_string(csv).unwrap().lines().count() - 1;
+    assert_eq!(v["rows"].as_u64(), Some(rows as u64), "{v}");
+    v["failure"].as_str().unwrap().to_string()
 }
 
 #[test]
@@ -378,12 +425,12 @@ fn compare_holds_storages_where_the_models_have_them() {
         "json",
     ]);
     let row = |model: &str| {
-        let r = rows
+        let r = rows["runs"]
             .as_array()
             .unwrap()
             .iter()
             .find(|r| r["model"] == model);
-        r.unwrap()["E_in_J"].as_f64().unwrap()
+        r.unwrap()["final_integrals_SI"]["E_in"].as_f64().unwrap()
     };
     let alone = |extra: &[&str]| {
         let v = json(&[&["simulate", "--format", "json"], extra].concat());
@@ -558,8 +605,8 @@ fn a_parameter_file_is_its_sets() {
 }
 
 /// Every model of `tests/failures/` checks but fails numerically: exit 3, a message that
-/// says when and where (snapshotted), and a CSV that keeps the rows before the failure and
-/// ends marked incomplete.
+/// says when and where (snapshotted), and a CSV that keeps the rows before the failure,
+/// its JSON beside it saying the run is incomplete.
 #[test]
 fn numerical_failures_say_when_and_where_and_keep_the_results() {
     let files = crate::shhs_files("tests/failures");
@@ -570,11 +617,11 @@ fn numerical_failures_say_when_and_where_and_keep_the_results() {
         assert_eq!(code, 3, "{path}: {err}");
         assert!(err.contains(" at t = "), "{path}: {err}");
         let text = std::fs::read_to_string(&csv).unwrap();
-        let last = text.trim_end().lines().last().unwrap();
-        assert!(last.starts_with("# incomplete:"), "{path}: {last}");
+        assert_plain_table(&text);
+        assert!(incomplete(&csv).contains(" at t = "), "{path}");
         assert!(
-            text.lines().count() >= 3,
-            "{path}: the rows before the failure are kept"
+            text.lines().count() >= 2,
+            "{path}: the rows before the failure are kept (the first at least)"
         );
         let message = err.replace(&csv, "OUT.csv");
         insta::with_settings!({ snapshot_path => "snapshots/failures", prepend_module_to_snapshot => false, omit_expression => true, description => path.clone() }, {
@@ -670,6 +717,13 @@ fn the_other_powertrains_balance_and_burn_fuel_consistently() {
     }
 }
 
+/// A `--format json` summary of `command` that lists runs: its `runs`.
+fn runs(out: &str, command: &str) -> Vec<serde_json::Value> {
+    let v: serde_json::Value = serde_json::from_str(out).expect("json");
+    assert_eq!(v["command"], command, "{v}");
+    v["runs"].as_array().expect("runs").clone()
+}
+
 /// `shhs compare`: the table holds, for every model and cycle, the numbers `simulate`
 /// gives for that model on that cycle, and the SVG names every model and cycle.
 #[test]
@@ -690,7 +744,7 @@ fn compare_tabulates_what_simulate_computes() {
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("[4/4] Phhs over hwfet"), "progress: {err}");
-    let rows: Vec<serde_json::Value> = serde_json::from_str(&out).expect("json");
+    let rows = runs(&out, "compare");
     assert_eq!(rows.len(), 4);
     let (code, alone, _) = shhs(&[
         "simulate",
@@ -704,15 +758,23 @@ fn compare_tabulates_what_simulate_computes() {
     let alone: serde_json::Value = serde_json::from_str(&alone).unwrap();
     let row = rows
         .iter()
-        .find(|r| r["model"] == "Phhs" && r["cycle"] == "hwfet")
+        .find(|r| r["model"] == "Phhs" && r["cycle"] == "models/cycles/hwfet.csv")
         .expect("a row for Phhs on hwfet");
-    assert_eq!(row["E_in_J"], alone["final_integrals_SI"]["E_in"]);
-    assert_eq!(row["fuel"]["l_per_100km"], alone["fuel"]["l_per_100km"]);
-    assert_eq!(row["trace_miss_m_per_s"], alone["trace_miss_m_per_s"]);
+    // The same record as `simulate` prints, but for the wall times and the command.
+    let untimed = |v: &serde_json::Value| {
+        let mut v = v.clone();
+        let m = v.as_object_mut().unwrap();
+        for k in ["wall_seconds", "compile_seconds", "command"] {
+            m.remove(k);
+        }
+        v
+    };
+    assert_eq!(untimed(row), untimed(&alone));
+    assert_eq!(alone["command"], "simulate");
     // The conventional car regenerates nothing: it has no η_RE.
     assert!(rows
         .iter()
-        .any(|r| r["model"] == "Conventional" && r["eta_RE"].is_null()));
+        .any(|r| r["model"] == "Conventional" && r["ratios"].get("eta_RE").is_none()));
     let text = std::fs::read_to_string(&svg).unwrap();
     for name in ["Conventional", "Phhs", "udds", "hwfet", "P_out over hwfet"] {
         assert!(text.contains(name), "the SVG lacks {name}");
@@ -751,7 +813,7 @@ fn compare_tells_two_parameter_sets_of_one_model_apart() {
         "json",
     ]);
     assert_eq!(code, 0, "{err}");
-    let rows: Vec<serde_json::Value> = serde_json::from_str(&out).expect("json");
+    let rows = runs(&out, "compare");
     let models: Vec<&str> = rows.iter().map(|r| r["model"].as_str().unwrap()).collect();
     assert_eq!(models, ["sound", "Table 5"]);
     let (code, alone, err) = shhs(&[
@@ -766,8 +828,9 @@ fn compare_tells_two_parameter_sets_of_one_model_apart() {
     ]);
     assert_eq!(code, 0, "{err}");
     let alone: serde_json::Value = serde_json::from_str(&alone).unwrap();
-    assert_eq!(rows[1]["E_in_J"], alone["final_integrals_SI"]["E_in"]);
-    assert_ne!(rows[0]["E_in_J"], rows[1]["E_in_J"]);
+    let e_in = |r: &serde_json::Value| r["final_integrals_SI"]["E_in"].clone();
+    assert_eq!(e_in(&rows[1]), e_in(&alone));
+    assert_ne!(e_in(&rows[0]), e_in(&rows[1]));
     // A label or parameter file short of one per model is a usage error, before any run.
     let (code, _, err) = shhs(&[
         "compare",

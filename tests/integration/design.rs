@@ -315,6 +315,11 @@ fn shards_merge_into_the_bytes_of_one_run_whatever_the_threads() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("9 designs"), "{out}");
     assert_eq!(std::fs::read_to_string(&merged).unwrap(), whole_text);
+    assert_eq!(
+        sidecar(&merged),
+        sidecar(&whole),
+        "the same study, said alike"
+    );
 
     // Two shards of three are not the whole grid: merge says which designs are missing.
     let partial = temp("two-of-three.csv");
@@ -325,6 +330,44 @@ fn shards_merge_into_the_bytes_of_one_run_whatever_the_threads() {
         "{err}"
     );
     assert!(!std::path::Path::new(&partial).exists());
+}
+
+/// A sweep file's `OUT.json`: what study it is of.
+fn sidecar(out: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(format!("{out}.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// A sweep's file is a plain table: its column names, then rows of as many fields, no
+/// comment lines (`pandas.read_csv` takes it as it is).
+#[test]
+fn a_sweeps_file_is_a_plain_table_and_its_study_is_beside_it() {
+    let out = temp("plain.csv");
+    let (code, _, err) = sweep(&out, &[]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("index,"), "{header}");
+    let n = header.split(',').count();
+    let rows: Vec<&str> = lines.collect();
+    assert!(!rows.is_empty());
+    for r in &rows {
+        assert!(!r.starts_with('#') && r.split(',').count() == n, "{r}");
+    }
+    let meta = sidecar(&out);
+    assert_eq!(meta["format"], "shhs sweep v1");
+    assert_eq!(meta["grid_designs"].as_u64(), Some(rows.len() as u64));
+    assert_eq!(meta["shard"], "0/1");
+    assert!(
+        meta["study"].as_str().unwrap().contains("t_end=60"),
+        "{meta}"
+    );
+    // Without its JSON, the file's study is unknown: merge says which file it needs.
+    std::fs::remove_file(format!("{out}.json")).unwrap();
+    let (code, _, err) = shhs(&["merge", "-o", &temp("plain-merged.csv"), &out]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains(&format!("cannot read `{out}.json`")), "{err}");
 }
 
 /// `sweep --method bdf` (diffsol's BDF for every design): the same designs, feasible and
@@ -361,14 +404,7 @@ fn a_bdf_sweep_agrees_with_rodas4() {
             y.1
         );
     }
-    let study = |p: &str| {
-        std::fs::read_to_string(p)
-            .unwrap()
-            .lines()
-            .nth(1)
-            .unwrap()
-            .to_string()
-    };
+    let study = |p: &str| sidecar(p)["study"].as_str().unwrap().to_string();
     assert!(study(&b).contains("method=bdf") && study(&a).contains("method=rodas4"));
 }
 
@@ -378,9 +414,18 @@ fn an_interrupted_sweep_resumes_to_the_same_file() {
     let (code, _, err) = sweep(&whole, &[]);
     assert_eq!(code, 0, "{err}");
     let text = std::fs::read_to_string(&whole).unwrap();
-    // What a killed run leaves: the header, some rows out of order, half a row.
+    // What a killed run leaves: the header (the study in `#` lines, then the columns),
+    // some rows out of order, half a row.
     let lines: Vec<&str> = text.lines().collect();
-    let (head, rows) = lines.split_at(5);
+    let (columns, rows) = lines.split_at(1);
+    let meta = sidecar(&whole);
+    let study_lines = format!(
+        "# shhs sweep v1\n# study: {}\n# grid: {} designs\n# shard: {}",
+        meta["study"].as_str().unwrap(),
+        meta["grid_designs"],
+        meta["shard"].as_str().unwrap()
+    );
+    let head = [study_lines.as_str(), columns[0]];
     let mut partial = head.join("\n") + "\n";
     let cut = rows[7].char_indices().nth(12).unwrap().0;
     partial += &format!("{}\n{}\n{}", rows[4], rows[1], &rows[7][..cut]);
@@ -847,4 +892,93 @@ fn sweeps_refuse_what_cannot_finish_and_take_what_rounding_hides() {
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("/no/such/folder/grid.csv"), "{err}");
+}
+
+/// `sweep`, `merge` and `optimize` print one JSON object with `--format json`, as
+/// `simulate` and `compare` do: its `command`, the study, and the numbers their files and
+/// text hold.
+#[test]
+fn the_studies_json_says_what_their_files_and_text_say() {
+    let words = ["--var", "R1=1..4:1", "--t-end", "1s", "--acc-mass", "0"];
+    let out = temp("json-sweep.csv");
+    let mut args = vec!["sweep", "tests/models/divider.shhs", "-o", &out];
+    args.extend(words);
+    let (code, text, err) = shhs(&[&args[..], &["--format", "json"]].concat());
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(v["command"], "sweep");
+    assert_eq!(v["study"]["model"], "Divider");
+    assert_eq!(v["study"]["variables"][0]["name"], "R1");
+    assert_eq!(
+        (v["designs"].as_u64(), v["feasible"].as_u64()),
+        (Some(4), Some(4))
+    );
+    // Its best designs are the file's rows, best first (R1 = 1 ohm: the least lost).
+    let rows: Vec<Vec<String>> = (std::fs::read_to_string(&out).unwrap().lines().skip(1))
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    for b in v["best"].as_array().unwrap() {
+        let row = &rows[b["index"].as_u64().unwrap() as usize];
+        assert_eq!(
+            row[1].parse::<f64>().unwrap(),
+            b["design"]["R1"].as_f64().unwrap()
+        );
+        assert_eq!(
+            row[3].parse::<f64>().unwrap(),
+            b["objective"].as_f64().unwrap()
+        );
+    }
+    assert_eq!(v["best"][0]["design"]["R1"], 1.0);
+
+    let merged = temp("json-merged.csv");
+    let (code, text, err) = shhs(&["merge", "-o", &merged, &out, "--format", "json"]);
+    assert_eq!(code, 0, "{err}");
+    let m: serde_json::Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(
+        (m["command"].as_str(), m["designs"].as_u64()),
+        (Some("merge"), Some(4))
+    );
+    assert_eq!(m["best"][0]["index"], v["best"][0]["index"]);
+
+    let history = temp("json-history.csv");
+    let (code, text, err) = shhs(&[
+        "optimize",
+        "tests/models/divider.shhs",
+        "--t-end",
+        "1s",
+        "--acc-mass",
+        "0",
+        "--limit",
+        "max(i) <= 2.5 A",
+        "--history",
+        &history,
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let o: serde_json::Value = serde_json::from_str(&text).expect("json");
+    assert_eq!(o["command"], "optimize");
+    assert_eq!(o["study"]["limits"][0], "max(i) <= 2.5 A");
+    // The search's iterates are the history's rows; the optimum is the limit's R1 = 3 ohm.
+    let search = &o["searches"][0];
+    assert_eq!(
+        (search["method"].as_str(), search["best"].as_bool()),
+        (Some("bfgs"), Some(true))
+    );
+    let iterations = search["iterations"].as_array().unwrap();
+    let hist = std::fs::read_to_string(&history).unwrap();
+    assert_eq!(iterations.len(), hist.lines().count() - 1);
+    let last: Vec<f64> = (hist.lines().last().unwrap().split(','))
+        .map(|f| f.parse().unwrap())
+        .collect();
+    assert_eq!(
+        iterations.last().unwrap()["design"]["R1"].as_f64(),
+        last.last().copied()
+    );
+    let optimum = (o["designs"].as_array().unwrap().iter())
+        .find(|d| d["name"] == "BFGS optimum")
+        .expect("the optimum among the designs");
+    let r1 = optimum["design"]["R1"].as_f64().unwrap();
+    assert!((3.0 - 1e-6..=3.0 + 3e-3).contains(&r1), "{optimum}");
+    assert_eq!(optimum["feasible"], true);
 }
