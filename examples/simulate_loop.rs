@@ -34,6 +34,7 @@ fn main() -> Result<(), String> {
         csv: None,
         csv_at_samples: false,
         json: true,
+        units: Vec::new(),
     };
     let mut out = String::new();
     for _ in 0..=n {

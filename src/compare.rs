@@ -167,6 +167,7 @@ pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Erro
                 csv: None,
                 csv_at_samples: false,
                 json: false,
+                units: Vec::new(),
             };
             let (o, _, _) = crate::simulate::run(ss, &sim)
                 .map_err(|e| Error::Model(format!("{} over {c}: {e}", ss.name)))?;
@@ -323,60 +324,64 @@ fn resample(times: &[f64], values: &[f64], grid: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// Bars of fuel and E_in per cycle and model, then `P_out` of every model per cycle.
-pub fn svg(rows: &[Row], models: &[String], cycles: &[String]) -> String {
+/// Bars of fuel, E_in and η_EE per cycle and model; then, per cycle on its own time
+/// axis, `P_out` of every model in a panel of its own.
+pub fn svg(rows: &[Row], models: &[String], cycles: &[String]) -> Result<String, String> {
+    use crate::plot::{Bars, Multi, Section};
     let pick = |m: &str, c: &str, f: &dyn Fn(&Row) -> Option<f64>| {
         rows.iter()
             .find(|r| r.model == m && r.cycle == c)
             .and_then(f)
             .unwrap_or(f64::NAN)
     };
-    let bar = |name: &str, unit: &str, f: &dyn Fn(&Row) -> Option<f64>| crate::plot::Bars {
-        name: name.to_string(),
-        unit: unit.to_string(),
-        values: models
-            .iter()
-            .map(|m| cycles.iter().map(|c| pick(m, c, f)).collect())
-            .collect(),
-    };
-    let bars = [
-        bar("fuel", "L/100 km", &|r| r.fuel.map(|f| f.l_per_100km)),
-        bar("E_in", "MJ", &|r| r.e_in.map(|e| e * 1e-6)),
-        bar("eta_EE", "%", &|r| r.eta_ee.map(|e| e * 100.0)),
-    ];
-    // One time axis for all panels: 1 s steps over the longest run.
-    let t_end = rows
-        .iter()
-        .filter_map(|r| r.power.as_ref().and_then(|(t, _)| t.last().copied()))
-        .fold(0.0f64, f64::max);
-    let grid: Vec<f64> = (0..=(t_end.ceil() as usize)).map(|k| k as f64).collect();
-    let panels: Vec<crate::plot::Multi> = cycles
-        .iter()
-        .map(|c| crate::plot::Multi {
-            name: format!("P_out over {c}"),
-            unit: "W".to_string(),
-            // Every model keeps its place (and colour), with no line where it has no P_out.
-            series: models
-                .iter()
-                .map(|m| {
-                    let r = rows.iter().find(|r| &r.model == m && &r.cycle == c);
-                    let values = match r.and_then(|r| r.power.as_ref()) {
-                        Some((t, p)) => resample(t, p, &grid),
-                        None => vec![f64::NAN; grid.len()],
-                    };
-                    (m.clone(), values)
-                })
+    let bar = |name: &str, unit: &str, f: &dyn Fn(&Row) -> Option<f64>| {
+        Section::Bars(Bars {
+            name: name.to_string(),
+            unit: unit.to_string(),
+            groups: cycles.to_vec(),
+            legend: models.to_vec(),
+            values: (models.iter())
+                .map(|m| cycles.iter().map(|c| pick(m, c, f)).collect())
                 .collect(),
         })
-        .collect();
-    crate::plot::bars_and_chart(
-        "shhs compare — fuel, input energy and efficiency per cycle; output power against time",
-        cycles,
-        models,
-        &bars,
-        ("t", "s"),
-        &grid,
-        &panels,
+    };
+    let mut sections = vec![
+        bar("fuel", "L/100 km", &|r| r.fuel.map(|f| f.l_per_100km)),
+        bar("E_in", "J", &|r| r.e_in),
+        bar("eta_EE", "1", &|r| r.eta_ee),
+    ];
+    for c in cycles {
+        let of_cycle = || rows.iter().filter(|r| &r.cycle == c);
+        // This cycle's own time axis: 1 s steps over its longest run.
+        let t_end = of_cycle()
+            .filter_map(|r| r.power.as_ref().and_then(|(t, _)| t.last().copied()))
+            .fold(0.0f64, f64::max);
+        let grid: Vec<f64> = (0..=(t_end.ceil() as usize)).map(|k| k as f64).collect();
+        let panels: Vec<Multi> = (models.iter())
+            .filter_map(|m| {
+                let r = of_cycle().find(|r| &r.model == m)?;
+                let (t, p) = r.power.as_ref()?;
+                Some(Multi::new(
+                    format!("P_out, {m}"),
+                    "W",
+                    vec![(String::new(), resample(t, p, &grid))],
+                ))
+            })
+            .collect();
+        if panels.is_empty() {
+            continue;
+        }
+        sections.push(Section::Heading(format!("output power over {c}")));
+        sections.push(Section::Panels {
+            axis: ("t".into(), "s".into()),
+            x: grid,
+            panels,
+        });
+    }
+    crate::plot::figure(
+        "shhs compare: fuel, input energy and efficiency per cycle; output power against time",
+        &sections,
+        &[],
     )
 }
 

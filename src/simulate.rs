@@ -13,6 +13,7 @@ use shhs_runtime::{integrate, Failure, Method, Options, Stats, Time};
 use std::fmt::Write as _;
 use std::time::Instant;
 
+#[derive(Default)]
 pub struct Request {
     /// Draw every output against time into this SVG file.
     pub plot: Option<String>,
@@ -28,6 +29,8 @@ pub struct Request {
     /// The run, its summary and its plot still use every step.
     pub csv_at_samples: bool,
     pub json: bool,
+    /// The units the plot shows quantities in, where the user chose them (`--unit`).
+    pub units: Vec<crate::plot::Override>,
 }
 
 /// The integrator of a run: the one asked for, else BDF forward and the midpoint rule
@@ -233,6 +236,107 @@ fn header(ss: &StateSpace) -> String {
         let _ = write!(h, ",{} [{}]", o.name, o.dim);
     }
     h
+}
+
+/// Outputs the plot draws in one panel, as the paper's figures do: the speed followed
+/// with the cycle's (Figure 7), the powers in and out (Figure 8).
+const OVERLAID: [&[&str]; 2] = [&["v_ref", "v"], &["P_in", "P_out", "P_regen"]];
+
+/// The energies Figure 9 sets side by side, where the model has them.
+const FIGURE9: [&str; 4] = ["E_in", "E_out", "B_E", "R_E"];
+
+/// `simulate --plot`: Figure 9's energies as bars where the model has them, then the
+/// model's own outputs against time (its components' too if it has none of its own),
+/// the paper's overlays in one panel each.
+fn figure(
+    ss: &StateSpace,
+    t: &[f64],
+    series: &[Vec<f64>],
+    last: &[f64],
+    units: &[crate::plot::Override],
+) -> Result<String, String> {
+    use crate::plot::{Bars, Multi, Section};
+    let top = ss.outputs.iter().any(|o| !o.name.contains('.'));
+    let shown: Vec<usize> = (0..ss.outputs.len())
+        .filter(|&k| !top || !ss.outputs[k].name.contains('.'))
+        .collect();
+    let index = |name: &str| shown.iter().copied().find(|&k| ss.outputs[k].name == name);
+    let mut panels: Vec<Multi> = Vec::new();
+    let mut done = vec![false; ss.outputs.len()];
+    for &k in &shown {
+        if done[k] {
+            continue;
+        }
+        let o = &ss.outputs[k];
+        let unit = o.dim.to_string();
+        // The overlay this output leads, with its members of the same unit.
+        let group: Vec<usize> = (OVERLAID.iter())
+            .find(|g| g.contains(&o.name.as_str()))
+            .map(|g| {
+                (g.iter().filter_map(|n| index(n)))
+                    .filter(|&j| ss.outputs[j].dim.to_string() == unit && !done[j])
+                    .collect()
+            })
+            .filter(|g: &Vec<usize>| g.len() > 1)
+            .unwrap_or_else(|| vec![k]);
+        for &j in &group {
+            done[j] = true;
+        }
+        let names: Vec<&str> = group.iter().map(|&j| ss.outputs[j].name.as_str()).collect();
+        let legend = |j: usize| {
+            if group.len() > 1 {
+                ss.outputs[j].name.clone()
+            } else {
+                String::new()
+            }
+        };
+        panels.push(Multi::new(
+            names.join(", "),
+            unit,
+            group
+                .iter()
+                .map(|&j| (legend(j), series[j].clone()))
+                .collect(),
+        ));
+    }
+    let mut sections = Vec::new();
+    let energies: Vec<(&str, f64)> = (FIGURE9.iter())
+        .filter_map(|n| {
+            let i = ss
+                .states
+                .iter()
+                .position(|s| s.name == *n && matches!(s.kind, StateKind::Energy { .. }))?;
+            Some((*n, *last.get(i)?))
+        })
+        .collect();
+    if energies.len() > 1 {
+        sections.push(Section::Bars(Bars {
+            name: "energy over the run (Figure 9)".into(),
+            unit: "J".into(),
+            groups: energies.iter().map(|(n, _)| n.to_string()).collect(),
+            legend: vec![ss.name.clone()],
+            values: vec![energies.iter().map(|(_, v)| *v).collect()],
+        }));
+    }
+    sections.push(Section::Panels {
+        axis: ("t".into(), "s".into()),
+        x: t.to_vec(),
+        panels,
+    });
+    crate::plot::figure(
+        &format!("{} — outputs against time", ss.name),
+        &sections,
+        units,
+    )
+}
+
+/// The quantities `simulate --plot` may show (name, SI unit): what `--unit` may name.
+pub fn plotted(ss: &StateSpace) -> Vec<(&str, String)> {
+    (ss.outputs
+        .iter()
+        .map(|o| (o.name.as_str(), o.dim.to_string())))
+    .chain(FIGURE9.iter().map(|n| (*n, "J".to_string())))
+    .collect()
 }
 
 /// What `simulate -o OUT.csv` writes beside it as `OUT.csv.json`: the summary of
@@ -525,23 +629,18 @@ pub fn run_compiled(
     let states: Vec<Vec<f64>> = (0..ss.states.len())
         .map(|i| rows[..cut].iter().map(|(_, x)| x[i]).collect())
         .collect();
-    let plot = req.plot.as_ref().map(|_| {
-        let t = &times;
-        // The model's own outputs (its components' are in the CSV); all if it has none.
-        let top = ss.outputs.iter().any(|o| !o.name.contains('.'));
-        let panels: Vec<crate::plot::Panel> = ss
-            .outputs
-            .iter()
-            .zip(&series)
-            .filter(|(o, _)| !top || !o.name.contains('.'))
-            .map(|(o, values)| crate::plot::Panel {
-                name: &o.name,
-                unit: o.dim.to_string(),
-                values: values.clone(),
-            })
-            .collect();
-        crate::plot::svg(&format!("{} — outputs against time", ss.name), t, &panels)
-    });
+    let plot = (req.plot.as_ref())
+        .map(|_| {
+            figure(
+                ss,
+                &times,
+                &series,
+                &rows[cut.saturating_sub(1)].1,
+                &req.units,
+            )
+        })
+        .transpose()
+        .map_err(Error::Model)?;
     Ok((
         Outcome {
             // Zero by construction when the speed is imposed.

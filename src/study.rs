@@ -414,7 +414,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
     out.push_str(&format!("total {:.1} s\n", t0.elapsed().as_secs_f64()));
     if let (Some(path), Some(hist)) = (&req.plot, &best_hist) {
         let after = columns.last().map(|c| &c.1).unwrap_or(&columns[0].1);
-        let svg = report::svg(p, hist, &columns[0].1, after);
+        let svg = report::svg(p, hist, &columns[0].1, after).map_err(failed)?;
         crate::output::write(path, &svg).map_err(failed)?;
     }
     if let (Some(path), Some(hist)) = (&req.history, &best_hist) {

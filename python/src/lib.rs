@@ -605,6 +605,7 @@ fn request(
         csv: None,
         csv_at_samples: false,
         json: true,
+        units: Vec::new(),
     })
 }
 

@@ -155,6 +155,10 @@ pub struct SimulateArgs {
     /// Draw every output against time into this SVG file.
     #[arg(long, value_name = "SVG")]
     plot: Option<String>,
+    /// The unit the plot shows a quantity in: an output's name or an SI unit (all
+    /// quantities in it), then the unit: `--unit p_acc=bar`, `--unit m^3/s=L/s`.
+    #[arg(long = "unit", value_name = "NAME=UNIT")]
+    units: Vec<String>,
     /// Drive the model's `cycle` input with `udds`, `hwfet`, `us06`, `wltc` or a CSV file.
     #[arg(long, value_name = "NAME|PATH")]
     cycle: Option<String>,
@@ -177,6 +181,7 @@ impl SimulateArgs {
             .map_err(usage)?;
         Ok(crate::simulate::Request {
             plot: self.plot.clone(),
+            units: crate::plot::units::parse_overrides(&self.units).map_err(usage)?,
             cycle,
             audit: self.audit,
             t_end,
@@ -198,8 +203,14 @@ impl SimulateArgs {
 /// failure (then up to it, and the error says so).
 pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
     let req = a.request()?;
+    if !req.units.is_empty() && req.plot.is_none() {
+        return Err(Error::Usage(
+            "--unit chooses the plot's units: give --plot too".into(),
+        ));
+    }
     let r = model::load(&a.file, &a.model.load_options())?;
     let ss = model::derive(&r, req.audit)?;
+    crate::plot::units::check(&req.units, &crate::simulate::plotted(&ss)).map_err(Error::Usage)?;
     // Beside a CSV file, what run it is of (none beside a device: `-o /dev/stdout`).
     let sidecar = (req.csv.as_deref())
         .filter(|p| crate::output::is_regular(p))
@@ -350,7 +361,7 @@ pub fn compare(req: &crate::compare::Request, json: bool) -> Result<(), Error> {
     let (plot, cycles) = (req.plot, req.cycles);
     let c = crate::compare::run(req, &mut |note| eprintln!("{note}"))?;
     if let Some(path) = plot {
-        let svg = crate::compare::svg(&c.rows, &c.names, cycles);
+        let svg = crate::compare::svg(&c.rows, &c.names, cycles).map_err(Error::Model)?;
         crate::output::write(path, &svg).map_err(Error::Usage)?;
     }
     print(&if json {

@@ -5,7 +5,7 @@
 use super::bfgs::Iterate;
 use super::evaluate::Evaluation;
 use super::problem::Problem;
-use crate::plot::{chart, Multi};
+use crate::plot::{Multi, Section};
 use std::fmt::Write as _;
 
 /// Table 5 of the paper: its optimum (V_a, D_mp, D_tm, P0), in SI.
@@ -169,76 +169,99 @@ pub fn line(problem: &Problem, it: &Iterate) -> String {
     s
 }
 
-/// Figure 10 (η against iteration, with each design variable's path) and Figure 11
-/// (E_in and E_out against time, before and after), in one SVG.
-pub fn svg(problem: &Problem, hist: &[Iterate], before: &Evaluation, after: &Evaluation) -> String {
+/// Figure 10 (η against iteration, the infeasible iterates marked, and each design
+/// variable's path), Figure 11 (E_in and E_out against time, before and after) and
+/// Figure 12 (the input and output power before and after, four panels), in one SVG.
+pub fn svg(
+    problem: &Problem,
+    hist: &[Iterate],
+    before: &Evaluation,
+    after: &Evaluation,
+) -> Result<String, String> {
     let iters: Vec<f64> = hist.iter().map(|h| h.iteration as f64).collect();
-    let mut panels = vec![Multi {
-        name: "η_EE".into(),
-        unit: "%".into(),
-        series: vec![(
-            "η_EE".into(),
-            hist.iter().map(|h| 100.0 * h.eval.eta).collect(),
-        )],
-    }];
+    let infeasible: Vec<bool> = hist.iter().map(|h| !h.eval.feasible()).collect();
+    let mut eta = Multi::new(
+        "eta_EE",
+        "1",
+        vec![(String::new(), hist.iter().map(|h| h.eval.eta).collect())],
+    );
+    eta.marked = infeasible.clone();
+    eta.marks_mean = "infeasible".into();
+    let mut convergence = vec![eta];
     for (k, v) in problem.vars.iter().enumerate() {
-        panels.push(Multi {
-            name: v.name.clone(),
-            unit: v.unit.0.clone(),
-            series: vec![(
-                v.name.clone(),
+        let mut path = Multi::new(
+            v.name.clone(),
+            v.unit.0.clone(),
+            vec![(
+                String::new(),
                 hist.iter().map(|h| h.eval.design[k] / v.unit.1).collect(),
             )],
-        });
+        );
+        path.marked = infeasible.clone();
+        path.marks_mean = "infeasible".into();
+        convergence.push(path);
     }
-    let mut s = chart(
-        "Convergence of the optimisation (Figure 10)",
-        ("iteration", ""),
-        &iters,
-        &panels,
-    );
-    // Energies on a 1 s grid, so both runs share the abscissa.
-    let t_end = problem.t_end;
-    let grid: Vec<f64> = (0..=t_end.floor() as usize).map(|k| k as f64).collect();
+    // Energies on a 1 s grid, so both runs share the abscissa; the powers are their
+    // means over each second.
+    let grid: Vec<f64> = (0..=problem.t_end.floor() as usize)
+        .map(|k| k as f64)
+        .collect();
     let at = |e: &Evaluation, which: usize| -> Vec<f64> {
         grid.iter()
-            .map(|&t| interpolate(&e.energies, t, which) / 1e3)
+            .map(|&t| interpolate(&e.energies, t, which))
             .collect()
     };
-    let energy = chart(
-        "Energy against time before and after (Figure 11)",
-        ("t", "s"),
-        &grid,
+    let power = |e: &Evaluation, which: usize| -> Vec<f64> {
+        let energy = at(e, which);
+        let mut p: Vec<f64> = energy.windows(2).map(|w| w[1] - w[0]).collect();
+        p.push(f64::NAN);
+        p
+    };
+    let pair = |name: &str, which: usize| {
+        Multi::new(
+            name,
+            "J",
+            vec![
+                ("before".into(), at(before, which)),
+                ("after".into(), at(after, which)),
+            ],
+        )
+    };
+    let alone = |name: &str, e: &Evaluation, which: usize| {
+        Multi::new(name, "W", vec![(String::new(), power(e, which))])
+    };
+    crate::plot::figure(
+        "shhs optimize",
         &[
-            Multi {
-                name: "E_in".into(),
-                unit: "kJ".into(),
-                series: vec![
-                    ("before".into(), at(before, 1)),
-                    ("after".into(), at(after, 1)),
-                ],
+            Section::Heading("Figure 10: convergence of the optimisation".into()),
+            Section::Panels {
+                axis: ("iteration".into(), String::new()),
+                x: iters,
+                panels: convergence,
             },
-            Multi {
-                name: "E_out".into(),
-                unit: "kJ".into(),
-                series: vec![
-                    ("before".into(), at(before, 2)),
-                    ("after".into(), at(after, 2)),
+            Section::Heading("Figure 11: energy against time, before and after".into()),
+            Section::Panels {
+                axis: ("t".into(), "s".into()),
+                x: grid.clone(),
+                panels: vec![pair("E_in", 1), pair("E_out", 2)],
+            },
+            Section::Heading(
+                "Figure 12: input and output power before and after (means over each second)"
+                    .into(),
+            ),
+            Section::Panels {
+                axis: ("t".into(), "s".into()),
+                x: grid.clone(),
+                panels: vec![
+                    alone("P_in before", before, 1),
+                    alone("P_in after", after, 1),
+                    alone("P_out before", before, 2),
+                    alone("P_out after", after, 2),
                 ],
             },
         ],
-    );
-    // Two figures stacked in one document.
-    let h1 = height(&s);
-    let h2 = height(&energy);
-    let inner1 = inner(&s);
-    let inner2 = inner(&energy);
-    s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"960\" height=\"{}\" viewBox=\"0 0 960 {}\">\n<g>\n{inner1}</g>\n<g transform=\"translate(0 {h1})\">\n{inner2}</g>\n</svg>\n",
-        h1 + h2,
-        h1 + h2
-    );
-    s
+        &[],
+    )
 }
 
 fn interpolate(e: &[(f64, f64, f64)], t: f64, which: usize) -> f64 {
@@ -252,26 +275,4 @@ fn interpolate(e: &[(f64, f64, f64)], t: f64, which: usize) -> f64 {
             v(a) + w * (v(b) - v(a))
         }
     }
-}
-
-fn height(svg: &str) -> f64 {
-    svg.split("height=\"")
-        .nth(1)
-        .and_then(|r| r.split('"').next())
-        .and_then(|h| h.parse().ok())
-        .unwrap_or(0.0)
-}
-
-/// The body of an SVG document, without its `<svg …>` and `</svg>` lines.
-fn inner(svg: &str) -> String {
-    let mut lines: Vec<&str> = svg.lines().collect();
-    if !lines.is_empty() {
-        lines.remove(0);
-    }
-    if lines.last() == Some(&"</svg>") {
-        lines.pop();
-    }
-    let mut s = lines.join("\n");
-    s.push('\n');
-    s
 }

@@ -21,9 +21,7 @@ fn request(method: Method) -> Request {
             atol: 1e-14,
             ..Options::default()
         },
-        csv: None,
-        csv_at_samples: false,
-        json: false,
+        ..Request::default()
     }
 }
 

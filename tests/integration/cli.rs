@@ -518,12 +518,27 @@ fn plot_draws_the_models_outputs() {
     assert_eq!(code, 0, "{err}");
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(text.starts_with("<svg"), "{}", &text[..40]);
+    // The axes and ticks are black lines; the data, in the first series' colour.
     assert_eq!(
-        text.matches("<polyline").count(),
+        text.matches(r##"<polyline fill="none" opacity="1" stroke="#1F5FA8""##)
+            .count(),
         2,
-        "one panel per output of the model: v and i"
+        "one panel per output of the model: v and i\n{text}"
     );
     assert!(text.contains("v [V]") && text.contains("i [A]"));
+    assert!(text.contains("t [s]"), "the time axis is named");
+    // Ticks at round numbers on the time axis (rc runs to 10 s), with their labels.
+    let labels: Vec<&str> = (text.split("<text").skip(1))
+        .filter_map(|t| {
+            t.split_once('>')?
+                .1
+                .split_once("</text>")
+                .map(|(l, _)| l.trim())
+        })
+        .collect();
+    for t in ["0", "2", "4", "6", "8", "10", "0.4", "0.10"] {
+        assert!(labels.contains(&t), "no tick {t}: {labels:?}");
+    }
 }
 
 /// The same command twice writes byte-identical results.
@@ -776,7 +791,14 @@ fn compare_tabulates_what_simulate_computes() {
         .iter()
         .any(|r| r["model"] == "Conventional" && r["ratios"].get("eta_RE").is_none()));
     let text = std::fs::read_to_string(&svg).unwrap();
-    for name in ["Conventional", "Phhs", "udds", "hwfet", "P_out over hwfet"] {
+    for name in [
+        "Conventional",
+        "Phhs",
+        "udds",
+        "hwfet",
+        "output power over hwfet",
+        "P_out, Phhs",
+    ] {
         assert!(text.contains(name), "the SVG lacks {name}");
     }
     // Bad input: a model that does not check (exit 1), an unknown cycle (exit 2).
