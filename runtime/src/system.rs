@@ -79,6 +79,14 @@ pub trait System {
         None
     }
 
+    /// States nothing reads back and nothing but they depend on (the energy audit's
+    /// integrals), `true` at their indices (or empty for none). Every method leaves them
+    /// out of its error control, BDF too (which keeps the states `tolerance_scale` leaves
+    /// out), so that watching them does not change the run.
+    fn unread(&self) -> &[bool] {
+        &[]
+    }
+
     /// Times at which the right-hand side has a kink or a jump (the samples of a table
     /// input): no step is taken across one.
     fn breakpoints(&self) -> &[f64] {

@@ -83,6 +83,8 @@ pub struct Simulation<'m> {
     col: DVector<f64>,
     /// Factors on the tolerance per state (`System::tolerance_scale`); empty for none.
     tolerance: Vec<f64>,
+    /// The energy audit's states, after `leave_out_audit` (`System::unread`).
+    unread: Vec<bool>,
     /// The backward evaluation's last solve found no demand that follows: the effort
     /// the followed junction was left short of (`backward`).
     pub shortfall: Option<f64>,
@@ -144,6 +146,7 @@ impl<'m> Simulation<'m> {
             rp: vec![0.0; nz * model.fns.sensitivities.len()],
             col: DVector::zeros(nz),
             tolerance: Vec::new(),
+            unread: Vec::new(),
             shortfall: None,
             pin: None,
             shortfall_log: None,
@@ -180,6 +183,10 @@ impl<'m> Simulation<'m> {
     /// Leave the energy audit's states out of the error control: they are read by
     /// nothing, so the run with `--audit` takes the steps of the run without it.
     pub fn leave_out_audit(&mut self) {
+        let audit = |s: &crate::equations::StateInfo| {
+            matches!(s.kind, crate::equations::StateKind::Audit { .. })
+        };
+        self.unread = self.model.ss.states.iter().map(audit).collect();
         self.tolerance = (self.model.ss.states.iter())
             .enumerate()
             .map(|(i, s)| match s.kind {
@@ -678,6 +685,10 @@ impl System for Simulation<'_> {
 
     fn tolerance_scale(&self) -> Option<&[f64]> {
         (!self.tolerance.is_empty()).then_some(&self.tolerance[..])
+    }
+
+    fn unread(&self) -> &[bool] {
+        &self.unread
     }
 
     fn quadratures(&self) -> usize {

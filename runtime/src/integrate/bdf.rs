@@ -52,9 +52,18 @@ pub(crate) fn integrate(
             stats,
         })
     };
-    // Every state stays under error control (`System::tolerance_scale` is not read):
-    // left out, the energies no longer held BDF's steps short, and the flagship's
-    // lowest line pressure came out 1.3 bar too low in a sweep (Rodas4: within 1e-4).
+    // Every state the model reads stays under error control (`System::tolerance_scale`
+    // is not read): left out, the energies no longer held BDF's steps short, and the
+    // flagship's lowest line pressure came out 1.3 bar too low in a sweep (Rodas4: within
+    // 1e-4). Only the unread states (the audit's) are left out, by a tolerance nothing
+    // reaches; diffsol's norm is a mean over all states, so the others' tolerances shrink
+    // by √(n / controlled) to keep the norm the run without them has.
+    let unread = |i: usize| sys.unread().get(i).copied().unwrap_or(false);
+    let controlled = (0..n).filter(|&i| !unread(i)).count().max(1);
+    let k = (n as f64 / controlled as f64).sqrt();
+    let atol: Vec<f64> = (0..n)
+        .map(|i| if unread(i) { 1e300 } else { o.atol / k })
+        .collect();
     let (stops, grid) = super::stops(sys, t0, t1, o);
     if t1 <= t0 {
         // A span of no time (a cycle of one sample): the start is the result, as with the
@@ -129,8 +138,8 @@ pub(crate) fn integrate(
     };
     let builder = OdeBuilder::<M>::new()
         .t0(t0)
-        .rtol(o.rtol)
-        .atol(vec![o.atol; n])
+        .rtol(o.rtol / k)
+        .atol(atol)
         .rhs_implicit(rhs, jac)
         .init(
             move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&x0),
