@@ -366,6 +366,21 @@ pub fn csv_sidecar(ss: &StateSpace, o: &Outcome, method: Method, csv: &str) -> S
     format!("{v:#}\n")
 }
 
+/// Why a run cannot set `name`: a value that sets a dimension is fixed when the model is
+/// compiled (given when it is loaded, it is taken); anything else is no parameter.
+pub fn not_settable(ss: &StateSpace, name: &str) -> String {
+    if (ss.graph.params.iter()).any(|p| p.fixed && p.name == name) {
+        return format!(
+            "`{name}` is an exponent of a quantity with a unit, so its value sets a dimension and is fixed when model `{}` is compiled: give it when the model is loaded (`--set {name}=…`, `shhs.load(…, set={{\"{name}\": …}})`)",
+            ss.name
+        );
+    }
+    format!(
+        "`{name}` is not a parameter of model `{}` that a run can set",
+        ss.name
+    )
+}
+
 /// The end of a run when none is asked for: the end of the input tables, else 10 s.
 pub fn default_t_end(series: &[Series]) -> f64 {
     let last = series
@@ -524,10 +539,7 @@ pub fn run_compiled(
     (req.options.supported_by(&sim)).map_err(|u| Error::Usage(u.to_string()))?;
     for (name, value) in set {
         if !sim.set(name, *value) {
-            return Err(Error::Usage(format!(
-                "`{name}` is not a parameter of model `{}` that a run can set",
-                ss.name
-            )));
+            return Err(Error::Usage(not_settable(ss, name)));
         }
     }
     // The audit watches the run; it does not steer it.

@@ -185,6 +185,9 @@ pub struct Param {
     pub value: Expr,
     pub dim: Dim,
     pub span: Span,
+    /// Its value sets a dimension (`p ^ gamma`, `p` with a unit): a constant of the
+    /// compiled model, not a parameter a run can set.
+    pub fixed: bool,
 }
 
 #[derive(Clone, Debug)]

@@ -614,6 +614,9 @@ fn parameters(ss: &StateSpace, set: Vec<(String, String)>) -> Result<Vec<(String
     let mut out = Vec::new();
     for (name, text) in set {
         let Some(p) = ss.params.iter().find(|p| p.name == name) else {
+            if (ss.graph.params.iter()).any(|p| p.fixed && p.name == name) {
+                return Err(Error::Usage(simulate::not_settable(ss, &name)));
+            }
             let names = ss.params.iter().map(|p| p.name.as_str());
             let hint = shhs_compiler::diagnostic::did_you_mean(&name, names)
                 .map(|n| format!("; did you mean `{n}`?"))

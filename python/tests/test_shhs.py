@@ -341,3 +341,13 @@ def test_the_design_study_example_prints_figure_9_and_draws_figures_7_and_8(tmp_
     for name in ("figure7.png", "figure8.png"):
         png = (tmp_path / name).read_bytes()
         assert png.startswith(b"\x89PNG") and len(png) > 20_000, name
+
+
+def test_an_exponent_parameter_is_fixed_at_load_and_a_run_is_told_why():
+    m = shhs.load("tests/models/quadratic-drag.shhs")
+    assert "n" not in [p["name"] for p in m.parameters]
+    with pytest.raises(ValueError, match="fixed when model `QuadraticDrag` is compiled"):
+        m.simulate(t_end="1 s", n=3)
+    # Given at load, it is checked with the law: n = 3 makes the drag a power.
+    with pytest.raises(shhs.ModelError, match="must be a force"):
+        shhs.load("tests/models/quadratic-drag.shhs", set={"n": 3})

@@ -1110,3 +1110,66 @@ fn a_cycle_driven_csv_holds_the_cycles_samples() {
         assert_eq!(same, r);
     }
 }
+
+/// An exponent that is a parameter, on a quantity with a unit (`c * f ^ n`): its value is
+/// known when the model is compiled, so the law's dimension is checked with it and the
+/// run follows the closed form v0 / (1 + c·v0·t / m). The parameter is then a constant of
+/// the compiled model: given at load (`--set n=…`) it is checked again, and no run may
+/// set it.
+#[test]
+fn a_parameter_exponent_on_a_quantity_with_a_unit_is_a_compile_time_number() {
+    let csv = temp("drag.csv");
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "tests/models/quadratic-drag.shhs",
+        "--t-end",
+        "10",
+        "--method",
+        "rodas4",
+        "--rtol",
+        "1e-10",
+        "--atol",
+        "1e-12",
+        "-o",
+        &csv,
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let k = header
+        .iter()
+        .position(|h| *h == "speed [m/s]")
+        .expect("speed");
+    let last: Vec<f64> = (text.lines().last().unwrap().split(','))
+        .map(|f| f.parse().unwrap())
+        .collect();
+    let exact = 20.0 / (1.0 + 0.4 * 20.0 * last[0] / 1000.0);
+    assert!((last[0] - 10.0).abs() < 1e-12);
+    assert!(
+        (last[k] / exact - 1.0).abs() < 1e-8,
+        "{} vs {exact}",
+        last[k]
+    );
+    // n = 3 makes the drag law N·m/s, not a force: a model error at the law.
+    let (code, _, err) = shhs(&["check", "tests/models/quadratic-drag.shhs", "--set", "n=3"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("drag"), "{err}");
+    // n is no parameter of the compiled model, and a run that sets it is told why.
+    let ss = crate::equations::state_space("tests/models/quadratic-drag.shhs");
+    assert!(ss.params.iter().all(|p| p.name != "n"));
+    assert!(ss.params.iter().any(|p| p.name == "c"));
+    let why = shhs::simulate::not_settable(&ss, "n");
+    assert!(
+        why.contains("fixed when model `QuadraticDrag` is compiled"),
+        "{why}"
+    );
+    // A power that leaves a fractional dimension says how to write it.
+    let (code, _, err) = shhs(&[
+        "check",
+        "tests/models/quadratic-drag.shhs",
+        "--set",
+        "n=1.5",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("fractional dimension"), "{err}");
+}

@@ -846,6 +846,8 @@ impl<'g> Builder<'g> {
         }
         let p = &self.g.params[i as usize];
         let id = match &p.value {
+            // A value that sets a dimension is a constant of the compiled model.
+            Expr::Num(v, _) if p.fixed => self.dag.num(*v),
             Expr::Num(v, _) => {
                 let k = self.params.len() as u32;
                 self.params.push(ParamInfo {

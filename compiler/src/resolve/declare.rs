@@ -210,6 +210,7 @@ impl<'a> Resolver<'a> {
                 unit: p.unit.as_ref(),
                 overridden,
                 value: Lazy::Todo,
+                fixed: false,
             });
             self.declare(scope, &p.name, Entity::Param(id));
         }
@@ -529,6 +530,7 @@ impl<'a> Resolver<'a> {
                         unit: p.unit.as_ref(),
                         overridden,
                         value: Lazy::Todo,
+                        fixed: false,
                     });
                     self.declare(cs, &p.name, Entity::Param(id));
                 }

@@ -417,17 +417,20 @@ impl<'a> Resolver<'a> {
                 }
                 match ta {
                     Ty::Dim(d) if !d.is_none() || d.angle() != 0 => {
-                        let Some(k) = y.constant() else {
+                        // A number, or parameters known when the model is compiled:
+                        // those become constants of the compiled model.
+                        let Some(k) = y.value_with(&|r| self.param_value(r)) else {
                             self.error(
                                 Diagnostic::new(
                                     Code::DimensionMismatch,
                                     format!("{} can only be raised to a constant power", describe(ta)),
                                 )
                                 .label(sb, "this exponent is not a number known when the model is compiled")
-                                .help("make the base dimensionless, e.g. `(V / V0) ^ gamma`"),
+                                .help("use numbers and parameters in the exponent, or make the base dimensionless, e.g. `(V / V0) ^ gamma`"),
                             );
                             return Ty::Unknown;
                         };
+                        self.fix_params(y);
                         let mut out = [0i8; 8];
                         for (i, o) in out.iter_mut().enumerate() {
                             let x = d.0[i] as f64 * k;
@@ -440,7 +443,8 @@ impl<'a> Resolver<'a> {
                                             describe(ta)
                                         ),
                                     )
-                                    .label(sb, "this power leaves a fractional dimension"),
+                                    .label(sb, "this power leaves a fractional dimension")
+                                    .help("raise a ratio instead, e.g. `(V / V0) ^ gamma` with `V0` in the unit of `V`"),
                                 );
                                 return Ty::Unknown;
                             }
@@ -708,6 +712,36 @@ impl<'a> Resolver<'a> {
                     .help(what),
                 );
                 None
+            }
+        }
+    }
+
+    /// A parameter's value where it is one known when the model is compiled (a number,
+    /// or an expression of numbers and such parameters); `None` for any other reference.
+    fn param_value(&self, r: Ref) -> Option<f64> {
+        let Ref::Param(id) = r else { return None };
+        match &self.params.get(id as usize)?.value {
+            Lazy::Done((e, _)) => e.value_with(&|r| self.param_value(r)),
+            _ => None,
+        }
+    }
+
+    /// Mark every parameter `e` reads, and those they are defined by, as fixed: their
+    /// values set a dimension, so no run may change them.
+    fn fix_params(&mut self, e: &Expr) {
+        let mut refs = Vec::new();
+        e.refs(&mut refs);
+        while let Some(r) = refs.pop() {
+            let Ref::Param(id) = r else { continue };
+            let Some(p) = self.params.get_mut(id as usize) else {
+                continue;
+            };
+            if p.fixed {
+                continue;
+            }
+            p.fixed = true;
+            if let Lazy::Done((v, _)) = &p.value {
+                v.refs(&mut refs);
             }
         }
     }

@@ -367,6 +367,7 @@ impl<'a> Resolver<'a> {
                     value,
                     dim,
                     span: p.span,
+                    fixed: p.fixed,
                 }
             })
             .collect();

@@ -203,6 +203,9 @@ pub(crate) struct ParamSlot<'a> {
     pub unit: Option<&'a ast::UnitExpr>,
     pub overridden: Option<(f64, Option<Dim>)>,
     pub value: Lazy<(Expr, Ty)>,
+    /// Its value sets a dimension (the exponent of a base with a unit): fixed when the
+    /// model is compiled, so no run may set it.
+    pub fixed: bool,
 }
 
 pub(crate) struct ElementSlot<'a> {
