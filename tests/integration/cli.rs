@@ -1173,3 +1173,55 @@ fn a_parameter_exponent_on_a_quantity_with_a_unit_is_a_compile_time_number() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("fractional dimension"), "{err}");
 }
+
+/// A two-port's sides are named on it: `gear.e1`, `gear.f1` (the bond into it) and
+/// `gear.e2`, `gear.f2` (the bond out of it). With ratio 1/n the TF's laws hold between
+/// them, the power is the same on both sides, and the motor's shaft turns as the one
+/// equivalent inertia J1 + J2/n² does; `gear.e` alone says which names there are.
+#[test]
+fn a_two_ports_sides_are_its_bonds_variables() {
+    let csv = temp("gear-sides.csv");
+    let (code, out, err) = shhs(&[
+        "simulate",
+        "tests/models/gear-sides.shhs",
+        "--t-end",
+        "1",
+        "--method",
+        "rodas4",
+        "--rtol",
+        "1e-10",
+        "-o",
+        &csv,
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<String> = (text.lines().next().unwrap().split(','))
+        .map(|h| h.split(" [").next().unwrap().to_string())
+        .collect();
+    let last: Vec<f64> = (text.lines().last().unwrap().split(','))
+        .map(|f| f.parse().unwrap())
+        .collect();
+    let col = |n: &str| last[header.iter().position(|h| h == n).expect(n)];
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+    assert!(close(col("speed_out"), col("speed_in") / 4.0));
+    assert!(close(col("torque_in"), col("torque_out") / 4.0));
+    assert!(close(col("power_in"), col("power_out")));
+    let omega = 5.0 * col("t") / (0.1 + 2.0 / 16.0);
+    assert!(
+        (col("speed_in") / omega - 1.0).abs() < 1e-9,
+        "{} vs {omega}",
+        col("speed_in")
+    );
+    // `gear.e` names no side: the help lists the four.
+    let bad = temp("gear-e.shhs");
+    let model = std::fs::read_to_string("tests/models/gear-sides.shhs")
+        .unwrap()
+        .replace("output torque_in = gear.e1", "output torque_in = gear.e");
+    std::fs::write(&bad, model).unwrap();
+    let (code, _, err) = shhs(&["check", &bad]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("`gear.e1`, `gear.f1` of the bond into it"),
+        "{err}"
+    );
+}

@@ -685,6 +685,45 @@ impl<'a> Resolver<'a> {
             k if k.is_two_port() => &[],
             _ => &[Var::Effort, Var::Flow],
         };
+        // A two-port's sides are its bonds': `e1`, `f1` of the bond into it, `e2`, `f2`
+        // of the bond out of it, as their half-arrows take them.
+        if kind.is_two_port() {
+            let side = match n.name.as_str() {
+                "e1" => Some((0, Var::Effort)),
+                "f1" => Some((0, Var::Flow)),
+                "e2" => Some((1, Var::Effort)),
+                "f2" => Some((1, Var::Flow)),
+                _ => None,
+            };
+            if let Some((k, v)) = side {
+                let Some(&b) = slot.bonds.get(k) else {
+                    self.error(
+                        Diagnostic::new(
+                            Code::UnknownName,
+                            format!(
+                                "`{}` has no bond {} to take `{}` from",
+                                slot.name,
+                                k + 1,
+                                n.name
+                            ),
+                        )
+                        .label(n.span, "its side has no bond")
+                        .help(format!(
+                            "a {} takes one bond in and one out: `bond a -> {} -> b`",
+                            kind.name(),
+                            slot.name
+                        )),
+                    );
+                    return None;
+                };
+                let ty = if self.bond_known.get(b as usize).copied().unwrap_or(false) {
+                    Ty::Dim(self.bonds[b as usize].domain.dim(v))
+                } else {
+                    Ty::Unknown
+                };
+                return Some((Ref::Bond(b, v), ty));
+            }
+        }
         match Var::from_letter(&n.name) {
             Some(v) if allowed.contains(&v) => Some((Ref::Var(el, v), self.var_ty(el, v))),
             _ => {
@@ -698,8 +737,8 @@ impl<'a> Resolver<'a> {
                     Kind::One => "a 1-junction has one flow `f` (its efforts differ bond by bond)"
                         .to_string(),
                     k if k.is_two_port() => format!(
-                        "a {} has two sides; name a junction or port next to it",
-                        k.name()
+                        "a {} has two sides: `{}.e1`, `{}.f1` of the bond into it, `{}.e2`, `{}.f2` of the bond out of it",
+                        k.name(), slot.name, slot.name, slot.name, slot.name
                     ),
                     k => format!("a {} has {}", k.name(), list.join(", ")),
                 };
