@@ -342,20 +342,21 @@ pub fn plotted(ss: &StateSpace) -> Vec<(&str, String)> {
 /// What `simulate -o OUT.csv` writes beside it as `OUT.csv.json`: the summary of
 /// `--format json` with the table's columns (name, unit, what each is) and row count.
 pub fn csv_sidecar(ss: &StateSpace, o: &Outcome, method: Method, csv: &str) -> String {
-    let mut columns =
-        vec![serde_json::json!({"name": "t", "unit": "s", "header": "t [s]", "kind": "time"})];
-    for s in &ss.states {
-        let unit = unit_of(s);
-        columns.push(serde_json::json!({
-            "name": s.name, "unit": unit, "header": format!("{} [{unit}]", s.name), "kind": "state",
-        }));
-    }
-    for out in &ss.outputs {
-        columns.push(serde_json::json!({
-            "name": out.name, "unit": out.dim.to_string(),
-            "header": format!("{} [{}]", out.name, out.dim), "kind": "output",
-        }));
-    }
+    // Name, unit and kind of each column, in the table's order; the headers are the
+    // table's own.
+    let named = std::iter::once(("t".to_string(), "s".to_string(), "time"))
+        .chain(
+            ss.states
+                .iter()
+                .map(|s| (s.name.clone(), unit_of(s), "state")),
+        )
+        .chain((ss.outputs.iter()).map(|o| (o.name.clone(), o.dim.to_string(), "output")));
+    let headers = csv.lines().next().unwrap_or_default().split(',');
+    let columns: Vec<serde_json::Value> = (named.zip(headers))
+        .map(|((name, unit, kind), header)| {
+            serde_json::json!({"name": name, "unit": unit, "header": header, "kind": kind})
+        })
+        .collect();
     let mut v = summary_json(ss, o, method);
     if let Some(m) = v.as_object_mut() {
         m.insert("command".into(), "simulate".into());

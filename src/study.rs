@@ -86,8 +86,8 @@ pub struct Origin {
 }
 
 /// Told after every iterate of a search (from the searches' threads, one at a time per
-/// search), with the problem that names its design variables; returns whether to go on. A search stopped so ends at that iterate, as by
-/// `stop`.
+/// search), with the problem that names its design variables; returns whether to go on.
+/// A search stopped so ends at that iterate, as by `stop`.
 pub type OnIterate = std::sync::Arc<dyn Fn(Origin, &Problem, &bfgs::Iterate) -> bool + Send + Sync>;
 
 pub struct SweepRequest {
@@ -298,7 +298,7 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
                     start: k,
                 };
                 bfgs::minimise(&ev, x, &o, &mut |it| {
-                    if req.on_iterate.is_some() {
+                    if quiet {
                         tell(req, p, origin, it);
                     } else if several {
                         eprintln!("[start {}] {}", k + 1, report::line(p, it));
@@ -454,20 +454,22 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
     Ok(Report { text: out, json })
 }
 
-/// A search's iterates in JSON: counts, merit, and the design's record.
+/// A search's iterates in JSON.
 fn iterations_json(p: &Problem, hist: &[bfgs::Iterate]) -> Vec<serde_json::Value> {
-    (hist.iter())
-        .map(|it| {
-            let mut d = design_json(p, &it.eval);
-            if let Some(m) = d.as_object_mut() {
-                m.insert("iteration".into(), it.iteration.into());
-                m.insert("evaluations".into(), it.evaluations.into());
-                m.insert("trials".into(), it.trials.into());
-                m.insert("merit".into(), serde_json::json!(it.merit));
-            }
-            d
-        })
-        .collect()
+    hist.iter().map(|it| iterate_json(p, it)).collect()
+}
+
+/// An iterate in JSON: its design's record, with the iteration, the counts so far and
+/// the merit (what `optimize --format json` lists, and Python's `progress` is told).
+pub fn iterate_json(p: &Problem, it: &bfgs::Iterate) -> serde_json::Value {
+    let mut d = design_json(p, &it.eval);
+    if let Some(m) = d.as_object_mut() {
+        m.insert("iteration".into(), it.iteration.into());
+        m.insert("evaluations".into(), it.evaluations.into());
+        m.insert("trials".into(), it.trials.into());
+        m.insert("merit".into(), serde_json::json!(it.merit));
+    }
+    d
 }
 
 /// An iterate told to the caller's `on_iterate`; a refusal stops the searches as `stop`
@@ -594,13 +596,8 @@ pub struct Best {
 
 /// `sweep --quasi-static … --verify N`: the best designs simulated again with the model as
 /// written (`ss`: no storage held), beside the reduced model's objective. The reduced
-/// model is for the search, the full one for the verdict. The report, and each design's
-/// full evaluation (in `best`'s order).
-pub fn verify(
-    ss: &StateSpace,
-    req: &SweepRequest,
-    best: &[Best],
-) -> Result<(String, Vec<crate::design::Evaluation>), Error> {
+/// model is for the search, the full one for the verdict.
+pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Verified, Error> {
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let model = compile(ss, Vec::new())?;
@@ -614,6 +611,7 @@ pub fn verify(
         best.len()
     );
     let mut full = Vec::with_capacity(best.len());
+    let mut json = Vec::with_capacity(best.len());
     for b in best {
         if req.on_design.is_none() {
             eprintln!("verify: design #{}", b.index);
@@ -636,29 +634,27 @@ pub fn verify(
         }
         out.push_str(&line);
         out.push('\n');
+        json.push(serde_json::json!({
+            "index": b.index,
+            "quasi_static_objective": b.objective,
+            "full": design_json(p, &e),
+        }));
         full.push(e);
     }
-    Ok((out, full))
+    Ok(Verified {
+        text: out,
+        full,
+        json: json.into(),
+    })
 }
 
-/// `--verify`'s designs in a sweep's JSON: each design's index, the reduced model's
-/// objective, and the full model's record.
-pub fn verified_json(
-    ss: &StateSpace,
-    req: &SweepRequest,
-    best: &[Best],
-    full: &[crate::design::Evaluation],
-) -> Result<serde_json::Value, Error> {
-    let s = setup(ss, &req.common)?;
-    Ok((best.iter().zip(full))
-        .map(|(b, e)| {
-            serde_json::json!({
-                "index": b.index,
-                "quasi_static_objective": b.objective,
-                "full": design_json(&s.problem, e),
-            })
-        })
-        .collect())
+/// `verify`'s report: its text, each design's full evaluation (in `best`'s order), and
+/// the same in a sweep's JSON (`verified`: each design's index, the reduced model's
+/// objective and the full model's record).
+pub struct Verified {
+    pub text: String,
+    pub full: Vec<crate::design::Evaluation>,
+    pub json: serde_json::Value,
 }
 
 fn best_table(p: &Problem, best: &[Best]) -> String {

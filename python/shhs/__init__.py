@@ -206,10 +206,12 @@ class Model:
         ``progress``: by default the iterations are printed on stderr as they come;
         ``True`` a tqdm bar of the evaluations spent against the budget, with the last
         iterate's η_EE and merit (tqdm must be installed); ``False``
-        nothing; or a callable ``progress(iterate)``, called at every iterate with a dict:
-        ``method`` ("bfgs" or "nelder-mead"), ``start`` (which start, 0 for the model's
-        design), ``iteration``, ``evaluations``, ``trials``, ``merit``, ``eta``,
-        ``miss_rms``, ``feasible``, ``failure`` and ``design`` (SI, by name). An exception
+        nothing; or a callable ``progress(iterate)``, called at every iterate with a dict,
+        the iterate's record in ``shhs optimize --format json``: ``method`` ("bfgs" or
+        "nelder-mead"), ``start`` (which start, 0 for the model's design), ``iteration``,
+        ``evaluations``, ``trials``, ``merit``, ``design`` (SI, by name), ``objective``,
+        ``eta_EE``, ``E_in_J``, ``E_out_J``, ``miss_rms_m_per_s`` (None without a
+        trace-miss constraint), ``feasible``, ``violations`` and ``failure``. An exception
         it raises, or Ctrl-C (``KeyboardInterrupt``), stops the searches at that iterate,
         writes ``history`` as far as they got, and is raised."""
         import pandas as pd
@@ -230,7 +232,7 @@ class Model:
             def callback(it):
                 spent[(it["method"], it["start"])] = it["evaluations"]
                 bar.update(sum(spent.values()) - bar.n)
-                bar.set_postfix(eta=f"{100 * it['eta']:.2f} %", merit=f"{it['merit']:.6g}")
+                bar.set_postfix(eta=f"{100 * it['eta_EE']:.2f} %", merit=f"{it['merit']:.6g}")
         elif progress is False:
             def callback(it):
                 pass

@@ -326,11 +326,11 @@ impl PyModel {
                 let ss = model::derive(&model::load(&self.file, &full)?, false)?;
                 shhs::study::verify(&ss, &req, &best)
             });
-            let (more, evaluations) = checked?;
-            let rows = (best.iter().zip(&evaluations))
+            let checked = checked?;
+            let rows = (best.iter().zip(&checked.full))
                 .map(|(b, e)| Verified::new(b, e))
                 .collect();
-            Ok((text + &more, rows))
+            Ok((text + &checked.text, rows))
         };
         let report = run().map_err(|e| to_py(py, e));
         // Ctrl-C first, then the callback's exception: either is why the sweep stopped.
@@ -423,31 +423,22 @@ impl PyModel {
     }
 }
 
-/// An iterate of a search as `optimize`'s `progress` gets it: where it comes from, its
-/// counts, merit, η_EE, trace miss, feasibility and design (SI, by name).
+/// An iterate of a search as `optimize`'s `progress` gets it: its record in
+/// `optimize --format json` (design by name, objective, eta_EE, counts, merit, …) with
+/// where it comes from (`method`, `start`), as a dict.
 fn iterate<'py>(
     py: Python<'py>,
     o: shhs::study::Origin,
     p: &shhs::design::Problem,
     it: &shhs::design::bfgs::Iterate,
-) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("method", o.method)?;
-    d.set_item("start", o.start)?;
-    d.set_item("iteration", it.iteration)?;
-    d.set_item("evaluations", it.evaluations)?;
-    d.set_item("trials", it.trials)?;
-    d.set_item("merit", it.merit)?;
-    d.set_item("eta", it.eval.eta)?;
-    d.set_item("miss_rms", it.eval.miss_rms)?;
-    d.set_item("feasible", it.eval.feasible())?;
-    d.set_item("failure", it.eval.failure.as_deref())?;
-    let design = PyDict::new(py);
-    for (v, x) in p.vars.iter().zip(&it.eval.design) {
-        design.set_item(&v.name, x)?;
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut record = shhs::study::iterate_json(p, it);
+    if let Some(m) = record.as_object_mut() {
+        m.insert("method".into(), o.method.into());
+        m.insert("start".into(), o.start.into());
     }
-    d.set_item("design", design)?;
-    Ok(d)
+    py.import("json")?
+        .call_method1("loads", (record.to_string(),))
 }
 
 /// Run `f` on a thread of its own while this one, the caller's (Python's main thread, where

@@ -252,7 +252,10 @@ def test_an_optimisations_iterates_are_told_to_a_callback_and_its_exception_rais
     # One call per iterate of the history, with its numbers and design.
     assert [t["iteration"] for t in told] == list(o.history["iteration"])
     assert [t["design"]["R1"] for t in told] == list(o.history["R1 [SI]"])
-    assert [t["eta"] for t in told] == list(o.history["eta_EE"])
+    assert [t["eta_EE"] for t in told] == list(o.history["eta_EE"])
+    # The record is `optimize --format json`'s.
+    best = next(x for x in o.summary["searches"] if x["best"])
+    assert [{k: v for k, v in t.items() if k not in ("method", "start")} for t in told] == best["iterations"]
     assert {t["method"] for t in told} == {"bfgs"} and {t["start"] for t in told} == {0}
     assert told[-1]["feasible"] and told[-1]["failure"] is None
     # The callback replaces the iterations on stderr.

@@ -345,11 +345,10 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     };
     let ss = model::derive(&model::load(file, &full)?, false)?;
     best.truncate(a.verify);
-    let (text, full) = crate::study::verify(&ss, &req, &best)?;
-    report.text += &text;
-    let verified = crate::study::verified_json(&ss, &req, &best, &full)?;
+    let verified = crate::study::verify(&ss, &req, &best)?;
+    report.text += &verified.text;
     if let Some(m) = report.json.as_object_mut() {
-        m.insert("verified".into(), verified);
+        m.insert("verified".into(), verified.json);
     }
     print_report(&report, a.json);
     Ok(())
