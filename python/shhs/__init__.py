@@ -161,11 +161,7 @@ class Model:
                        acc_mass, precharge_rule, cycle, t_end, rtol, atol)
         bar = None
         if progress is True:
-            try:
-                from tqdm.auto import tqdm
-            except ImportError:
-                raise ImportError("progress=True draws a tqdm bar: `pip install tqdm`, or pass a callable") from None
-            bar = tqdm(desc="sweep", unit="design")
+            bar = _bar(desc="sweep", unit="design")
 
             def callback(done, total):
                 if bar.total != total:
@@ -220,13 +216,9 @@ class Model:
                        acc_mass, precharge_rule, cycle, t_end, rtol, atol)
         bar = None
         if progress is True:
-            try:
-                from tqdm.auto import tqdm
-            except ImportError:
-                raise ImportError("progress=True draws a tqdm bar: `pip install tqdm`, or pass a callable") from None
             # The evaluations' budget: max_evals per BFGS start, and as many for Nelder–Mead.
             searches = (max(1, int(starts)) if method in ("bfgs", "both") else 0) + (method != "bfgs")
-            bar = tqdm(desc="optimize", unit="evaluation", total=int(max_evals) * searches)
+            bar = _bar(desc="optimize", unit="evaluation", total=int(max_evals) * searches)
             spent: Dict[Any, int] = {}
 
             def callback(it):
@@ -250,6 +242,15 @@ class Model:
             if bar is not None:
                 bar.close()
         return Optimum(report, table, json.loads(summary))
+
+
+def _bar(**options):
+    """A tqdm bar (in a notebook, its widget) for ``progress=True``."""
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        raise ImportError("progress=True draws a tqdm bar: `pip install tqdm`, or pass a callable") from None
+    return tqdm(**options)
 
 
 def _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms, acc_mass,

@@ -7,6 +7,7 @@
 mod decimate;
 pub mod units;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 pub use units::Override;
@@ -298,16 +299,23 @@ fn panel(
         }
     }
     if legend {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(GRID_BOLD)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(fail)?;
+        legend_box(&mut chart)?;
     }
     Ok(())
+}
+
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The series' legend in the upper right, over a light box.
+fn legend_box<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(GRID_BOLD)
+        .label_font((FONT, 13))
+        .draw()
+        .map_err(fail)
 }
 
 fn range_x(x: &[f64]) -> (f64, f64) {
@@ -416,14 +424,7 @@ fn bars(
         chart.draw_series(texts).map_err(fail)?;
     }
     if b.legend.len() > 1 {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(GRID_BOLD)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(fail)?;
+        legend_box(&mut chart)?;
     }
     Ok(())
 }
