@@ -159,21 +159,13 @@ class Model:
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
                        acc_mass, precharge_rule, cycle, t_end, rtol, atol)
-        bar = None
-        if progress is True:
-            bar = _bar(desc="sweep", unit="design")
+        def on_bar(done, total):
+            if bar.total != total:
+                bar.total = total
+            bar.update(done - bar.n)
 
-            def callback(done, total):
-                if bar.total != total:
-                    bar.total = total
-                bar.update(done - bar.n)
-        elif progress is False:
-            def callback(done, total):
-                pass
-        elif progress is None or callable(progress):
-            callback = progress
-        else:
-            raise TypeError(f"progress={progress!r}: give True, False or a callable progress(done, total)")
+        callback = _callback(progress, on_bar, "progress(done, total)")
+        bar = _bar(desc="sweep", unit="design") if progress is True else None
         try:
             report, verified = self._core.sweep(words, str(output), method, bool(resume), shard,
                                                 threads, callback, int(verify))
@@ -214,24 +206,19 @@ class Model:
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
                        acc_mass, precharge_rule, cycle, t_end, rtol, atol)
+        spent: Dict[Any, int] = {}
+
+        def on_bar(it):
+            spent[(it["method"], it["start"])] = it["evaluations"]
+            bar.update(sum(spent.values()) - bar.n)
+            bar.set_postfix(eta=f"{100 * it['eta_EE']:.2f} %", merit=f"{it['merit']:.6g}")
+
+        callback = _callback(progress, on_bar, "progress(iterate)")
         bar = None
         if progress is True:
             # The evaluations' budget: max_evals per BFGS start, and as many for Nelder–Mead.
             searches = (max(1, int(starts)) if method in ("bfgs", "both") else 0) + (method != "bfgs")
             bar = _bar(desc="optimize", unit="evaluation", total=int(max_evals) * searches)
-            spent: Dict[Any, int] = {}
-
-            def callback(it):
-                spent[(it["method"], it["start"])] = it["evaluations"]
-                bar.update(sum(spent.values()) - bar.n)
-                bar.set_postfix(eta=f"{100 * it['eta_EE']:.2f} %", merit=f"{it['merit']:.6g}")
-        elif progress is False:
-            def callback(it):
-                pass
-        elif progress is None or callable(progress):
-            callback = progress
-        else:
-            raise TypeError(f"progress={progress!r}: give True, False or a callable progress(iterate)")
         try:
             with tempfile.TemporaryDirectory() as scratch:
                 path = str(history) if history else os.path.join(scratch, "history.csv")
@@ -242,6 +229,19 @@ class Model:
             if bar is not None:
                 bar.close()
         return Optimum(report, table, json.loads(summary))
+
+
+def _callback(progress, on_bar, signature):
+    """The core's callback for ``progress=``: ``on_bar`` for ``True`` (the caller draws
+    the bar), one that tells nothing for ``False``, the caller's own callable, or
+    ``None`` (the core prints on stderr)."""
+    if progress is True:
+        return on_bar
+    if progress is False:
+        return lambda *told: None
+    if progress is None or callable(progress):
+        return progress
+    raise TypeError(f"progress={progress!r}: give True, False or a callable {signature}")
 
 
 def _bar(**options):
