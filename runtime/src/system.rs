@@ -87,6 +87,14 @@ pub trait System {
         &[]
     }
 
+    /// `rhs` at (t, x), leaving no trace on later evaluations: a model whose algebraic
+    /// loops start Newton from their last solution puts that start back, so that the
+    /// evaluations the method itself makes come out as they would without this one (BDF
+    /// evaluates the quadratures so, at points of its own).
+    fn rhs_aside(&mut self, t: f64, x: &[f64], dxdt: &mut [f64]) -> Result<(), RhsError> {
+        self.rhs(t, x, dxdt)
+    }
+
     /// Times at which the right-hand side has a kink or a jump (the samples of a table
     /// input): no step is taken across one.
     fn breakpoints(&self) -> &[f64] {

@@ -343,27 +343,24 @@ fn the_hybrids_energy_balance_closes_over_a_udds() {
     );
     assert!(v["trace_miss_m_per_s"]["max"].as_f64().unwrap() >= rms);
     // The audit watches the run without steering it (its states are read by nothing):
-    // with Rodas4 and with BDF (the default), the same steps within 0.5 % and the same
-    // energies within the integrator's own error. (BDF's steps nearly doubled with the
-    // audit while its states were under error control: 159,893 against 85,983.)
+    // with Rodas4 and with BDF (the default), the very steps and energies of the run
+    // without it. (BDF's steps nearly doubled with the audit while its states were under
+    // error control: 159,893 against 85,983; then 86,034 while they were in its Newton
+    // matrix and its first step's norm.)
     for method in ["rodas4", "bdf"] {
         let (v, p) = (
             flagship_json(&["--method", method, "--audit"]),
             flagship_json(&["--method", method]),
         );
-        let e_in = v["final_integrals_SI"]["E_in"].as_f64().unwrap();
-        let steps = |v: &serde_json::Value| v["steps"].as_f64().unwrap();
-        assert!(
-            (steps(&v) / steps(&p) - 1.0).abs() <= 0.005,
-            "{method}: {} steps audited, {} not",
-            steps(&v),
-            steps(&p)
-        );
-        let plain_in = p["final_integrals_SI"]["E_in"].as_f64().unwrap();
-        assert!(
-            (e_in / plain_in - 1.0).abs() <= 2e-4,
-            "{method}: E_in {e_in} audited, {plain_in} not"
-        );
+        assert_eq!(v["steps"], p["steps"], "{method}: steps audited, and not");
+        assert_eq!(v["rejected_steps"], p["rejected_steps"], "{method}");
+        let plain = p["final_integrals_SI"].as_object().unwrap();
+        for (name, value) in plain {
+            assert_eq!(
+                &v["final_integrals_SI"][name], value,
+                "{method}: {name} audited, and not"
+            );
+        }
         let closes = v["audit"]["residual_relative"].as_f64().unwrap();
         assert!(
             closes.abs() <= 1e-12,

@@ -99,6 +99,8 @@ pub struct Simulation<'m> {
     demand_held: bool,
     /// The largest difference in the demand's residual over its range met so far.
     demand_scale: f64,
+    /// `rhs_aside`'s copy of what `solve` leaves behind.
+    aside: Vec<f64>,
 }
 
 impl<'m> Simulation<'m> {
@@ -152,6 +154,7 @@ impl<'m> Simulation<'m> {
             shortfall_log: None,
             demand_held: false,
             demand_scale: 0.0,
+            aside: Vec::new(),
         })
     }
 
@@ -669,6 +672,31 @@ impl System for Simulation<'_> {
             .rhs
             .call(t, x, &self.p, &self.u, &self.z, dxdt);
         Ok(())
+    }
+
+    fn rhs_aside(&mut self, t: f64, x: &[f64], dxdt: &mut [f64]) -> Result<(), RhsError> {
+        // What `solve` leaves for the next call: the unknowns, each block's last good
+        // solution, the shortfall and its record, the demand's scale.
+        let mut kept = std::mem::take(&mut self.aside);
+        kept.clear();
+        kept.extend_from_slice(&self.z);
+        for w in &self.work {
+            kept.extend_from_slice(&w.good);
+        }
+        let (shortfall, log, scale) =
+            (self.shortfall, self.shortfall_log.take(), self.demand_scale);
+        let r = self.rhs(t, x, dxdt);
+        let (z, goods) = kept.split_at(self.z.len());
+        self.z.copy_from_slice(z);
+        let mut at = 0;
+        for w in &mut self.work {
+            let len = w.good.len();
+            w.good.copy_from_slice(&goods[at..at + len]);
+            at += len;
+        }
+        (self.shortfall, self.shortfall_log, self.demand_scale) = (shortfall, log, scale);
+        self.aside = kept;
+        r
     }
 
     fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<(), RhsError> {

@@ -21,8 +21,16 @@ type LS = NalgebraLU<f64>;
 /// The system, its cached Jacobian and the counts the closures keep.
 struct Shared<'s> {
     sys: &'s mut dyn System,
+    /// BDF's states (`kept`) and the quadratures (`quad`), indices into the system's.
+    kept: Vec<usize>,
+    quad: Vec<usize>,
+    /// The system's state, BDF's scattered into it (the quadratures' entries are read by
+    /// nothing), and its derivative.
+    full: Vec<f64>,
+    dfull: Vec<f64>,
+    /// The system's Jacobian, n×n by columns.
     jac: Vec<f64>,
-    /// (t, x) of `jac`.
+    /// (t, BDF's state) of `jac`.
     at: (f64, Vec<f64>),
     rhs: usize,
     jacobians: usize,
@@ -31,6 +39,77 @@ struct Shared<'s> {
     /// Where a right-hand side last gave a value that is not a number, since the last
     /// accepted step: (t, state).
     nan: Option<(f64, usize)>,
+}
+
+/// Which of the system's states a closure of diffsol's is about.
+#[derive(Clone, Copy)]
+enum Part {
+    Kept,
+    Quad,
+}
+
+impl Shared<'_> {
+    fn part(&self, p: Part) -> &[usize] {
+        match p {
+            Part::Kept => &self.kept,
+            Part::Quad => &self.quad,
+        }
+    }
+
+    fn scatter(&mut self, y: &[f64]) {
+        for (&i, &v) in self.kept.iter().zip(y) {
+            self.full[i] = v;
+        }
+    }
+
+    /// The derivative of `p`'s states at BDF's state `y` into `d`; where one is not
+    /// finite, its place in `p`. A failed right-hand side is kept, `d` made NaN.
+    fn derivative(&mut self, t: f64, y: &[f64], d: &mut [f64], p: Part) -> Option<usize> {
+        self.rhs += 1;
+        self.scatter(y);
+        let r = match p {
+            Part::Kept => self.sys.rhs(t, &self.full, &mut self.dfull),
+            Part::Quad => self.sys.rhs_aside(t, &self.full, &mut self.dfull),
+        };
+        if let Err(e) = r {
+            self.error.get_or_insert(e);
+            d.iter_mut().for_each(|v| *v = f64::NAN);
+            return None;
+        }
+        let rows = match p {
+            Part::Kept => &self.kept,
+            Part::Quad => &self.quad,
+        };
+        for (v, &i) in d.iter_mut().zip(rows) {
+            *v = self.dfull[i];
+        }
+        d.iter().position(|v| !v.is_finite())
+    }
+
+    /// `out` = J_{p,kept}·v at BDF's state `y`, the Jacobian evaluated once per (t, y).
+    fn jacobian_times(&mut self, t: f64, y: &[f64], v: &[f64], out: &mut [f64], p: Part) {
+        let n = self.full.len();
+        if self.at.0 != t || self.at.1 != y {
+            self.jacobians += 1;
+            self.scatter(y);
+            if let Err(e) = self.sys.jacobian(t, &self.full, &mut self.jac) {
+                self.error.get_or_insert(e);
+                self.jac.iter_mut().for_each(|v| *v = f64::NAN);
+            }
+            self.at.0 = t;
+            self.at.1.copy_from_slice(y);
+        }
+        out.fill(0.0);
+        let rows = self.part(p);
+        for (&c, &vc) in self.kept.iter().zip(v) {
+            if vc != 0.0 {
+                let column = &self.jac[n * c..n * (c + 1)];
+                for (o, &r) in out.iter_mut().zip(rows) {
+                    *o += column[r] * vc;
+                }
+            }
+        }
+    }
 }
 
 pub(crate) fn integrate(
@@ -52,18 +131,19 @@ pub(crate) fn integrate(
             stats,
         })
     };
-    // Every state the model reads stays under error control (`System::tolerance_scale`
+    // Every state the model reads is BDF's, under error control (`System::tolerance_scale`
     // is not read): left out, the energies no longer held BDF's steps short, and the
     // flagship's lowest line pressure came out 1.3 bar too low in a sweep (Rodas4: within
-    // 1e-4). Only the unread states (the audit's) are left out, by a tolerance nothing
-    // reaches; diffsol's norm is a mean over all states, so the others' tolerances shrink
-    // by √(n / controlled) to keep the norm the run without them has.
+    // 1e-4). The unread states (the audit's integrals) are diffsol's integrated outputs
+    // instead: outside its Newton matrix and its error control, so that the run which
+    // watches them takes the very steps of the run which does not.
     let unread = |i: usize| sys.unread().get(i).copied().unwrap_or(false);
-    let controlled = (0..n).filter(|&i| !unread(i)).count().max(1);
-    let k = (n as f64 / controlled as f64).sqrt();
-    let atol: Vec<f64> = (0..n)
-        .map(|i| if unread(i) { 1e300 } else { o.atol / k })
-        .collect();
+    let (mut kept, mut quad): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| !unread(i));
+    if kept.is_empty() {
+        // Nothing but quadratures: BDF needs a state, so they are its states.
+        (kept, quad) = ((0..n).collect(), Vec::new());
+    }
+    let (m, nq) = (kept.len(), quad.len());
     let (stops, grid) = super::stops(sys, t0, t1, o);
     if t1 <= t0 {
         // A span of no time (a cycle of one sample): the start is the result, as with the
@@ -82,47 +162,40 @@ pub(crate) fn integrate(
         return Ok(stats);
     }
 
+    // The quadratures' values at the start: diffsol's integrals start from 0.
+    let q0: Vec<f64> = quad.iter().map(|&i| x[i]).collect();
+    let y0: Vec<f64> = kept.iter().map(|&i| x[i]).collect();
     let shared = RefCell::new(Shared {
         sys,
+        kept: kept.clone(),
+        quad: quad.clone(),
+        full: x.to_vec(),
+        dfull: vec![0.0; n],
         jac: vec![0.0; n * n],
-        at: (f64::NAN, vec![f64::NAN; n]),
+        at: (f64::NAN, vec![f64::NAN; m]),
         rhs: 0,
         jacobians: 0,
         error: None,
         nan: None,
     });
-    let x0 = x.to_vec();
     let rhs = |y: &[f64], _p: &[f64], t: f64, dy: &mut [f64]| {
         let mut s = shared.borrow_mut();
-        s.rhs += 1;
-        if let Err(e) = s.sys.rhs(t, y, dy) {
-            s.error.get_or_insert(e);
-            dy.iter_mut().for_each(|v| *v = f64::NAN);
-        } else if let Some(i) = dy.iter().position(|v| !v.is_finite()) {
-            s.nan = Some((t, i));
+        if let Some(i) = s.derivative(t, y, dy, Part::Kept) {
+            s.nan = Some((t, s.kept[i]));
+        }
+    };
+    let out = |y: &[f64], _p: &[f64], t: f64, g: &mut [f64]| {
+        let mut s = shared.borrow_mut();
+        if let Some(i) = s.derivative(t, y, g, Part::Quad) {
+            s.nan = Some((t, s.quad[i]));
         }
     };
     // diffsol asks for J·v column by column: the Jacobian is evaluated once per (t, x).
     let jac = |y: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
-        let mut s = shared.borrow_mut();
-        let s = &mut *s;
-        if s.at.0 != t || s.at.1 != y {
-            s.jacobians += 1;
-            if let Err(e) = s.sys.jacobian(t, y, &mut s.jac) {
-                s.error.get_or_insert(e);
-                s.jac.iter_mut().for_each(|v| *v = f64::NAN);
-            }
-            s.at.0 = t;
-            s.at.1.copy_from_slice(y);
-        }
-        out.fill(0.0);
-        for (c, &vc) in v.iter().enumerate() {
-            if vc != 0.0 {
-                for (o, j) in out.iter_mut().zip(&s.jac[n * c..n * (c + 1)]) {
-                    *o += j * vc;
-                }
-            }
-        }
+        shared.borrow_mut().jacobian_times(t, y, v, out, Part::Kept);
+    };
+    let out_jac = |y: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
+        shared.borrow_mut().jacobian_times(t, y, v, out, Part::Quad);
     };
     // diffsol wants at least one root function when roots are given: a constant one
     // for a model without switches.
@@ -132,20 +205,24 @@ pub(crate) fn integrate(
             return;
         }
         let mut s = shared.borrow_mut();
-        if let Err(e) = s.sys.conditions(t, y, g) {
+        let s = &mut *s;
+        s.scatter(y);
+        if let Err(e) = s.sys.conditions(t, &s.full, g) {
             s.error.get_or_insert(e);
         }
     };
     let builder = OdeBuilder::<M>::new()
         .t0(t0)
-        .rtol(o.rtol / k)
-        .atol(atol)
+        .rtol(o.rtol)
+        .atol(vec![o.atol; m])
         .rhs_implicit(rhs, jac)
         .init(
-            move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&x0),
-            n,
+            move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&y0),
+            m,
         )
-        .root(roots, nc.max(1));
+        .root(roots, nc.max(1))
+        .out_implicit(out, out_jac, nq.max(1))
+        .integrate_out(nq > 0);
     let problem = match builder.build() {
         Ok(p) => p,
         Err(e) => return fail(diffsol_failure(&e), t0, None, stats),
@@ -211,7 +288,7 @@ pub(crate) fn integrate(
                     if let (None, Some((t, i))) = (&failed, shared.borrow().nan) {
                         return fail(FailureKind::NonFinite, t, Some(i), stats);
                     }
-                    let state = blame(&mut *shared.borrow_mut().sys, t_now, x, o);
+                    let state = blame(&mut *shared.borrow_mut().sys, t_now, x, o, &kept);
                     let kind = failed.map_or_else(|| diffsol_failure(&e), FailureKind::Rhs);
                     return fail(kind, t_now, state, stats);
                 }
@@ -219,13 +296,13 @@ pub(crate) fn integrate(
             shared.borrow_mut().nan = None;
             match reason {
                 OdeSolverStopReason::InternalTimestep => {
-                    read(solver.state().y, x);
+                    take(&solver.state(), &kept, &quad, &q0, x);
                     if o.every.is_none() {
                         observe(t_now, x);
                     }
                 }
                 OdeSolverStopReason::TstopReached => {
-                    read(solver.state().y, x);
+                    take(&solver.state(), &kept, &quad, &q0, x);
                     break;
                 }
                 OdeSolverStopReason::RootFound(t_root, _) => {
@@ -240,7 +317,7 @@ pub(crate) fn integrate(
                         let Ok(v) = solver.interpolate(t) else {
                             return false;
                         };
-                        read(&v, y);
+                        read(&v, &kept, y);
                         shared.borrow_mut().sys.conditions(t, y, g).is_ok()
                     };
                     let (mut lo, mut hi) = (t_prev, t_now.min(t_root.max(t_prev)));
@@ -269,7 +346,7 @@ pub(crate) fn integrate(
                     if let Err(e) = solver.state_mut_back(lo) {
                         return fail(diffsol_failure(&e), t_now, None, stats);
                     }
-                    read(solver.state().y, x);
+                    take(&solver.state(), &kept, &quad, &q0, x);
                     let t = lo;
                     {
                         let mut s = shared.borrow_mut();
@@ -310,17 +387,19 @@ pub(crate) fn integrate(
                     }
                     // The solver from (t, x): order one, its history after the jump.
                     {
-                        let st = solver.state_mut();
-                        *st.t = t;
-                        write(st.y, x);
-                    }
-                    {
                         let mut s = shared.borrow_mut();
                         if let Err(e) = s.sys.rhs(t, x, &mut fa) {
                             return fail(FailureKind::Rhs(e), t, None, stats);
                         }
                     }
-                    write(solver.state_mut().dy, &fa);
+                    {
+                        let st = solver.state_mut();
+                        *st.t = t;
+                        write(st.y, &kept, x, None);
+                        write(st.dy, &kept, &fa, None);
+                        write(st.g, &quad, x, Some(&q0));
+                        write(st.dg, &quad, &fa, None);
+                    }
                     if t >= stop {
                         break;
                     }
@@ -344,7 +423,7 @@ pub(crate) fn integrate(
 /// The state most to blame at a failure, at the last accepted point: the first that is
 /// not finite (or whose derivative is not), else the one that moves fastest against its
 /// tolerance, which is what made the steps shrink.
-fn blame(sys: &mut dyn System, t: f64, x: &[f64], o: &Options) -> Option<usize> {
+fn blame(sys: &mut dyn System, t: f64, x: &[f64], o: &Options, kept: &[usize]) -> Option<usize> {
     if let Some(i) = x.iter().position(|v| !v.is_finite()) {
         return Some(i);
     }
@@ -353,21 +432,38 @@ fn blame(sys: &mut dyn System, t: f64, x: &[f64], o: &Options) -> Option<usize> 
     if let Some(i) = f.iter().position(|v| !v.is_finite()) {
         return Some(i);
     }
-    (0..x.len()).max_by(|&a, &b| {
+    kept.iter().copied().max_by(|&a, &b| {
         let r = |i: usize| f[i].abs() / (o.atol + o.rtol * x[i].abs());
         r(a).total_cmp(&r(b))
     })
 }
 
-fn read(v: &diffsol::NalgebraVec<f64>, x: &mut [f64]) {
-    for (i, xi) in x.iter_mut().enumerate() {
-        *xi = v[i];
+/// The solver's state as the system's: BDF's states, and the quadratures from their start.
+fn take(
+    st: &diffsol::StateRef<'_, diffsol::NalgebraVec<f64>>,
+    kept: &[usize],
+    quad: &[usize],
+    q0: &[f64],
+    x: &mut [f64],
+) {
+    read(st.y, kept, x);
+    for (j, &i) in quad.iter().enumerate() {
+        x[i] = q0[j] + st.g[j];
     }
 }
 
-fn write(v: &mut diffsol::NalgebraVec<f64>, x: &[f64]) {
-    for (i, &xi) in x.iter().enumerate() {
-        v[i] = xi;
+/// `v`'s entries at `idx` of the system's state `x`.
+fn read(v: &diffsol::NalgebraVec<f64>, idx: &[usize], x: &mut [f64]) {
+    for (j, &i) in idx.iter().enumerate() {
+        x[i] = v[j];
+    }
+}
+
+/// `x` at `idx` into `v`, less `from` (the quadratures' start, where diffsol's integrals
+/// are 0).
+fn write(v: &mut diffsol::NalgebraVec<f64>, idx: &[usize], x: &[f64], from: Option<&[f64]>) {
+    for (j, &i) in idx.iter().enumerate() {
+        v[j] = x[i] - from.map_or(0.0, |f| f[j]);
     }
 }
 

@@ -340,7 +340,9 @@ pub fn integrate_on(
     let mut h = match (o.fixed_step, *next) {
         (Some(h), _) => h,
         (None, Some(h)) if h > 0.0 && h.is_finite() => h.min(o.h_max),
-        (None, _) => initial_step(sys, t, x, stepper.f0(), o, &mut stats).min(o.h_max),
+        (None, _) => {
+            initial_step(sys, t, x, stepper.f0(), o, tol.as_deref(), &mut stats).min(o.h_max)
+        }
     };
     let mut gi = 0; // next grid point
                     // Discontinuities: the conditions at the start of the current step.
@@ -590,12 +592,19 @@ fn initial_step(
     x: &[f64],
     f0: &[f64],
     o: &Options,
+    scale: Option<&[f64]>,
     stats: &mut Stats,
 ) -> f64 {
     let n = x.len();
-    let sc = |i: usize| o.atol + o.rtol * x[i].abs();
+    // Over the states under error control, as `error_norm`: the ones left out (an
+    // audit's) must not choose the first step.
+    let controlled: Vec<usize> = (0..n)
+        .filter(|&i| scale.is_none_or(|f| f[i].is_finite()))
+        .collect();
+    let sc = |i: usize| (o.atol + o.rtol * x[i].abs()) * scale.map_or(1.0, |f| f[i]);
     let norm = |v: &dyn Fn(usize) -> f64| {
-        ((0..n).map(|i| (v(i) / sc(i)).powi(2)).sum::<f64>() / n.max(1) as f64).sqrt()
+        let sum: f64 = controlled.iter().map(|&i| (v(i) / sc(i)).powi(2)).sum();
+        (sum / controlled.len().max(1) as f64).sqrt()
     };
     let d0 = norm(&|i| x[i]);
     let d1 = norm(&|i| f0[i]);

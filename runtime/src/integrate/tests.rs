@@ -647,3 +647,93 @@ fn a_run_cut_at_its_stops_is_the_run_in_one_piece() {
         assert_eq!(one.steps, steps, "{method:?}");
     }
 }
+
+/// States nothing reads (an energy audit's integrals): every method takes the very steps
+/// of the run without them, across a located jump, and integrates them to their closed
+/// forms. x grows at 1 until it reaches 0.3, then at 3; y' = −5y; the quadratures are
+/// ∫x dt and ∫y² dt.
+#[test]
+fn unread_states_do_not_change_the_run() {
+    struct Watched {
+        watched: bool,
+        scale: Vec<f64>,
+        unread: Vec<bool>,
+    }
+    impl System for Watched {
+        fn len(&self) -> usize {
+            if self.watched {
+                4
+            } else {
+                2
+            }
+        }
+        fn rhs(&mut self, _: f64, x: &[f64], d: &mut [f64]) -> Result<(), RhsError> {
+            d[0] = if x[0] - 0.3 >= 0.0 { 3.0 } else { 1.0 };
+            d[1] = -5.0 * x[1];
+            if self.watched {
+                d[2] = x[0];
+                d[3] = x[1] * x[1];
+            }
+            Ok(())
+        }
+        fn conditions_len(&self) -> usize {
+            1
+        }
+        fn conditions(&mut self, _: f64, x: &[f64], g: &mut [f64]) -> Result<(), RhsError> {
+            g[0] = x[0] - 0.3;
+            Ok(())
+        }
+        fn tolerance_scale(&self) -> Option<&[f64]> {
+            self.watched.then_some(&self.scale[..])
+        }
+        fn unread(&self) -> &[bool] {
+            &self.unread
+        }
+        fn quadratures(&self) -> usize {
+            if self.watched {
+                2
+            } else {
+                0
+            }
+        }
+    }
+    for method in [Method::Dopri5, Method::Rodas4, Method::Bdf] {
+        let o = Options {
+            method,
+            rtol: 1e-9,
+            atol: 1e-12,
+            ..Options::default()
+        };
+        let mut watched = Watched {
+            watched: true,
+            scale: vec![1.0, 1.0, f64::INFINITY, f64::INFINITY],
+            unread: vec![false, false, true, true],
+        };
+        let mut plain = Watched {
+            watched: false,
+            scale: Vec::new(),
+            unread: Vec::new(),
+        };
+        let (mut xw, mut xp) = ([0.0, 1.0, 0.0, 0.0], [0.0, 1.0]);
+        let (mut tw, mut tp) = (Vec::new(), Vec::new());
+        let sw = integrate(&mut watched, 0.0, 1.0, &mut xw, &o, &mut |t, x| {
+            tw.push((t, x[..2].to_vec()))
+        })
+        .unwrap();
+        let sp = integrate(&mut plain, 0.0, 1.0, &mut xp, &o, &mut |t, x| {
+            tp.push((t, x.to_vec()))
+        })
+        .unwrap();
+        assert_eq!(
+            (sw.steps, sw.rejected, sw.events),
+            (sp.steps, sp.rejected, sp.events),
+            "{method:?}"
+        );
+        assert_eq!(tw, tp, "{method:?}: the accepted points");
+        assert_eq!(sw.events, 1);
+        let exact = [0.99, (1.0 - (-10.0f64).exp()) / 10.0];
+        for (q, e) in xw[2..].iter().zip(exact) {
+            assert!((q / e - 1.0).abs() < 1e-6, "{method:?}: {q} vs {e}");
+        }
+    }
+}
