@@ -94,7 +94,7 @@ pub fn assign(g: &BondGraph) -> Result<Causality, Vec<Diagnostic>> {
         let i = i as u32;
         match el.kind {
             Kind::Se | Kind::MSe => s.fix(el.bonds[0], s.other(el.bonds[0], i), i),
-            Kind::Sf | Kind::MSf => s.fix(el.bonds[0], i, i),
+            Kind::Sf | Kind::MSf | Kind::Sq => s.fix(el.bonds[0], i, i),
             _ => {}
         }
     }

@@ -88,6 +88,9 @@ pub enum Node {
     Input(u32),
     /// An algebraic unknown solved at run time (`StateSpace::unknowns`).
     Unknown(u32),
+    /// The flow of displacement source (`Sq`) element `i` while the equations are built;
+    /// replaced by its rate before they leave `equations::build`.
+    Rate(u32),
     Un(Un, Id),
     Bin(Bin, Id, Id),
     /// `if c then a else b`
@@ -588,7 +591,8 @@ impl Dag {
             | Node::Param(_)
             | Node::State(_)
             | Node::Input(_)
-            | Node::Unknown(_) => zero,
+            | Node::Unknown(_)
+            | Node::Rate(_) => zero,
             Node::Un(op, a) => {
                 let da = dd(a);
                 if da == zero {
@@ -844,7 +848,7 @@ impl fmt::Display for Show<'_> {
             // A constant that carries a unit is shown with it, in SI.
             Node::Const(b, d) => write!(f, "({} {d})", crate::graph::fmt_num(f64::from_bits(b))),
             Node::Time => write!(f, "t"),
-            Node::Param(_) | Node::State(_) | Node::Input(_) | Node::Unknown(_) => {
+            Node::Param(_) | Node::State(_) | Node::Input(_) | Node::Unknown(_) | Node::Rate(_) => {
                 write!(f, "{}", (self.names)(n))
             }
             Node::Un(Un::Neg, a) => {

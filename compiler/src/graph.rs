@@ -63,6 +63,8 @@ pub enum Kind {
     Sf,
     MSe,
     MSf,
+    /// A source of displacement: its bond's flow is the rate of an imposed q(t).
+    Sq,
     R,
     MR,
     C,
@@ -76,11 +78,12 @@ pub enum Kind {
 }
 
 impl Kind {
-    pub const ELEMENTS: [Kind; 12] = [
+    pub const ELEMENTS: [Kind; 13] = [
         Kind::Se,
         Kind::Sf,
         Kind::MSe,
         Kind::MSf,
+        Kind::Sq,
         Kind::R,
         Kind::MR,
         Kind::C,
@@ -97,6 +100,7 @@ impl Kind {
             Sf => "Sf",
             MSe => "MSe",
             MSf => "MSf",
+            Sq => "Sq",
             R => "R",
             MR => "MR",
             C => "C",
@@ -122,7 +126,7 @@ impl Kind {
         matches!(self, Kind::C | Kind::I)
     }
     pub fn is_source(self) -> bool {
-        matches!(self, Kind::Se | Kind::Sf | Kind::MSe | Kind::MSf)
+        matches!(self, Kind::Se | Kind::Sf | Kind::MSe | Kind::MSf | Kind::Sq)
     }
     pub fn is_resistor(self) -> bool {
         matches!(self, Kind::R | Kind::MR)
@@ -145,6 +149,8 @@ pub enum Law {
     Flow(Expr),
     /// TF/MTF: f₂ = k·f₁, e₁ = k·e₂. GY/MGY: e₁ = k·f₂, e₂ = k·f₁.
     Ratio(Expr),
+    /// Sq: q = φ(time, inputs, parameters), its bond's flow dq/dt.
+    Displacement(Expr),
 }
 
 #[derive(Clone, Debug)]
@@ -652,6 +658,7 @@ impl fmt::Display for BondGraph {
                 Law::Effort(x) => write!(f, " e = {}", self.show(x))?,
                 Law::Flow(x) => write!(f, " f = {}", self.show(x))?,
                 Law::Ratio(x) => write!(f, " ratio = {}", self.show(x))?,
+                Law::Displacement(x) => write!(f, " q = {}", self.show(x))?,
             }
             if let Some((x, _)) = &e.initial {
                 write!(

@@ -67,6 +67,7 @@ impl Interp {
                 Node::State(i) => x[i as usize],
                 Node::Input(i) => u[i as usize],
                 Node::Unknown(i) => self.z[i as usize],
+                Node::Rate(_) => unreachable!("equations::build replaces every Rate"),
                 Node::Un(op, a) => eval_un(op, self.vals[a as usize]),
                 Node::Bin(op, a, b) => {
                     self.ss
@@ -266,7 +267,9 @@ impl Interp {
             .collect())
     }
 
-    /// The initial state for parameters `p`.
+    /// The initial state for parameters `p`, the inputs read as 0 (the interpreter has no
+    /// tables; `Simulation::initial` reads them at t = 0, where a state that follows a
+    /// displacement source from a table starts less its value).
     pub fn initial(&mut self, p: &[f64]) -> Vec<f64> {
         let x = vec![0.0; self.ss.states.len()];
         let u = vec![0.0; self.ss.inputs.len()];

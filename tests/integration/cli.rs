@@ -1222,3 +1222,122 @@ fn a_two_ports_sides_are_its_bonds_variables() {
         "{err}"
     );
 }
+
+/// A road that steps up by h under a wheel on a spring and a damper (a displacement
+/// source, `Sq`): the spring is compressed at once, the damper gives the wheel the
+/// impulse b·h, and the wheel then rings about h as the closed form says, with every
+/// method. (Written as a speed, the step was a pulse no integrator could take.)
+#[test]
+fn a_road_step_is_a_displacement_source() {
+    let (m, k, b, h, t0) = (40.0f64, 16000.0f64, 400.0f64, 0.05f64, 0.1f64);
+    let (a, wd) = (b / (2.0 * m), (k / m - (b / (2.0 * m)).powi(2)).sqrt());
+    let wheel = |t: f64| {
+        let s = t - t0;
+        match s < 0.0 {
+            true => 0.0,
+            false => h + (-a * s).exp() * (-h * (wd * s).cos() + a * h / wd * (wd * s).sin()),
+        }
+    };
+    for method in ["rodas4", "bdf", "dopri5"] {
+        let csv = temp(&format!("road-step-{method}.csv"));
+        let (code, out, err) = shhs(&[
+            "simulate",
+            "tests/models/road-step.shhs",
+            "--t-end",
+            "1",
+            "--every",
+            "0.01",
+            "--method",
+            method,
+            "--rtol",
+            "1e-9",
+            "--atol",
+            "1e-12",
+            "-o",
+            &csv,
+        ]);
+        assert_eq!(code, 0, "{out}{err}");
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let header: Vec<String> = (text.lines().next().unwrap().split(','))
+            .map(|h| h.split(" [").next().unwrap().to_string())
+            .collect();
+        let col = |n: &str| header.iter().position(|h| h == n).expect(n);
+        let (x, deflection, road) = (col("x"), col("deflection"), col("road_height"));
+        for line in text.lines().skip(1) {
+            let v: Vec<f64> = line.split(',').map(|f| f.parse().unwrap()).collect();
+            let t = v[0];
+            assert!(
+                (v[x] - wheel(t)).abs() < 1e-6 * h,
+                "{method}: wheel at {} m at t = {t} s, closed form {}",
+                v[x],
+                wheel(t)
+            );
+            // The spring takes the road's height less the wheel's.
+            assert!(
+                (v[deflection] - (v[road] - v[x])).abs() < 1e-9 * h,
+                "{method}: {line}"
+            );
+        }
+    }
+}
+
+/// The same wheel over a road read from a table (`tests/models/road-ramp.shhs`: at 2 cm,
+/// then up 5 cm over 50 ms) and over that road written as an expression of time: the
+/// table's states follow its displacement (their initial values less the table's value at
+/// t = 0), the expression's rate is taken symbolically, and the two runs agree.
+#[test]
+fn a_road_from_a_table_is_followed_as_its_expression_is() {
+    let model = std::fs::read_to_string("tests/models/road-ramp.shhs").unwrap();
+    let smooth = temp("road-ramp-expression.shhs");
+    let written = (model.lines())
+        .filter(|l| !l.contains("input road_profile"))
+        .collect::<Vec<_>>()
+        .join("\n")
+        .replace(
+            "road_profile.height",
+            "2 cm + 5 cm * min(max((t - 0.1 s) / 0.05 s, 0), 1)",
+        );
+    std::fs::write(&smooth, written).unwrap();
+    let run = |file: &str| {
+        let csv = temp(&format!("{}.csv", file.replace('/', "_")));
+        let (code, out, err) = shhs(&[
+            "simulate", file, "--t-end", "1", "--every", "0.01", "--rtol", "1e-10", "--atol",
+            "1e-13", "-o", &csv,
+        ]);
+        assert_eq!(code, 0, "{out}{err}");
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let header: Vec<String> = (text.lines().next().unwrap().split(','))
+            .map(|h| h.split(" [").next().unwrap().to_string())
+            .collect();
+        let (x, d) = (
+            header.iter().position(|h| h == "x").unwrap(),
+            header.iter().position(|h| h == "deflection").unwrap(),
+        );
+        (text.lines().skip(1))
+            .map(|l| {
+                let v: Vec<f64> = l.split(',').map(|f| f.parse().unwrap()).collect();
+                (v[0], v[x], v[d])
+            })
+            .collect::<Vec<_>>()
+    };
+    let (table, expression) = (run("tests/models/road-ramp.shhs"), run(&smooth));
+    assert_eq!(table.len(), expression.len());
+    for (a, b) in table.iter().zip(&expression) {
+        assert_eq!(a.0, b.0);
+        assert!(
+            (a.1 - b.1).abs() < 1e-8 && (a.2 - b.2).abs() < 1e-8,
+            "t = {} s: wheel {} and {}, deflection {} and {}",
+            a.0,
+            a.1,
+            b.1,
+            a.2,
+            b.2
+        );
+    }
+    // Settled on the upper road: the wheel 5 cm up, the spring free.
+    let last = table.last().unwrap();
+    assert!(
+        (last.1 - 0.05).abs() < 1e-3 && last.2.abs() < 1e-3,
+        "{last:?}"
+    );
+}

@@ -30,8 +30,8 @@ const UNITS: [&str; 10] = [
     " Pa*s/m^3",
     " rad/s",
 ];
-const KINDS: [&str; 12] = [
-    "Se", "Sf", "MSe", "MSf", "R", "C", "I", "TF", "GY", "MTF", "MR", "MGY",
+const KINDS: [&str; 13] = [
+    "Se", "Sf", "MSe", "MSf", "Sq", "R", "C", "I", "TF", "GY", "MTF", "MR", "MGY",
 ];
 const DOMAINS: [&str; 5] = [
     "",
@@ -92,6 +92,7 @@ fn element() -> impl Strategy<Value = String> {
                 ("TF" | "GY" | "MTF" | "MGY", _) => format!("{domain}ratio = {q}"),
                 ("Se" | "MSe", _) => format!("{domain}effort = {e}"),
                 ("Sf" | "MSf", _) => format!("{domain}flow = {e}"),
+                ("Sq", _) => format!("{domain}displacement = {e}"),
                 (_, 1) => format!("{domain}through, r = {q}"),
                 _ => domain.trim_end_matches(", ").to_string(),
             };

@@ -58,6 +58,7 @@ pub fn emit(
             Node::State(i) => b.ins().load(types::F64, mf, x, offset(i)),
             Node::Input(i) => b.ins().load(types::F64, mf, u, offset(i)),
             Node::Unknown(i) => b.ins().load(types::F64, mf, z, offset(i)),
+            Node::Rate(_) => unreachable!("equations::build replaces every Rate"),
             Node::Un(op, a) => {
                 let a = v[&a];
                 match op {

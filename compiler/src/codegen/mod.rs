@@ -307,7 +307,9 @@ fn parameter_only(dag: &crate::dag::Dag, roots: &[Id]) -> Vec<Id> {
     for id in 0..dag.len() as Id {
         pure[id as usize] = match dag.node(id) {
             Node::Const(..) | Node::Param(_) => true,
-            Node::Time | Node::State(_) | Node::Input(_) | Node::Unknown(_) => false,
+            Node::Time | Node::State(_) | Node::Input(_) | Node::Unknown(_) | Node::Rate(_) => {
+                false
+            }
             Node::Un(_, a) => pure[a as usize],
             Node::Bin(_, a, b) => pure[a as usize] && pure[b as usize],
             Node::Select(c, a, b) => pure[c as usize] && pure[a as usize] && pure[b as usize],

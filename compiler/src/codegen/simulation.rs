@@ -238,12 +238,25 @@ impl<'m> Simulation<'m> {
     pub fn initial(&self) -> Vec<f64> {
         let l = self.model.lens();
         let mut x0 = vec![0.0; l.x];
-        let zeros = (vec![0.0; l.x], vec![0.0; l.u], vec![0.0; l.z]);
+        let zeros = (vec![0.0; l.x], vec![0.0; l.z]);
+        let u = self.inputs_at_start();
         self.model
             .fns
             .initial
-            .call(0.0, &zeros.0, &self.p, &zeros.1, &zeros.2, &mut x0);
+            .call(0.0, &zeros.0, &self.p, &u, &zeros.1, &mut x0);
         x0
+    }
+
+    /// The inputs at t = 0: an initial state may read them (a state that follows a
+    /// displacement source starts less its imposed part).
+    fn inputs_at_start(&self) -> Vec<f64> {
+        let inputs = &self.model.ss.inputs;
+        (self.series.iter().enumerate())
+            .map(|(k, s)| match inputs[k].slope {
+                true => s.slope_at(0.0, &mut 0),
+                false => s.at(0.0, &mut 0),
+            })
+            .collect()
     }
 
     fn inputs_at(&mut self, t: f64) {
@@ -587,8 +600,9 @@ impl<'m> Simulation<'m> {
             return Vec::new();
         };
         let mut out = vec![0.0; f.outputs];
-        let zeros = (vec![0.0; l.x], vec![0.0; l.u], vec![0.0; l.z]);
-        f.call(0.0, &zeros.0, &self.p, &zeros.1, &zeros.2, &mut out);
+        let zeros = (vec![0.0; l.x], vec![0.0; l.z]);
+        let u = self.inputs_at_start();
+        f.call(0.0, &zeros.0, &self.p, &u, &zeros.1, &mut out);
         out
     }
 

@@ -24,6 +24,7 @@ pub fn derive_with(g: &BondGraph, opts: &DeriveOptions) -> Result<StateSpace, Ve
     }
     b.build();
     b.quasi_static();
+    b.displacement_sources();
     if !b.diags.is_empty() {
         return Err(b.diags);
     }
@@ -466,7 +467,7 @@ impl<'g> Builder<'g> {
             }
             Kind::One => self.junction_sum(s, b, Side::Effort),
             Kind::TF | Kind::MTF | Kind::GY | Kind::MGY => self.two_port(s, b, Side::Effort),
-            Kind::Sf | Kind::MSf => unreachable!("a flow source never sets an effort"),
+            Kind::Sf | Kind::MSf | Kind::Sq => unreachable!("a flow source never sets an effort"),
         };
         self.stack.pop();
         out
@@ -483,6 +484,11 @@ impl<'g> Builder<'g> {
                 Law::Flow(x) => self.conv(x, None),
                 _ => unreachable!("flow sources have a flow law"),
             },
+            // Its rate, once every equation is built (`displacement_sources`).
+            Kind::Sq => {
+                let d = el.domain.expect("1-ports have a domain");
+                self.dag.leaf(Node::Rate(r), d.dim(Var::Flow))
+            }
             Kind::I => {
                 let p = self.dag.leaf(
                     Node::State(
@@ -680,7 +686,7 @@ impl<'g> Builder<'g> {
         // the slope inside its intervals, where an adaptive method's stage at a sample
         // would take the next interval's.
         let imposed = |n: Node| match n {
-            Node::Unknown(_) => true,
+            Node::Unknown(_) | Node::Rate(_) => true,
             Node::Time | Node::Input(_) => self.g.backward.is_none(),
             _ => false,
         };
@@ -725,7 +731,7 @@ impl<'g> Builder<'g> {
     }
 
     /// The slope of table input `i`, an input of its own (`InputInfo::slope`).
-    fn slope_input(&mut self, i: u32) -> Id {
+    pub(super) fn slope_input(&mut self, i: u32) -> Id {
         let of = &self.inputs[i as usize];
         let dim = of.dim.div(Dim::new(0, 0, 1, 0));
         if of.slope {
@@ -882,6 +888,10 @@ impl<'g> Builder<'g> {
             (Kind::One, _) => self.var(Side::Flow, b),
             // A source's variables are its bond's, in the direction of the half-arrow.
             (k, Var::Flow) if k.is_source() => self.var(Side::Flow, b),
+            (Kind::Sq, _) => match &el.law {
+                Law::Displacement(x) => self.conv(x, None),
+                _ => unreachable!("a displacement source has a displacement law"),
+            },
             (_, Var::Flow) => {
                 let f = self.var(Side::Flow, b);
                 self.dag.signed(self.sgn(e, b), f)

@@ -9,6 +9,7 @@
 //! solved symbolically, any other block is left to a Newton iteration at run time (`solve`).
 
 mod build;
+mod displacement;
 mod quasi_static;
 mod solve;
 mod values;

@@ -682,6 +682,7 @@ impl<'a> Resolver<'a> {
             Kind::One => &[Var::Flow],
             Kind::C => &[Var::Effort, Var::Flow, Var::Displacement],
             Kind::I => &[Var::Effort, Var::Flow, Var::Momentum],
+            Kind::Sq => &[Var::Effort, Var::Flow, Var::Displacement],
             k if k.is_two_port() => &[],
             _ => &[Var::Effort, Var::Flow],
         };

@@ -12,6 +12,7 @@ fn law_forms(kind: Kind) -> &'static [(&'static str, &'static [Var])] {
     match kind {
         Se | MSe => &[("effort", &[])],
         Sf | MSf => &[("flow", &[])],
+        Sq => &[("displacement", &[])],
         R | MR => &[
             ("r", &[]),
             ("effort", &[Var::Flow]),
@@ -29,6 +30,7 @@ fn law_help(kind: Kind) -> &'static str {
     match kind {
         Se | MSe => "a source of effort: `effort = …`",
         Sf | MSf => "a source of flow: `flow = …`",
+        Sq => "a source of displacement: `displacement = …` of time, inputs and parameters (its flow is the rate)",
         R | MR => "linear `r = …` (e = r·f), or `effort = φ(f)`, or `flow = φ(e)`",
         C => "linear `c = …` (e = q/c), or `effort = φ(q)`",
         I => "linear `i = …` (f = p/i), or `flow = φ(p)`",
@@ -168,11 +170,20 @@ impl<'a> Resolver<'a> {
             return;
         };
         let scope = self.elements[e].scope;
+        // An imposed displacement is a function of time: its rate is taken symbolically.
         let ctx = Ctx {
             scope,
             local: Some((e as u32, vars)),
-            allow: Allow::Any,
-            what: "a law",
+            allow: if kind == Kind::Sq {
+                Allow::Time
+            } else {
+                Allow::Any
+            },
+            what: if kind == Kind::Sq {
+                "an imposed displacement"
+            } else {
+                "a law"
+            },
         };
         let (x, ty) = self.expr(&arg.value, ctx);
         let span = arg.value.span;
@@ -207,6 +218,13 @@ impl<'a> Resolver<'a> {
                     self.expect(ty, d.dim(Var::Flow), span, &format!("the flow of `{name}`"));
                 }
                 Law::Flow(x)
+            }
+            "displacement" => {
+                if let Some(d) = dom {
+                    let what = format!("the displacement of `{name}`");
+                    self.expect(ty, d.dim(Var::Displacement), span, &what);
+                }
+                Law::Displacement(x)
             }
             "r" | "c" | "i" => {
                 if let Some(d) = dom {
