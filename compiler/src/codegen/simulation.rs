@@ -651,6 +651,10 @@ struct BlockWork {
     good: Vec<f64>,
     /// The block's residuals, then its ∂r/∂z, as its functions write them.
     buf: Vec<f64>,
+    /// The demand's bracketing (`demand`): the start of every trial, and the bracket's
+    /// solution while Newton polishes it.
+    start: Vec<f64>,
+    bracketed: Vec<f64>,
     /// Each unknown's typical size (`UnknownInfo::typical`), for the Newton weights.
     typical: Vec<f64>,
 }
@@ -667,6 +671,8 @@ impl BlockWork {
             wts: vec![0.0; n],
             good: vec![0.0; n],
             buf: vec![0.0; n + n * n],
+            start: Vec::with_capacity(n),
+            bracketed: Vec::with_capacity(n),
         }
     }
 }

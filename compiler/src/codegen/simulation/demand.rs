@@ -22,6 +22,17 @@ impl Simulation<'_> {
     /// `Ok` with `shortfall` set when it saturates; `Err` when the rest of the block
     /// solves at no demand tried.
     pub(super) fn bracket_demand(&mut self, bi: usize, t: f64, x: &[f64]) -> Result<(), RhsError> {
+        // The block's last good solution, each trial's start: copied into the block's own
+        // buffer (this runs inside the step loop, which allocates nothing).
+        let mut good = std::mem::take(&mut self.work[bi].start);
+        good.clear();
+        good.extend_from_slice(&self.work[bi].good);
+        let r = self.bracket_from(bi, t, x, &good);
+        self.work[bi].start = good;
+        r
+    }
+
+    fn bracket_from(&mut self, bi: usize, t: f64, x: &[f64], good: &[f64]) -> Result<(), RhsError> {
         let model = self.model;
         let block = &model.ss.blocks[bi];
         let k = model.ss.demand.expect("a block with the demand");
@@ -29,7 +40,6 @@ impl Simulation<'_> {
         let a = (block.unknowns.iter())
             .position(|&u| u == k)
             .expect("the demand's block");
-        let good = self.work[bi].good.clone();
         let restore = |s: &mut Self| {
             for (j, &u) in block.unknowns.iter().enumerate() {
                 s.z[u as usize] = good[j];
@@ -98,13 +108,16 @@ impl Simulation<'_> {
         at(self, d);
         // Polish with the whole block's Newton from there; keep the bracket's if it fails
         // or leaves the range.
-        let bracketed: Vec<f64> = block.unknowns.iter().map(|&u| self.z[u as usize]).collect();
+        let mut bracketed = std::mem::take(&mut self.work[bi].bracketed);
+        bracketed.clear();
+        bracketed.extend(block.unknowns.iter().map(|&u| self.z[u as usize]));
         let inside = |z: f64| (lo..=hi).contains(&z);
         if self.newton(bi, t, x).is_err() || !inside(self.z[k as usize]) {
             for (j, &u) in block.unknowns.iter().enumerate() {
                 self.z[u as usize] = bracketed[j];
             }
         }
+        self.work[bi].bracketed = bracketed;
         self.keep_good(bi);
         Ok(())
     }
