@@ -57,64 +57,54 @@ impl Domain {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Kind {
-    Se,
-    Sf,
-    MSe,
-    MSf,
+/// Declares `Kind` with the names the language writes, and `Kind::ALL` from the same
+/// list, so that a new kind is in both or in neither.
+macro_rules! kinds {
+    ($($(#[$doc:meta])* $variant:ident => $name:literal),* $(,)?) => {
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum Kind {
+            $($(#[$doc])* $variant),*
+        }
+
+        impl Kind {
+            /// Every kind, junctions last.
+            pub const ALL: &'static [Kind] = &[$(Kind::$variant),*];
+
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Kind::$variant => $name),*
+                }
+            }
+        }
+    };
+}
+
+kinds! {
+    Se => "Se",
+    Sf => "Sf",
+    MSe => "MSe",
+    MSf => "MSf",
     /// A source of displacement: its bond's flow is the rate of an imposed q(t).
-    Sq,
-    R,
-    MR,
-    C,
-    I,
-    TF,
-    MTF,
-    GY,
-    MGY,
-    Zero,
-    One,
+    Sq => "Sq",
+    R => "R",
+    MR => "MR",
+    C => "C",
+    I => "I",
+    TF => "TF",
+    MTF => "MTF",
+    GY => "GY",
+    MGY => "MGY",
+    Zero => "0",
+    One => "1",
 }
 
 impl Kind {
-    pub const ELEMENTS: [Kind; 13] = [
-        Kind::Se,
-        Kind::Sf,
-        Kind::MSe,
-        Kind::MSf,
-        Kind::Sq,
-        Kind::R,
-        Kind::MR,
-        Kind::C,
-        Kind::I,
-        Kind::TF,
-        Kind::MTF,
-        Kind::GY,
-        Kind::MGY,
-    ];
-    pub fn name(self) -> &'static str {
-        use Kind::*;
-        match self {
-            Se => "Se",
-            Sf => "Sf",
-            MSe => "MSe",
-            MSf => "MSf",
-            Sq => "Sq",
-            R => "R",
-            MR => "MR",
-            C => "C",
-            I => "I",
-            TF => "TF",
-            MTF => "MTF",
-            GY => "GY",
-            MGY => "MGY",
-            Zero => "0",
-            One => "1",
-        }
+    /// The kinds an `element` statement declares (junctions have their own statement).
+    pub fn elements() -> impl Iterator<Item = Kind> {
+        Kind::ALL.iter().copied().filter(|k| !k.is_junction())
     }
     pub fn from_name(s: &str) -> Option<Kind> {
-        Kind::ELEMENTS.into_iter().find(|k| k.name() == s)
+        Kind::elements().find(|k| k.name() == s)
     }
     pub fn is_junction(self) -> bool {
         matches!(self, Kind::Zero | Kind::One)

@@ -56,43 +56,34 @@ fn every_wrong_model_is_diagnosed() {
 /// Every kind of error the front end promises has a model in the corpus that shows it.
 #[test]
 fn the_corpus_covers_every_error_kind() {
-    use diagnostic::Code::*;
+    use diagnostic::Code;
     let mut seen = std::collections::BTreeSet::new();
     for path in shhs_files("tests/errors") {
         if let Err(f) = check(&path, &FsLoader, &Overrides::default()) {
             seen.extend(f.diagnostics.iter().map(|d| d.code));
         }
     }
-    for code in [
-        Syntax,
-        InvalidNumber,
-        UnknownName,
-        DuplicateName,
-        UnknownKind,
-        UnknownDomain,
-        UnknownUnit,
-        UnknownParameter,
-        MissingParameter,
-        BadArgument,
-        UnconnectedPort,
-        PortConnectedTwice,
-        PortDirection,
-        Arity,
-        DomainMismatch,
-        DimensionMismatch,
-        ImportMissing,
-        ImportCycle,
-        RecursiveComponent,
-        NoModel,
-        TwoModels,
-        BadTable,
-        BadInitial,
-        AlgebraicLoop,
-        BadFollow,
-    ] {
+    // The equations' own diagnostics, on models that check.
+    for path in shhs_files("tests/errors-equations") {
+        let r = check(&path, &FsLoader, &Overrides::default()).unwrap();
+        if let Err(d) = shhs_compiler::equations::derive(&r.graph) {
+            seen.extend(d.iter().map(|d| d.code));
+        }
+    }
+    // An override of a name the model does not have.
+    let overrides = Overrides {
+        values: [("no_such_parameter".to_string(), (1.0, None))]
+            .into_iter()
+            .collect(),
+        ..Overrides::default()
+    };
+    if let Err(f) = check("models/examples/rc.shhs", &FsLoader, &overrides) {
+        seen.extend(f.diagnostics.iter().map(|d| d.code));
+    }
+    for &code in Code::ALL {
         assert!(
             seen.contains(&code),
-            "no model in tests/errors shows {}",
+            "no model in tests/errors or tests/errors-equations shows {}",
             code.as_str()
         );
     }

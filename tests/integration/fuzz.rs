@@ -30,9 +30,13 @@ const UNITS: [&str; 10] = [
     " Pa*s/m^3",
     " rad/s",
 ];
-const KINDS: [&str; 13] = [
-    "Se", "Sf", "MSe", "MSf", "Sq", "R", "C", "I", "TF", "GY", "MTF", "MR", "MGY",
-];
+/// Every kind an `element` statement declares, from the compiler's own list.
+fn kinds() -> impl Strategy<Value = &'static str> {
+    let names: Vec<&'static str> = shhs_compiler::graph::Kind::elements()
+        .map(|k| k.name())
+        .collect();
+    prop::sample::select(names)
+}
 const DOMAINS: [&str; 5] = [
     "",
     "hydraulic, ",
@@ -78,7 +82,7 @@ fn expression() -> impl Strategy<Value = String> {
 fn element() -> impl Strategy<Value = String> {
     (
         pick(&NAMES),
-        pick(&KINDS),
+        kinds(),
         pick(&DOMAINS),
         0..4usize,
         quantity(),

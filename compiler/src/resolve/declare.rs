@@ -256,13 +256,13 @@ impl<'a> Resolver<'a> {
             }
             Stmt::Element(e) => {
                 let Some(kind) = Kind::from_name(&e.kind.name) else {
-                    let names = Kind::ELEMENTS.map(|k| k.name());
+                    let names: Vec<&str> = Kind::elements().map(|k| k.name()).collect();
                     let mut d = Diagnostic::new(
                         Code::UnknownKind,
                         format!("unknown element kind `{}`", e.kind.name),
                     )
                     .label(e.kind.span, "not a bond graph element");
-                    d = match did_you_mean(&e.kind.name, names) {
+                    d = match did_you_mean(&e.kind.name, names.iter().copied()) {
                         Some(s) => d.help(format!("did you mean `{s}`?")),
                         None => d.help(format!(
                             "the kinds are {}; junctions are declared with `junction j: 0` or `junction j: 1`",
