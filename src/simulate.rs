@@ -620,9 +620,11 @@ pub fn run_compiled(
             csv.push('\n');
         }
     }
-    let output = |name: &str| ss.outputs.iter().position(|o| o.name == name);
-    let trace = match (output("v_ref"), output("v")) {
-        (Some(r), Some(v)) if cut > 1 => {
+    // The trace miss, from the speeds the model's `study(speed = …, reference = …)` names.
+    let roles = ss.graph.study.as_ref();
+    let speeds = roles.and_then(|s| Some((s.reference? as usize, s.speed? as usize)));
+    let trace = match speeds {
+        Some((r, v)) if cut > 1 => {
             let e: Vec<f64> = (0..cut).map(|k| series[r][k] - series[v][k]).collect();
             let (mut sq, mut worst) = (0.0, 0.0f64);
             for k in 1..cut {

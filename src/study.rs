@@ -69,6 +69,8 @@ pub struct OptimizeRequest {
     pub starts: usize,
     pub plot: Option<String>,
     pub history: Option<String>,
+    /// Parameter files whose designs are set beside the start and the optimum.
+    pub compare_with: Vec<String>,
     /// Set by the caller to stop the searches at their next iterate (Python's Ctrl-C).
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     /// The caller's own progress report (the Python package's callback), told every
@@ -132,6 +134,44 @@ fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, Error> {
 /// The model's current values of the design variables (the start).
 fn start(ss: &StateSpace, p: &Problem) -> Vec<f64> {
     p.vars.iter().map(|v| ss.params[v.param].value).collect()
+}
+
+/// The designs parameter files give the variables (`--compare-with`), each titled by
+/// its file's name: every variable must have a value there, in its own dimension.
+fn compared(
+    ss: &StateSpace,
+    p: &Problem,
+    files: &[String],
+) -> Result<Vec<(String, Vec<f64>)>, Error> {
+    let mut out = Vec::new();
+    for path in files {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| usage(format!("--compare-with {path}: {e}")))?;
+        let items = crate::params::parse_file(path, &text).map_err(usage)?;
+        let values = crate::params::overrides(&items).map_err(usage)?.values;
+        let mut design = Vec::new();
+        for v in &p.vars {
+            let Some(&(x, dim)) = values.get(&v.name) else {
+                return Err(usage(format!(
+                    "--compare-with {path}: the file gives no value for the design variable `{}`",
+                    v.name
+                )));
+            };
+            let want = ss.params[v.param].dim;
+            if let Some(d) = dim.filter(|d| !d.same(want)) {
+                return Err(usage(format!(
+                    "--compare-with {path}: `{}` is in {want}, the file's value in {d}",
+                    v.name
+                )));
+            }
+            design.push(x);
+        }
+        let title = std::path::Path::new(path)
+            .file_stem()
+            .map_or(path.clone(), |s| s.to_string_lossy().into_owned());
+        out.push((title, design));
+    }
+    Ok(out)
 }
 
 /// `n` starts: `x0`, then the points 1, 2, … of a Halton sequence (one prime base per
@@ -239,10 +279,14 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
         if n == 1 { "" } else { "s" }
     ));
     if let Some(m) = &p.mass {
+        let (mass, per) = (&ss.params[m.mass], &ss.params[m.volume]);
         out.push_str(&format!(
-            "  the vehicle carries the accumulator: m = {:.0} kg + {:.2} kg/L × V_a\n",
+            "  the design adds mass: {} = {:.0} kg + {} kg/({}) × {}\n",
+            mass.name,
             m.base,
-            m.per_volume * 1e-3
+            shhs_compiler::graph::fmt_num(m.per_volume),
+            per.dim,
+            per.name
         ));
     }
     if let Some(m) = &p.miss {
@@ -256,20 +300,9 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
     }
     let before = ev.evaluate(&x0, false, true);
     let mut columns: Vec<(String, crate::design::Evaluation)> = vec![("start".into(), before)];
-    // The paper's designs, where the variables are the paper's (Table 3's design
-    // variables on the sound set, and its optimum).
-    for (title, table) in [
-        ("paper (Table 3)", &report::TABLE3),
-        ("paper (Table 5)", &report::TABLE5),
-    ] {
-        let design: Option<Vec<f64>> = p
-            .vars
-            .iter()
-            .map(|v| table.iter().find(|(n, _)| *n == v.name).map(|(_, x)| *x))
-            .collect();
-        if let Some(d) = design {
-            columns.push((title.into(), ev.evaluate(&d, false, false)));
-        }
+    // The designs the caller compares with (`--compare-with FILE`).
+    for (title, design) in compared(ss, p, &req.compare_with)? {
+        columns.push((title, ev.evaluate(&design, false, false)));
     }
     let mut best_hist: Option<Vec<bfgs::Iterate>> = None;
     let mut searches: Vec<serde_json::Value> = Vec::new();

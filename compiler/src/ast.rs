@@ -77,6 +77,8 @@ pub enum Stmt {
     Design(DesignDecl),
     Require(RequireDecl),
     Follow(FollowDecl),
+    Study(StudyDecl),
+    Limit(LimitDecl),
     Instance(InstanceDecl),
 }
 
@@ -249,6 +251,21 @@ pub struct FollowDecl {
     /// `min = …, max = …`: the demand's range.
     pub range: Vec<NamedArg>,
     pub holding: Vec<Path>,
+    pub span: Span,
+}
+
+/// `study(supplied = E_in, delivered = E_out, …)`: the roles of the model's quantities in its
+/// design studies.
+#[derive(Clone, Debug)]
+pub struct StudyDecl {
+    pub args: Vec<NamedArg>,
+    pub span: Span,
+}
+
+/// `limit max(p_acc) <= 40 MPa`: a bound on an output, over the run or at its end.
+#[derive(Clone, Debug)]
+pub struct LimitDecl {
+    pub cond: Expr,
     pub span: Span,
 }
 

@@ -288,6 +288,9 @@ pub struct BondGraph {
     pub energies: Vec<Output>,
     /// The model's `design` statements, in the order written.
     pub designs: Vec<Design>,
+    /// The roles of its quantities in design studies (`study(…)`), and its `limit`s.
+    pub study: Option<Study>,
+    pub limits: Vec<Limit>,
     /// Every `require` statement of the model and its instances.
     pub requirements: Vec<Requirement>,
     /// The model's `follow` statement: what its backward-facing evaluation imposes.
@@ -354,6 +357,58 @@ pub struct Design {
     pub step: Option<f64>,
     /// The unit `min` was written in and its SI factor, for reports (`""`, 1: none).
     pub unit: (String, f64),
+    pub span: Span,
+}
+
+/// What the model's design studies optimise and read (`study(…)`): each role filled by one
+/// of its quantities, so that the study layer names none of any particular model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Study {
+    /// Energies (indices in `energies`): what the powertrain is given and what it
+    /// delivers; η = delivered / supplied.
+    pub supplied: Option<u32>,
+    pub delivered: Option<u32>,
+    /// An energy ∫(v_ref − v)² dt / (1 m/s) and the bound on the RMS it gives (m/s).
+    pub trace: Option<(u32, f64)>,
+    /// Outputs: the vehicle's speed and the speed it is to follow.
+    pub speed: Option<u32>,
+    pub reference: Option<u32>,
+    /// The mass a design adds to a parameter: `mass = m, added_mass = RATE * V`.
+    pub added_mass: Option<AddedMass>,
+    /// The precharge rule: parameter `.0` at most 0.9 × the lowest value of output `.1`.
+    pub precharge: Option<(u32, u32)>,
+    pub span: Span,
+}
+
+/// `mass = m, added_mass = 1.5 kg/L * V_a`: m grows by `rate` per unit of parameter `per`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AddedMass {
+    pub mass: u32,
+    pub per: u32,
+    pub rate: f64,
+}
+
+/// How a limit reads its output over a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Agg {
+    Max,
+    Min,
+    /// Its value at the end.
+    Final,
+}
+
+/// `limit max(p_acc) <= 40 MPa`: a bound on an output (index in `outputs`) that every
+/// design a study reports must respect.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Limit {
+    /// As written, for reports: `max(p_acc) <= 40 MPa`.
+    pub text: String,
+    pub agg: Agg,
+    pub output: u32,
+    /// `<=` (an upper bound) or `>=`.
+    pub upper: bool,
+    /// SI.
+    pub bound: f64,
     pub span: Span,
 }
 

@@ -374,6 +374,8 @@ fn is_keyword(r: Rule) -> bool {
             | kw_follow
             | kw_by
             | kw_holding
+            | kw_study
+            | kw_limit
             | kw_port
             | kw_junction
             | kw_element
@@ -405,9 +407,10 @@ fn describe(r: Rule) -> String {
     match r {
         param_decl | port_decl | junction_decl | element_decl | bond_decl | input_decl
         | map_decl | kw_map | controller | initial_decl | output_decl | energy_decl
-        | instance_decl | design_decl | require_decl | follow_decl | kw_param | kw_port
-        | kw_junction | kw_element | kw_bond | kw_input | kw_controller | kw_initial
-        | kw_output | kw_energy | kw_design | kw_require | kw_follow => "a statement".into(),
+        | instance_decl | design_decl | require_decl | follow_decl | study_decl | limit_decl
+        | kw_param | kw_port | kw_junction | kw_element | kw_bond | kw_input | kw_controller
+        | kw_initial | kw_output | kw_energy | kw_design | kw_require | kw_follow | kw_study
+        | kw_limit => "a statement".into(),
         _ => r.describe().into(),
     }
 }
@@ -706,6 +709,14 @@ impl Lower<'_> {
                     holding,
                     span,
                 })
+            }
+            Rule::study_decl => {
+                let args = it.map(|a| self.named_arg(a)).collect::<Result<_, _>>()?;
+                Stmt::Study(StudyDecl { args, span })
+            }
+            Rule::limit_decl => {
+                let cond = self.expr(child(&mut it))?;
+                Stmt::Limit(LimitDecl { cond, span })
             }
             Rule::instance_decl => {
                 let name = self.ident(child(&mut it));

@@ -55,6 +55,8 @@ impl Rule {
             design_decl | kw_design => "`design NAME(min = …, max = …, step = …)`",
             require_decl | kw_require => "`require CONDITION, \"why\"`",
             follow_decl | kw_follow => "`follow FLOW = SPEED by SIGNAL holding STORAGES`",
+            study_decl | kw_study => "`study(supplied = ENERGY, delivered = ENERGY, …)`",
+            limit_decl | kw_limit => "`limit max(OUTPUT) <= VALUE`",
             kw_by => "`by SIGNAL`",
             kw_holding => "`holding STORAGE, …`",
             instance_decl => "a component instance `name = Component(…)`",

@@ -403,6 +403,7 @@ impl PyModel {
                 starts: starts.max(1),
                 plot,
                 history: Some(history.clone()),
+                compare_with: Vec::new(),
                 stop: Some(stop.clone()),
                 on_iterate,
             };

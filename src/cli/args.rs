@@ -66,26 +66,30 @@ pub struct StudyArgs {
     /// declares (the hybrid's: Table 4's V_a, D_mp, D_tm, P0).
     #[arg(long = "var", value_name = "NAME=LO..HI:STEP")]
     pub vars: Vec<String>,
-    /// `eta` (maximise E_out/E_in), `ein` (minimise E_in), `eta-mass` (η minus a
-    /// penalty per kg of accumulator).
+    /// `eta` (maximise the energy delivered over the energy supplied, as the model's
+    /// `study(supplied = …, delivered = …)` names them), `ein` (minimise the energy
+    /// supplied), `eta-mass` (η minus a penalty per kg the design adds).
     #[arg(long, default_value = "eta")]
     pub objective: String,
-    /// For `eta-mass`: η given up per kg of accumulator.
+    /// For `eta-mass`: η given up per kg the design adds.
     #[arg(long, default_value_t = 1e-4)]
     pub mass_penalty: f64,
-    /// A constraint on an output: `max(p_acc) <= 40 MPa`, `min(V_oil_acc) >= 1 mL`.
+    /// A constraint on an output, beside the model's own `limit`s: `max(p_acc) <= 40 MPa`,
+    /// `min(V_oil_acc) >= 1 mL`.
     #[arg(long = "limit", value_name = "CONSTRAINT")]
     pub limits: Vec<String>,
-    /// Leave out the series hybrid's default limits.
+    /// Leave out the model's own `limit` statements.
     #[arg(long)]
     pub no_default_limits: bool,
-    /// The largest RMS speed error allowed (default 2 mph).
+    /// The largest RMS speed error allowed (default: the model's `study(max_miss = …)`).
     #[arg(long, value_name = "SPEED")]
     pub max_miss_rms: Option<String>,
-    /// Accumulator mass per volume carried by the vehicle (default 1.5 kg/L; 0: none).
+    /// The rate of the mass a design adds (default: the model's `study(added_mass = RATE
+    /// * …)`, 1.5 kg/L of accumulator in the hybrids; 0: none).
     #[arg(long, value_name = "DENSITY")]
     pub acc_mass: Option<String>,
-    /// The precharge at most 0.9 × the lowest working pressure (the paper's constraint 2).
+    /// The model's `study(precharge = …, pressure = …)` parameter at most 0.9 × the lowest
+    /// of the output (the paper's constraint 2).
     #[arg(long)]
     pub precharge_rule: bool,
     /// Drive the model's `cycle` input with `udds`, `hwfet`, `us06`, `wltc` or a CSV file.

@@ -60,6 +60,10 @@ enum Command {
         /// Write the iteration history as CSV.
         #[arg(long, value_name = "CSV")]
         history: Option<String>,
+        /// Set beside the start and the optimum the design a parameter file gives its
+        /// variables (`models/shhs-table5.params`: the paper's optimum); repeatable.
+        #[arg(long, value_name = "PARAMS")]
+        compare_with: Vec<String>,
         /// `text`, or `json`: one object, as every command's `--format json` (see the README).
         #[arg(long, value_enum, default_value = "text")]
         format: Format,
@@ -180,6 +184,7 @@ pub fn run() -> i32 {
             starts,
             plot,
             history,
+            compare_with,
             format,
         } => {
             let req = |common| crate::study::OptimizeRequest {
@@ -189,6 +194,7 @@ pub fn run() -> i32 {
                 starts: starts.max(1),
                 plot,
                 history,
+                compare_with,
                 stop: None,
                 on_iterate: None,
             };

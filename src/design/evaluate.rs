@@ -210,7 +210,8 @@ impl Evaluator<'_> {
                 let mut d = design.to_vec();
                 d[k] += sign * eps;
                 let p = self.params(&d);
-                // x + ε·dx/dv: the variable's own column, plus the mass's for V_a.
+                // x + ε·dx/dv: the variable's own column, plus the mass's for the variable
+                // the added mass grows with.
                 let x: Vec<f64> = (0..n)
                     .map(|i| {
                         let mut dx = xa[n * (1 + k) + i] / scales[k];
@@ -240,7 +241,7 @@ impl Evaluator<'_> {
         let (ei, eo) = (x[pr.e_in], x[pr.e_out]);
         let mass_col = pr.mass.as_ref().map(|_| pr.vars.len());
         // The total derivative of state i by variable k: its own column, plus the mass's
-        // for V_a (m = base + per_volume·V_a).
+        // for the variable the added mass grows with (mass = base + per_volume·variable).
         let total = |i: usize, k: usize| {
             let mut g = d[k][i];
             if let (Some(m), Some(c)) = (&pr.mass, mass_col) {

@@ -55,32 +55,27 @@ fn trim(x: f64) -> String {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Objective {
-    /// Maximise η_EE = E_out / E_in (the paper's objective).
+    /// Maximise η_EE = delivered / supplied energy (the paper's objective).
     Eta,
-    /// Minimise E_in: the input energy to drive the fixed cycle.
+    /// Minimise the energy supplied to drive the fixed cycle.
     Ein,
-    /// Maximise η_EE − `per_kg`·(accumulator mass).
+    /// Maximise η_EE − `per_kg`·(the added mass).
     EtaMass { per_kg: f64 },
 }
 
 impl fmt::Display for Objective {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Objective::Eta => write!(f, "maximise η_EE = E_out/E_in"),
-            Objective::Ein => write!(f, "minimise E_in"),
+            Objective::Eta => write!(f, "maximise η_EE = delivered / supplied energy"),
+            Objective::Ein => write!(f, "minimise the energy supplied"),
             Objective::EtaMass { per_kg } => {
-                write!(f, "maximise η_EE − {per_kg}/kg × accumulator mass")
+                write!(f, "maximise η_EE − {per_kg}/kg × the added mass")
             }
         }
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Agg {
-    Max,
-    Min,
-    Final,
-}
+pub use shhs_compiler::graph::Agg;
 
 /// A bound on an output over the run: `max(p_acc) <= 40 MPa`, `min(V_oil_acc) >= 1 mL`,
 /// `miss_rms <= 1 m/s` (its final value).
@@ -105,8 +100,8 @@ impl Limit {
     }
 }
 
-/// The cycle must be followed: the RMS speed error, sqrt(miss_sq / t_end) from the
-/// model's energy `miss_sq` (∫(v_ref − v)² dt / (1 m/s)), at most `bound`. A state, so its
+/// The cycle must be followed: the RMS speed error, sqrt(trace / t_end) from the energy
+/// the model's study names `trace` (∫(v_ref − v)² dt / (1 m/s)), at most `bound`. A state, so its
 /// gradient is exact and the optimiser can use it as a penalty.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Miss {
@@ -114,23 +109,25 @@ pub struct Miss {
     pub bound: f64,
 }
 
-/// The paper's constraint 1: the accumulator's mass grows with its volume and is carried
-/// by the vehicle: m = base + per_volume·V_a.
+/// The mass a design adds (the model's `study(mass = m, added_mass = RATE * V)`; the
+/// paper's constraint 1, the accumulator's mass carried by the vehicle): the parameter
+/// `mass` is base + per_volume·`volume`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Mass {
-    /// The parameters V_a and m.
+    /// The parameters (indices in `StateSpace::params`): what grows and what it grows with.
     pub volume: usize,
     pub mass: usize,
-    /// The vehicle's mass without the accumulator (the model's `m`).
+    /// `mass` without what the design adds (its value in the model).
     pub base: f64,
-    /// kg per m³ of nominal volume.
+    /// kg per unit of `volume`.
     pub per_volume: f64,
 }
 
-/// The paper's constraint 2: the precharge at most `ratio` × the lowest working pressure.
+/// The precharge rule (`study(precharge = P0, pressure = p_acc)`; the paper's
+/// constraint 2): the parameter at most `ratio` × the lowest of the output.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Precharge {
-    /// The parameter P0 and the output of the accumulator's pressure.
+    /// The parameter and the output.
     pub p0: usize,
     pub pressure: usize,
     pub ratio: f64,
@@ -144,9 +141,10 @@ pub struct Problem {
     pub miss: Option<Miss>,
     pub mass: Option<Mass>,
     pub precharge: Option<Precharge>,
-    /// The states E_in and E_out (energies).
+    /// The states of the energies supplied and delivered, and their names.
     pub e_in: usize,
-    /// The energies the problem reads (E_in, E_out, the trace miss, those its limits'
+    pub energy_names: [String; 2],
+    /// The energies the problem reads (supplied, delivered, the trace, those its limits.
     /// outputs are made of): under error control in every run; the others are not.
     pub watched: Vec<usize>,
     pub e_out: usize,
@@ -168,28 +166,19 @@ pub struct Spec {
     pub vars: Vec<String>,
     /// `eta`, `ein` or `eta-mass`.
     pub objective: String,
-    /// η per kg of accumulator for `eta-mass`.
+    /// η per kg of added mass for `eta-mass`.
     pub mass_penalty: f64,
     /// `max(OUT) <= VALUE`, `min(OUT) >= VALUE`, `OUT <= VALUE`.
     pub limits: Vec<String>,
-    /// Leave out the hybrid's default limits.
+    /// Leave out the model's own `limit`s.
     pub no_default_limits: bool,
-    /// RMS trace-miss bound with units (default 2 mph).
+    /// RMS trace-miss bound with units (default: the model's `max_miss`).
     pub max_miss_rms: Option<String>,
-    /// Accumulator mass per volume with units (default 1.5 kg/L); `0` turns it off.
+    /// The added mass's rate with units (default: the model's `added_mass`); `0` turns
+    /// it off.
     pub acc_mass: Option<String>,
     pub precharge_rule: bool,
 }
-
-/// The series hybrid's constraints (used when its outputs exist): the relief valve stays
-/// shut, the accumulator is neither over its rating nor empty (1 mL of oil), and no
-/// line falls below the oil's cavitation floor (0.3 bar absolute).
-pub const DEFAULT_LIMITS: [&str; 4] = [
-    "max(p_motor) <= 40 MPa",
-    "max(p_acc) <= 40 MPa",
-    "min(V_oil_acc) >= 1 mL",
-    "min(p_low) >= -0.7 bar",
-];
 
 impl Problem {
     pub fn new(
@@ -225,11 +214,24 @@ impl Problem {
             }
             vars.push(v);
         }
-        let energy = |name: &str, why: &str| {
-            ss.states
-                .iter()
-                .position(|s| s.name == name && matches!(s.kind, StateKind::Energy { .. }))
-                .ok_or_else(|| format!("{why} needs an `energy {name} = integral(…)` in the model"))
+        let study = ss.graph.study.as_ref();
+        let energy_state = |i: u32| {
+            (ss.states.iter())
+                .position(|s| matches!(s.kind, StateKind::Energy { index } if index == i))
+        };
+        let roles = "declare them in the model: `study(supplied = E_in, delivered = E_out)`, naming two of its `energy … = integral(…)`";
+        let (e_in, e_out) = match study.map(|s| (s.supplied, s.delivered)) {
+            Some((Some(i), Some(o))) => (energy_state(i), energy_state(o)),
+            _ => return Err(format!(
+                "a study of model `{}` needs the energies supplied to it and delivered: {roles}",
+                ss.name
+            )),
+        };
+        let (Some(e_in), Some(e_out)) = (e_in, e_out) else {
+            return Err(format!(
+                "the study's energies are not states of model `{}`",
+                ss.name
+            ));
         };
         let objective = match spec.objective.as_str() {
             "" | "eta" => Objective::Eta,
@@ -244,78 +246,92 @@ impl Problem {
             }
             o => {
                 return Err(format!(
-                    "--objective {o}: write `eta` (maximise E_out/E_in), `ein` (minimise E_in) or `eta-mass`"
+                    "--objective {o}: write `eta` (maximise delivered / supplied energy), `ein` (minimise the energy supplied) or `eta-mass`"
                 ))
             }
         };
-        let e_in = energy("E_in", "the objective")?;
-        let e_out = energy("E_out", "the objective")?;
 
         let mut limits = Vec::new();
         for t in &spec.limits {
             limits.push(parse_limit(ss, t)?);
         }
         if !spec.no_default_limits {
-            for t in DEFAULT_LIMITS {
-                match parse_limit(ss, t) {
-                    Ok(l) => limits.push(l),
-                    Err(e) => notes.push(format!("default limit `{t}` left out: {e}")),
-                }
+            for l in &ss.graph.limits {
+                limits.push(Limit {
+                    text: l.text.clone(),
+                    agg: l.agg,
+                    output: l.output as usize,
+                    upper: l.upper,
+                    bound: l.bound,
+                });
             }
         }
-        let miss_text = spec.max_miss_rms.as_deref().unwrap_or("2 mph");
-        let miss = match ss.states.iter().position(|s| s.name == "miss_sq") {
-            Some(state) => Some(Miss {
-                state,
-                bound: quantity(miss_text, Dim::new(1, 0, -1, 0), "--max-miss-rms")?,
+        let miss = match (study.and_then(|s| s.trace), &spec.max_miss_rms) {
+            (Some((i, bound)), over) => Some(Miss {
+                state: energy_state(i).ok_or("the study's trace is not a state")?,
+                bound: match over {
+                    Some(t) => quantity(t, Dim::new(1, 0, -1, 0), "--max-miss-rms")?,
+                    None => bound,
+                },
             }),
-            None if spec.max_miss_rms.is_some() => {
-                return Err("--max-miss-rms needs an `energy miss_sq = integral((cycle.speed - v)^2 / (1 m/s))` in the model".into())
+            (None, Some(_)) => {
+                return Err("--max-miss-rms needs the model's `study(trace = miss_sq, max_miss = …)`, naming an `energy miss_sq = integral((cycle.speed - v)^2 / (1 m/s))`".into())
             }
-            None => {
-                notes.push("no trace-miss constraint: the model has no energy `miss_sq`".into());
+            (None, None) => {
+                notes.push("no trace-miss constraint: the model's study names no `trace`".into());
                 None
             }
         };
-        let per_volume = match &spec.acc_mass {
-            Some(t) if t.trim() == "0" => 0.0,
-            Some(t) => quantity(t, Dim::new(-3, 1, 0, 0), "--acc-mass")?,
-            None => 1.5e3,
+        let added = study.and_then(|s| s.added_mass.as_ref());
+        let per_volume = match (&spec.acc_mass, added) {
+            (Some(t), _) if t.trim() == "0" => 0.0,
+            (Some(t), Some(a)) => {
+                let per = ss.graph.params[a.per as usize].dim;
+                quantity(t, Dim::new(0, 1, 0, 0).div(per), "--acc-mass")?
+            }
+            (Some(_), None) => return Err(
+                "--acc-mass needs the model's `study(mass = m, added_mass = RATE * V)`: which parameter carries the mass a design adds, and with what it grows"
+                    .into(),
+            ),
+            (None, Some(a)) => a.rate,
+            (None, None) => 0.0,
         };
-        let mass =
-            match (ss.param_index("V_a"), ss.param_index("m")) {
-                (Some(volume), Some(mass)) if per_volume > 0.0 => Some(Mass {
+        let param = |i: u32, role: &str| {
+            let name = &ss.graph.params[i as usize].name;
+            ss.param_index(name).ok_or_else(|| {
+                format!("the study's `{role}` is `{name}`, which the model's equations do not use")
+            })
+        };
+        let mass = match added {
+            Some(a) if per_volume > 0.0 => {
+                let (volume, mass) = (param(a.per, "added_mass")?, param(a.mass, "mass")?);
+                Some(Mass {
                     volume,
                     mass,
                     base: ss.params[mass].value,
                     per_volume,
-                }),
-                _ if per_volume > 0.0 && spec.acc_mass.is_some() => return Err(
-                    "--acc-mass needs parameters `V_a` (accumulator volume) and `m` (vehicle mass)"
-                        .into(),
-                ),
-                _ => None,
-            };
+                })
+            }
+            _ => None,
+        };
         if let Some(m) = &mass {
             if vars.iter().any(|v| v.param == m.mass) {
-                return Err("`m` is a design variable and also carries the accumulator's mass: give --acc-mass 0".into());
+                return Err(format!(
+                    "`{}` is a design variable and also carries the added mass: give --acc-mass 0",
+                    ss.params[m.mass].name
+                ));
             }
         }
-        let precharge = if spec.precharge_rule {
-            let p0 = ss
-                .param_index("P0")
-                .ok_or("--precharge-rule needs a parameter `P0`")?;
-            let pressure =
-                ss.outputs.iter().position(|o| o.name == "p_acc").ok_or(
-                    "--precharge-rule needs an output `p_acc` (the accumulator's pressure)",
-                )?;
-            Some(Precharge {
-                p0,
-                pressure,
+        let precharge = match (spec.precharge_rule, study.and_then(|s| s.precharge)) {
+            (false, _) => None,
+            (true, Some((p0, pressure))) => Some(Precharge {
+                p0: param(p0, "precharge")?,
+                pressure: pressure as usize,
                 ratio: 0.9,
-            })
-        } else {
-            None
+            }),
+            (true, None) => return Err(
+                "--precharge-rule needs the model's `study(precharge = P0, pressure = p_acc)`: the parameter held at most 0.9 × the lowest of the output".into(),
+            ),
         };
         let mut watched = vec![e_in, e_out];
         watched.extend(miss.as_ref().map(|m| m.state));
@@ -330,7 +346,9 @@ impl Problem {
             }
         }
         let model = model_identity(ss, &vars);
+        let energy_names = [ss.states[e_in].name.clone(), ss.states[e_out].name.clone()];
         Ok(Problem {
+            energy_names,
             model,
             watched,
             vars,
@@ -348,7 +366,7 @@ impl Problem {
     }
 
     /// The parameters whose sensitivities a gradient needs: the variables', then the
-    /// vehicle mass if the accumulator's mass couples to it.
+    /// mass parameter if a design adds mass to it.
     pub fn sensitivity_params(&self) -> Vec<usize> {
         let mut p: Vec<usize> = self.vars.iter().map(|v| v.param).collect();
         if let Some(m) = &self.mass {

@@ -8,22 +8,6 @@ use super::problem::Problem;
 use crate::plot::{Multi, Section};
 use std::fmt::Write as _;
 
-/// Table 5 of the paper: its optimum (V_a, D_mp, D_tm, P0), in SI.
-pub const TABLE5: [(&str, f64); 4] = [
-    ("V_a", 0.008),
-    ("D_mp", 1.4e-5 / std::f64::consts::TAU),
-    ("D_tm", 8e-6 / std::f64::consts::TAU),
-    ("P0", 9.4e6),
-];
-
-/// Table 3 of the paper: its initial design (V_a, D_mp, D_tm, P0), in SI.
-pub const TABLE3: [(&str, f64); 4] = [
-    ("V_a", 0.015),
-    ("D_mp", 1.1e-5 / std::f64::consts::TAU),
-    ("D_tm", 8.3e-6 / std::f64::consts::TAU),
-    ("P0", 9e6),
-];
-
 /// The columns of the comparison: a title and an evaluation.
 pub fn table(problem: &Problem, columns: &[(&str, &Evaluation)]) -> String {
     let mut s = String::new();
@@ -41,8 +25,8 @@ pub fn table(problem: &Problem, columns: &[(&str, &Evaluation)]) -> String {
         s.push('\n');
     }
     let rows: [(&str, &dyn Fn(&Evaluation) -> String); 6] = [
-        ("E_in", &|e| energy(e.e_in)),
-        ("E_out", &|e| energy(e.e_out)),
+        (&problem.energy_names[0], &|e| energy(e.e_in)),
+        (&problem.energy_names[1], &|e| energy(e.e_out)),
         ("η_EE", &|e| format!("{:.2} %", 100.0 * e.eta)),
         // A model without `miss_sq` has no trace miss.
         ("RMS trace miss", &|e| {
@@ -170,7 +154,8 @@ pub fn line(problem: &Problem, it: &Iterate) -> String {
 }
 
 /// Figure 10 (η against iteration, the infeasible iterates marked, and each design
-/// variable's path), Figure 11 (E_in and E_out against time, before and after) and
+/// variable's path), Figure 11 (the energies supplied and delivered against time, before
+/// and after) and
 /// Figure 12 (the input and output power before and after, four panels), in one SVG.
 pub fn svg(
     problem: &Problem,
@@ -243,7 +228,10 @@ pub fn svg(
             Section::Panels {
                 axis: ("t".into(), "s".into()),
                 x: grid.clone(),
-                panels: vec![pair("E_in", 1), pair("E_out", 2)],
+                panels: vec![
+                    pair(&problem.energy_names[0], 1),
+                    pair(&problem.energy_names[1], 2),
+                ],
             },
             Section::Heading(
                 "Figure 12: input and output power before and after (means over each second)"

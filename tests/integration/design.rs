@@ -503,12 +503,16 @@ fn optimize_improves_the_design_and_reports_infeasible_ones() {
         &plot,
         "--history",
         &hist,
+        "--compare-with",
+        "models/shhs-table3.params",
+        "--compare-with",
+        "models/shhs-table5.params",
     ]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("BFGS optimum"), "{out}");
     // The paper's Table 5 design cannot follow the cycle: reported, not scored.
     assert!(
-        out.contains("paper (Table 5): the cycle is not followed"),
+        out.contains("shhs-table5: the cycle is not followed"),
         "{out}"
     );
     let eta = |col: usize| -> f64 {
@@ -981,4 +985,83 @@ fn the_studies_json_says_what_their_files_and_text_say() {
     let r1 = optimum["design"]["R1"].as_f64().unwrap();
     assert!((3.0 - 1e-6..=3.0 + 3e-3).contains(&r1), "{optimum}");
     assert_eq!(optimum["feasible"], true);
+}
+
+/// A model whose names are none of the flagship's (`tests/models/heater.shhs`) declares
+/// its study's roles and its limit: `sweep` and `optimize` run it with no flag naming a
+/// quantity, and find the optimum on the model's own limit, Rs* = U/I_max − Rh = 3 ohm.
+#[test]
+fn a_study_reads_its_roles_from_the_model() {
+    let out = temp("heater-sweep.csv");
+    let (code, text, err) = shhs(&[
+        "sweep",
+        "tests/models/heater.shhs",
+        "--t-end",
+        "1s",
+        "-o",
+        &out,
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    // Rs from 0.5 to 10 ohm by 0.5: below 3 ohm the current breaks the model's limit.
+    assert_eq!(
+        (v["designs"].as_u64(), v["feasible"].as_u64()),
+        (Some(20), Some(15))
+    );
+    assert_eq!(v["best"][0]["design"]["Rs"], 3.0);
+    assert_eq!(v["study"]["limits"][0], "max(current) <= 2.5 A");
+
+    let (code, text, err) = shhs(&[
+        "optimize",
+        "tests/models/heater.shhs",
+        "--t-end",
+        "1s",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let o: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let optimum = |o: &serde_json::Value| {
+        let designs = o["designs"].as_array().unwrap();
+        let d = designs
+            .iter()
+            .find(|d| d["name"] == "BFGS optimum")
+            .unwrap();
+        d["design"]["Rs"].as_f64().unwrap()
+    };
+    let rs = optimum(&o);
+    assert!((rs - 3.0).abs() < 0.01, "Rs* = {rs} ohm: {o}");
+    // Its own names in the report; leaving its limit out moves the optimum to the bound.
+    let (code, text, _) = shhs(&["optimize", "tests/models/heater.shhs", "--t-end", "1s"]);
+    assert_eq!(code, 0);
+    assert!(
+        text.contains("W_supply") && text.contains("W_heat"),
+        "{text}"
+    );
+    let (code, text, err) = shhs(&[
+        "optimize",
+        "tests/models/heater.shhs",
+        "--t-end",
+        "1s",
+        "--no-default-limits",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let o: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let rs = optimum(&o);
+    assert!((rs - 0.5).abs() < 1e-6, "Rs* = {rs} ohm without the limit");
+}
+
+/// A model without a `study(…)` statement is told how to declare one.
+#[test]
+fn a_study_of_a_model_without_roles_says_how_to_declare_them() {
+    let (code, _, err) = shhs(&["optimize", "models/examples/rc.shhs", "--var", "R=1..2"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("study(supplied = E_in, delivered = E_out)"),
+        "{err}"
+    );
 }

@@ -28,7 +28,6 @@ impl Builder<'_> {
             };
             debug_assert_eq!(el.kind, Kind::Sq);
             let q = self.conv(law, None);
-            let rate = self.rate_of(q);
             let leaf = Node::Rate(i as u32);
             let reads = |n: Node| n == leaf;
             let jumps = self.dag.jumps_in(&[q], |n| n == Node::Time);
@@ -83,6 +82,20 @@ impl Builder<'_> {
             let followers: Vec<Id> = offsets.iter().map(|&(k, _)| self.dxdt[k]).collect();
             let m = self.dag.substitute(&followers, &own);
             let followed: Vec<Id> = followers.iter().map(|d| m[d]).collect();
+            // The rate only where something else reads the flow (a table's slope is an
+            // input of its own).
+            let mut others: Vec<Id> = (0..self.states.len())
+                .filter(|k| offsets.iter().all(|&(o, _)| o != *k))
+                .map(|k| self.dxdt[k])
+                .collect();
+            others.extend(self.outputs.iter().map(|o| o.value));
+            others.extend(self.eliminated.iter().flat_map(|e| [e.effort, e.flow]));
+            others.extend(self.unknowns.iter().filter_map(|u| u.residual));
+            let read = others.iter().any(|&r| self.dag.depends(r, reads));
+            let rate = match read {
+                true => self.rate_of(q),
+                false => self.dag.num(0.0),
+            };
             replace.insert(leaf, rate);
             self.substitute_everywhere(&replace);
             for (&(k, c), d) in offsets.iter().zip(followed) {

@@ -324,6 +324,18 @@ impl<'a> Resolver<'a> {
                     );
                 }
             }
+            Stmt::Study(d) if comp.is_model => self.studies.push(d),
+            Stmt::Limit(d) if comp.is_model => self.limit_decls.push(d),
+            Stmt::Study(ast::StudyDecl { span, .. }) | Stmt::Limit(ast::LimitDecl { span, .. }) => {
+                self.error(
+                    Diagnostic::new(
+                        Code::BadDesign,
+                        "a study's roles and limits belong to the model, not to a component",
+                    )
+                    .label(*span, format!("inside component `{}`", comp.name.name))
+                    .help("give the component an output and name it in the model's `study(…)` or `limit`"),
+                );
+            }
             Stmt::Design(d) => {
                 if comp.is_model {
                     self.designs.push(d);

@@ -467,8 +467,11 @@ impl<'a> Resolver<'a> {
         }
         let designs = self.design_vars();
         let requirements = self.requirements();
+        let (study, limits) = (self.study(), self.limits());
         BondGraph {
             designs,
+            study,
+            limits,
             requirements,
             follow: None,
             backward: None,

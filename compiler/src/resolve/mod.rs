@@ -15,6 +15,7 @@ mod load;
 mod maps;
 mod quasi_static;
 mod require;
+mod study;
 
 pub use quasi_static::selects as selects_storage;
 
@@ -321,6 +322,9 @@ pub(crate) struct Resolver<'a> {
     pub requires: Vec<(&'a ast::RequireDecl, ScopeId)>,
     /// The model's `follow` statements (one is allowed).
     pub follows: Vec<&'a ast::FollowDecl>,
+    /// The model's `study(…)` statements (one is sound) and `limit`s.
+    pub studies: Vec<&'a ast::StudyDecl>,
+    pub limit_decls: Vec<&'a ast::LimitDecl>,
     pub model_name: String,
 }
 
@@ -349,6 +353,8 @@ impl<'a> Resolver<'a> {
             designs: Vec::new(),
             requires: Vec::new(),
             follows: Vec::new(),
+            studies: Vec::new(),
+            limit_decls: Vec::new(),
             model_name: String::new(),
         }
     }
