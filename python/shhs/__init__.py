@@ -185,11 +185,13 @@ class Model:
                  rtol: float = 1e-6, atol: float = 1e-10, method: str = "bfgs",
                  max_evals: int = 60, starts: int = 1, history: Optional[str] = None,
                  plot: Optional[str] = None,
-                 progress: Union[None, bool, Callable[[Dict[str, Any]], Any]] = None) -> "Optimum":
+                 progress: Union[None, bool, Callable[[Dict[str, Any]], Any]] = None,
+                 compare_with: Union[None, str, Iterable[str]] = None) -> "Optimum":
         """``shhs optimize``: projected BFGS with exact gradients (and/or Nelder–Mead)
         over the design variables' box, with the command line's objective and limits.
         Returns an :class:`Optimum`; ``history`` and ``plot`` also write the iterations'
-        CSV and the figures' SVG.
+        CSV and the figures' SVG. ``compare_with``: parameter files whose designs are set
+        beside the start and the optimum (``models/shhs-table5.params``, the paper's).
 
         ``progress``: by default the iterations are printed on stderr as they come;
         ``True`` a tqdm bar of the evaluations spent against the budget, with the last
@@ -223,7 +225,8 @@ class Model:
             with tempfile.TemporaryDirectory() as scratch:
                 path = str(history) if history else os.path.join(scratch, "history.csv")
                 report, summary = self._core.optimize(words, method, int(max_evals), int(starts), path,
-                                                      None if plot is None else str(plot), callback)
+                                                      None if plot is None else str(plot), callback,
+                                                      [str(f) for f in _names(compare_with) or []])
                 table = pd.read_csv(path)
         finally:
             if bar is not None:
@@ -267,7 +270,7 @@ def _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
 class Optimum:
     """What ``Model.optimize`` found: ``report`` (the text ``shhs optimize`` prints),
     ``summary`` (the JSON ``shhs optimize --format json`` prints: the study, every
-    search with its iterates, and the designs compared: start, the paper's, the optimum),
+    search with its iterates, and the designs compared: start, those of ``compare_with``, the optimum),
     ``history`` (a DataFrame, one row per iteration of the best search: evaluations,
     merit, η_EE, trace miss and the design in SI), and ``design`` (the last iteration's
     design, SI)."""

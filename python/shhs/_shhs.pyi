@@ -41,6 +41,7 @@ class CompiledModel:
         history: str,
         plot: Optional[str],
         progress: Optional[Callable[[Dict[str, Any]], Any]] = ...,
+        compare_with: List[str] = ...,
     ) -> Tuple[str, str]: ...
 
 def load(

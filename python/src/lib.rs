@@ -349,7 +349,7 @@ impl PyModel {
     /// given, is called with a dict for every iterate (from the searches' threads,
     /// holding the GIL) instead of printing them; an exception it raises stops the
     /// searches at that iterate and is raised.
-    #[pyo3(signature = (words, method, max_evals, starts, history, plot, progress=None))]
+    #[pyo3(signature = (words, method, max_evals, starts, history, plot, progress=None, compare_with=Vec::new()))]
     #[allow(clippy::too_many_arguments)]
     fn optimize(
         &self,
@@ -361,6 +361,7 @@ impl PyModel {
         history: String,
         plot: Option<String>,
         progress: Option<Py<PyAny>>,
+        compare_with: Vec<String>,
     ) -> PyResult<(String, String)> {
         let raised: Arc<Mutex<Option<PyErr>>> = Arc::default();
         let on_iterate = progress.map(|f| {
@@ -403,7 +404,7 @@ impl PyModel {
                 starts: starts.max(1),
                 plot,
                 history: Some(history.clone()),
-                compare_with: Vec::new(),
+                compare_with,
                 stop: Some(stop.clone()),
                 on_iterate,
             };

@@ -148,6 +148,19 @@ def test_one_compiled_model_runs_on_several_threads_alike():
     assert all(np.array_equal(results[0], r) for r in results[1:])
 
 
+def test_a_model_with_names_of_its_own_is_optimised_from_its_own_roles(tmp_path):
+    # tests/models/heater.shhs declares its study's energies and its current limit: the
+    # optimum is on that limit, Rs* = 3 ohm, and a parameter file's design is set beside.
+    (tmp_path / "guess.params").write_text("Rs = 5 ohm\n")
+    m = shhs.load("tests/models/heater.shhs")
+    o = m.optimize(t_end="1 s", progress=False, compare_with=str(tmp_path / "guess.params"))
+    assert abs(o.design["Rs"] - 3.0) < 1e-2, o
+    names = [d["name"] for d in o.summary["designs"]]
+    assert names == ["start", "guess", "BFGS optimum"], names
+    guess = o.summary["designs"][1]
+    assert guess["design"]["Rs"] == 5.0 and abs(guess["eta_EE"] - 1 / 6) < 1e-3
+
+
 def test_optimize_finds_the_dividers_optimum_known_by_hand(tmp_path):
     # eta = R2/(R1 + R2) grows as R1 shrinks, until max(i) <= 2.5 A holds it at
     # R1* = V/I_max - R2 = 3 ohm.

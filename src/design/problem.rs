@@ -222,10 +222,12 @@ impl Problem {
         let roles = "declare them in the model: `study(supplied = E_in, delivered = E_out)`, naming two of its `energy … = integral(…)`";
         let (e_in, e_out) = match study.map(|s| (s.supplied, s.delivered)) {
             Some((Some(i), Some(o))) => (energy_state(i), energy_state(o)),
-            _ => return Err(format!(
+            _ => {
+                return Err(format!(
                 "a study of model `{}` needs the energies supplied to it and delivered: {roles}",
                 ss.name
-            )),
+            ))
+            }
         };
         let (Some(e_in), Some(e_out)) = (e_in, e_out) else {
             return Err(format!(
@@ -284,7 +286,8 @@ impl Problem {
         };
         let added = study.and_then(|s| s.added_mass.as_ref());
         let per_volume = match (&spec.acc_mass, added) {
-            (Some(t), _) if t.trim() == "0" => 0.0,
+            // `0` in any unit, or none, turns it off.
+            (Some(t), _) if parse_value(t).is_ok_and(|(v, _)| v == 0.0) => 0.0,
             (Some(t), Some(a)) => {
                 let per = ss.graph.params[a.per as usize].dim;
                 quantity(t, Dim::new(0, 1, 0, 0).div(per), "--acc-mass")?
