@@ -86,7 +86,7 @@ pub struct StudyArgs {
     pub max_miss_rms: Option<String>,
     /// The rate of the mass a design adds (default: the model's `study(added_mass = RATE
     /// * …)`, 1.5 kg/L of accumulator in the hybrids; 0: none).
-    #[arg(long, value_name = "DENSITY")]
+    #[arg(long, value_name = "RATE")]
     pub acc_mass: Option<String>,
     /// The model's `study(precharge = …, pressure = …)` parameter at most 0.9 × the lowest
     /// of the output (the paper's constraint 2).

@@ -1,7 +1,9 @@
 //! One function per command: read its options, call the library, print what it returns.
 //! Errors go back to `cli::run`, which prints them and picks the exit code.
 
-use super::args::{Emit, Format, MethodArg, ModelArgs, StudyArgs, SweepMethod, Tolerances};
+use super::args::{
+    Emit, Format, MethodArg, ModelArgs, OptMethod, StudyArgs, SweepMethod, Tolerances,
+};
 use crate::error::{count, Error};
 use crate::files::refuse_sources;
 use crate::model;
@@ -269,13 +271,51 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
     }
 }
 
-pub fn optimize(
-    file: &str,
-    study: &StudyArgs,
-    req: impl FnOnce(crate::study::Common) -> crate::study::OptimizeRequest,
-    json: bool,
-) -> Result<(), Error> {
-    let req = req(study.common(file)?);
+/// `shhs optimize`'s words.
+#[derive(clap::Args)]
+pub struct OptimizeArgs {
+    pub file: String,
+    #[command(flatten)]
+    pub study: StudyArgs,
+    /// `bfgs`, `nelder-mead` or `both` (to compare).
+    #[arg(long, default_value = "bfgs")]
+    pub method: OptMethod,
+    /// The most simulations the optimiser may run.
+    #[arg(long, default_value_t = 60)]
+    pub max_evals: usize,
+    /// BFGS from this many starts, on all cores: the model's design, then points of a
+    /// Halton sequence over the box; the best feasible end is the optimum.
+    #[arg(long, default_value_t = 1)]
+    pub starts: usize,
+    /// Draw the convergence (Figure 10) and energies before/after (Figure 11) as SVG.
+    #[arg(long, value_name = "SVG")]
+    pub plot: Option<String>,
+    /// Write the iteration history as CSV.
+    #[arg(long, value_name = "CSV")]
+    pub history: Option<String>,
+    /// Set beside the start and the optimum the design a parameter file gives its
+    /// variables (`models/shhs-table5.params`: the paper's optimum); repeatable.
+    #[arg(long, value_name = "PARAMS")]
+    pub compare_with: Vec<String>,
+    /// `text`, or `json`: one object, as every command's `--format json` (see the README).
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: Format,
+}
+
+pub fn optimize(a: &OptimizeArgs) -> Result<(), Error> {
+    let (file, study) = (a.file.as_str(), &a.study);
+    let req = crate::study::OptimizeRequest {
+        common: study.common(file)?,
+        method: a.method.into(),
+        max_evaluations: a.max_evals.max(1),
+        starts: a.starts.max(1),
+        plot: a.plot.clone(),
+        history: a.history.clone(),
+        compare_with: a.compare_with.clone(),
+        stop: None,
+        on_iterate: None,
+    };
+    let json = a.format == Format::Json;
     let r = model::load(file, &study.model.load_options())?;
     let ss = model::derive(&r, false)?;
     let outs = [req.plot.as_deref(), req.history.as_deref()];
@@ -286,19 +326,39 @@ pub fn optimize(
     Ok(())
 }
 
-/// `sweep`'s own options.
+/// `shhs sweep`'s words.
+#[derive(clap::Args)]
 pub struct SweepArgs {
+    pub file: String,
+    #[command(flatten)]
+    pub study: StudyArgs,
+    /// The result file (written when the sweep completes; `OUT.partial` until then).
+    #[arg(short = 'o', long = "output", value_name = "CSV")]
     pub output: String,
+    /// Go on with an interrupted sweep (`OUT.partial`).
+    #[arg(long)]
     pub resume: bool,
+    /// Take the grid points ≡ K (mod N): one array job of a cluster.
+    #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
     pub threads: Option<usize>,
+    /// The integrator of every design's run: `rodas4` (the optimiser's, so the two
+    /// compare like with like) or `bdf` (diffsol's, faster at rtol 1e-6 here).
+    #[arg(long, value_enum, default_value = "rodas4")]
     pub method: SweepMethod,
+    /// With `--quasi-static`: simulate the N best designs again with the model as
+    /// written (no storage held), and report both verdicts (at most 5).
+    #[arg(long, value_name = "N", default_value_t = 0)]
     pub verify: usize,
-    /// Print the report as JSON (`--format json`).
-    pub json: bool,
+    /// `text`, or `json`: one object, as every command's `--format json` (see the README).
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: Format,
 }
 
-pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
+pub fn sweep(a: &SweepArgs) -> Result<(), Error> {
+    let (file, study) = (a.file.as_str(), &a.study);
     let held = !model::storage_names(&study.model.quasi_static).is_empty();
     if a.verify > 0 && !held {
         return Err(Error::Usage(
@@ -318,7 +378,7 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     }
     let req = crate::study::SweepRequest {
         common,
-        out: a.output,
+        out: a.output.clone(),
         resume: a.resume,
         shard,
         threads: a.threads,
@@ -335,7 +395,7 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     refuse_sources(&r, &ss, &reads, &[Some(&req.out), Some(&sidecar)])?;
     let (mut report, mut best) = crate::study::run_sweep(&ss, &req)?;
     if a.verify == 0 || best.is_empty() {
-        print_report(&report, a.json);
+        print_report(&report, a.format == Format::Json);
         return Ok(());
     }
     // The same study on the model as written.
@@ -350,7 +410,7 @@ pub fn sweep(file: &str, study: &StudyArgs, a: SweepArgs) -> Result<(), Error> {
     if let Some(m) = report.json.as_object_mut() {
         m.insert("verified".into(), verified.json);
     }
-    print_report(&report, a.json);
+    print_report(&report, a.format == Format::Json);
     Ok(())
 }
 

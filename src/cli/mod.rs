@@ -4,7 +4,7 @@
 mod args;
 mod commands;
 
-use args::{Emit, Format, ModelArgs, OptMethod, StudyArgs, SweepMethod, Tolerances};
+use args::{Emit, Format, ModelArgs, SweepMethod, Tolerances};
 use clap::{CommandFactory, Parser, Subcommand};
 use std::io::IsTerminal;
 
@@ -40,63 +40,9 @@ enum Command {
     Simulate(commands::SimulateArgs),
     /// Optimise the design: projected BFGS with exact gradients (forward sensitivities)
     /// and/or Nelder–Mead, over the design variables' bounds.
-    Optimize {
-        file: String,
-        #[command(flatten)]
-        study: StudyArgs,
-        /// `bfgs`, `nelder-mead` or `both` (to compare).
-        #[arg(long, default_value = "bfgs")]
-        method: OptMethod,
-        /// The most simulations the optimiser may run.
-        #[arg(long, default_value_t = 60)]
-        max_evals: usize,
-        /// BFGS from this many starts, on all cores: the model's design, then points of a
-        /// Halton sequence over the box; the best feasible end is the optimum.
-        #[arg(long, default_value_t = 1)]
-        starts: usize,
-        /// Draw the convergence (Figure 10) and energies before/after (Figure 11) as SVG.
-        #[arg(long, value_name = "SVG")]
-        plot: Option<String>,
-        /// Write the iteration history as CSV.
-        #[arg(long, value_name = "CSV")]
-        history: Option<String>,
-        /// Set beside the start and the optimum the design a parameter file gives its
-        /// variables (`models/shhs-table5.params`: the paper's optimum); repeatable.
-        #[arg(long, value_name = "PARAMS")]
-        compare_with: Vec<String>,
-        /// `text`, or `json`: one object, as every command's `--format json` (see the README).
-        #[arg(long, value_enum, default_value = "text")]
-        format: Format,
-    },
+    Optimize(commands::OptimizeArgs),
     /// Simulate every design of the variables' grid on all cores, streaming results to CSV.
-    Sweep {
-        file: String,
-        #[command(flatten)]
-        study: StudyArgs,
-        /// The result file (written when the sweep completes; `OUT.partial` until then).
-        #[arg(short = 'o', long = "output", value_name = "CSV")]
-        output: String,
-        /// Go on with an interrupted sweep (`OUT.partial`).
-        #[arg(long)]
-        resume: bool,
-        /// Take the grid points ≡ K (mod N): one array job of a cluster.
-        #[arg(long, value_name = "K/N")]
-        shard: Option<String>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// The integrator of every design's run: `rodas4` (the optimiser's, so the two
-        /// compare like with like) or `bdf` (diffsol's, faster at rtol 1e-6 here).
-        #[arg(long, value_enum, default_value = "rodas4")]
-        method: SweepMethod,
-        /// With `--quasi-static`: simulate the N best designs again with the model as
-        /// written (no storage held), and report both verdicts (at most 5).
-        #[arg(long, value_name = "N", default_value_t = 0)]
-        verify: usize,
-        /// `text`, or `json`: one object, as every command's `--format json` (see the README).
-        #[arg(long, value_enum, default_value = "text")]
-        format: Format,
-    },
+    Sweep(commands::SweepArgs),
     /// Simulate several models over the same cycles; one table and one SVG across them.
     Compare {
         /// The models (each with a `cycle` input).
@@ -176,53 +122,8 @@ pub fn run() -> i32 {
         Command::Check { file, emit, model } => commands::check(&file, emit, &model),
         Command::Equations { file, model } => commands::equations(&file, &model),
         Command::Simulate(a) => commands::simulate(&a),
-        Command::Optimize {
-            file,
-            study,
-            method,
-            max_evals,
-            starts,
-            plot,
-            history,
-            compare_with,
-            format,
-        } => {
-            let req = |common| crate::study::OptimizeRequest {
-                common,
-                method: method.into(),
-                max_evaluations: max_evals.max(1),
-                starts: starts.max(1),
-                plot,
-                history,
-                compare_with,
-                stop: None,
-                on_iterate: None,
-            };
-            commands::optimize(&file, &study, req, format == Format::Json)
-        }
-        Command::Sweep {
-            file,
-            study,
-            output,
-            resume,
-            shard,
-            threads,
-            method,
-            verify,
-            format,
-        } => commands::sweep(
-            &file,
-            &study,
-            commands::SweepArgs {
-                output,
-                resume,
-                shard,
-                threads,
-                method,
-                verify,
-                json: format == Format::Json,
-            },
-        ),
+        Command::Optimize(a) => commands::optimize(&a),
+        Command::Sweep(a) => commands::sweep(&a),
         Command::Compare {
             files,
             cycles,
