@@ -44,13 +44,86 @@ impl Shard {
     }
 }
 
-/// The header of a `.partial` file: what identifies the study, then the column names.
-pub fn header(problem: &Problem, signature: &str, shard: Shard) -> String {
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.k, self.n)
+    }
+}
+
+/// What identifies a sweep's file: its study (`Problem::signature`), the size of the
+/// whole grid and the shard it holds. A `.partial` carries it in four `#` lines above its
+/// columns; a finished file in `OUT.json` beside it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Study {
+    pub signature: String,
+    pub grid: u64,
+    pub shard: Shard,
+}
+
+impl Study {
+    /// The `#` lines of a `.partial` file.
+    fn lines(&self) -> String {
+        format!(
+            "{MAGIC}\n# study: {}\n# grid: {} designs\n# shard: {}\n",
+            self.signature, self.grid, self.shard
+        )
+    }
+
+    /// Read back from those lines.
+    fn parse(lines: &[&str], path: &str) -> Result<Study, String> {
+        let bad = |what: &str| format!("`{path}` is not a sweep file ({what})");
+        let value = |k: usize, key: &str| {
+            (lines.get(k).and_then(|l| l.strip_prefix(key)))
+                .ok_or_else(|| bad(&format!("no `{}` line", key.trim())))
+        };
+        if lines.first() != Some(&MAGIC) {
+            return Err(bad(&format!("no `{MAGIC}` line")));
+        }
+        let grid = value(2, "# grid: ")?.trim_end_matches(" designs");
+        Ok(Study {
+            signature: value(1, "# study: ")?.to_string(),
+            grid: grid.parse().map_err(|_| bad("a bad `# grid:` line"))?,
+            shard: Shard::parse(value(3, "# shard: ")?)
+                .map_err(|_| bad("a bad `# shard:` line"))?,
+        })
+    }
+
+    /// `OUT.json`'s form.
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "format": MAGIC.trim_start_matches("# "),
+            "study": self.signature,
+            "grid_designs": self.grid,
+            "shard": self.shard.to_string(),
+        })
+    }
+
+    /// Read back from `OUT.json` (at `side`).
+    fn from_json(meta: &serde_json::Value, side: &str) -> Result<Study, String> {
+        let field = |k: &str| meta.get(k).ok_or_else(|| format!("`{side}` has no `{k}`"));
+        if field("format")?.as_str() != Some(MAGIC.trim_start_matches("# ")) {
+            return Err(format!(
+                "`{side}` is not of a sweep file (its `format` is not `{}`)",
+                MAGIC.trim_start_matches("# ")
+            ));
+        }
+        let text = |k: &str| -> Result<&str, String> {
+            field(k)?
+                .as_str()
+                .ok_or_else(|| format!("`{side}`: `{k}` is not text"))
+        };
+        Ok(Study {
+            signature: text("study")?.to_string(),
+            grid: (field("grid_designs")?.as_u64())
+                .ok_or_else(|| format!("`{side}`: `grid_designs` is not a count"))?,
+            shard: Shard::parse(text("shard")?).map_err(|_| format!("`{side}`: a bad `shard`"))?,
+        })
+    }
+}
+
+/// A sweep file's column names (no newline).
+pub fn columns(problem: &Problem) -> String {
     let mut h = String::new();
-    let _ = writeln!(h, "{MAGIC}");
-    let _ = writeln!(h, "# study: {signature}");
-    let _ = writeln!(h, "# grid: {} designs", problem.grid_len());
-    let _ = writeln!(h, "# shard: {}/{}", shard.k, shard.n);
     h.push_str("index");
     for v in &problem.vars {
         let _ = write!(h, ",{} [SI]", v.name);
@@ -59,7 +132,7 @@ pub fn header(problem: &Problem, signature: &str, shard: Shard) -> String {
     for l in &problem.limits {
         let _ = write!(h, ",{}", l.text.replace(',', ";"));
     }
-    h.push_str(",status\n");
+    h.push_str(",status");
     h
 }
 
@@ -165,7 +238,13 @@ pub fn run(
             size / 1000.0 / 86400.0
         ));
     }
-    let head = header(problem, signature, o.shard);
+    let study = Study {
+        signature: signature.to_string(),
+        grid: problem.grid_len(),
+        shard: o.shard,
+    };
+    let columns = columns(problem);
+    let head = format!("{}{columns}\n", study.lines());
     let partial = partial_path(&o.out);
     let mut done: HashSet<u64> = HashSet::new();
     if std::path::Path::new(&partial).exists() {
@@ -176,8 +255,8 @@ pub fn run(
         }
         let text = std::fs::read_to_string(&partial)
             .map_err(|e| format!("cannot read `{partial}`: {e}"))?;
-        let (h, rows) = split(&text, &partial)?;
-        if h != head {
+        let (s, c, rows) = split(&text, &partial)?;
+        if (s, c) != (study.clone(), columns.clone()) {
             return Err(format!(
                 "`{partial}` is a sweep of another study or shard: its header differs; delete it or pick another -o"
             ));
@@ -261,14 +340,9 @@ pub fn run(
     // Sorted by index: the same bytes whatever the number of threads or interruptions.
     let text =
         std::fs::read_to_string(&partial).map_err(|e| format!("cannot read `{partial}`: {e}"))?;
-    let (_, rows) = split(&text, &partial)?;
+    let (_, _, rows) = split(&text, &partial)?;
     let sorted: BTreeMap<u64, String> = rows.into_iter().collect();
-    let mut out = head;
-    for r in sorted.values() {
-        out.push_str(r);
-        out.push('\n');
-    }
-    write_table(&o.out, &out)?;
+    write_table(&o.out, &study, &columns, &sorted)?;
     let _ = std::fs::remove_file(&partial);
     let (best, feasible) = best_rows(&sorted, problem.vars.len(), 5);
     Ok(Summary {
@@ -286,92 +360,66 @@ pub fn sidecar(out: &str) -> String {
     format!("{out}.json")
 }
 
-/// Write a sweep's file from its `.partial` form (`#` lines, columns, rows): the table to
-/// `out`, the `#` lines' study as JSON to `out.json` (nothing there when `out` is a
-/// device, as `-o /dev/stdout`).
-fn write_table(out: &str, text: &str) -> Result<(), String> {
-    let mut lines = text.split_inclusive('\n');
-    let head: Vec<&str> = lines.by_ref().take(4).map(str::trim_end).collect();
-    let value = |k: usize, key: &str| head.get(k).and_then(|l| l.strip_prefix(key)).unwrap_or("");
-    let grid: u64 = (value(2, "# grid: ").trim_end_matches(" designs").parse())
-        .map_err(|_| "a sweep's header without its grid size".to_string())?;
-    let meta = serde_json::json!({
-        "format": MAGIC.trim_start_matches("# "),
-        "study": value(1, "# study: "),
-        "grid_designs": grid,
-        "shard": value(3, "# shard: "),
-    });
-    crate::output::write(out, &lines.collect::<String>())?;
+/// Write a sweep's file: the table (columns, rows by index) to `out`, its study to
+/// `out.json` (nothing there when `out` is a device, as `-o /dev/stdout`).
+fn write_table(
+    out: &str,
+    study: &Study,
+    columns: &str,
+    rows: &BTreeMap<u64, String>,
+) -> Result<(), String> {
+    let mut text = format!("{columns}\n");
+    for r in rows.values() {
+        text.push_str(r);
+        text.push('\n');
+    }
+    crate::output::write(out, &text)?;
     if crate::output::is_regular(out) {
-        crate::output::write(&sidecar(out), &format!("{meta:#}\n"))?;
+        crate::output::write(&sidecar(out), &format!("{:#}\n", study.json()))?;
     }
     Ok(())
 }
 
-/// A sweep file's `#` lines: its own for a `.partial` (or a file of an earlier version,
-/// which carried them inline), else made from its `OUT.json`.
-fn study_lines(text: &str, path: &str) -> Result<String, String> {
-    if text.starts_with(MAGIC) {
-        return Ok(String::new());
-    }
-    let side = sidecar(path);
-    let meta = std::fs::read_to_string(&side)
-        .map_err(|e| format!("cannot read `{side}`, which says what study `{path}` is of: {e}"))?;
-    let meta: serde_json::Value =
-        serde_json::from_str(&meta).map_err(|e| format!("`{side}` is not a sweep's JSON: {e}"))?;
-    let field = |k: &str| meta.get(k).ok_or_else(|| format!("`{side}` has no `{k}`"));
-    if field("format")?.as_str() != Some(MAGIC.trim_start_matches("# ")) {
-        return Err(format!(
-            "`{side}` is not of a sweep file (its `format` is not `{}`)",
-            MAGIC.trim_start_matches("# ")
-        ));
-    }
-    let text_of = |k: &str| -> Result<String, String> {
-        Ok(field(k)?
-            .as_str()
-            .ok_or_else(|| format!("`{side}`: `{k}` is not text"))?
-            .to_string())
-    };
-    let grid = (field("grid_designs")?.as_u64())
-        .ok_or_else(|| format!("`{side}`: `grid_designs` is not a count"))?;
-    Ok(format!(
-        "{MAGIC}\n# study: {}\n# grid: {grid} designs\n# shard: {}\n",
-        text_of("study")?,
-        text_of("shard")?
-    ))
-}
-
-/// The header (through the column names) and the complete rows by index.
-fn split(text: &str, path: &str) -> Result<(String, Vec<(u64, String)>), String> {
-    let study = study_lines(text, path)?;
-    let text = format!("{study}{text}");
+/// A sweep file's study, its column names and its complete rows by index: the study from
+/// its own `#` lines for a `.partial` (or a file of an earlier version, which carried them
+/// inline), else from its `OUT.json`.
+fn split(text: &str, path: &str) -> Result<(Study, String, Vec<(u64, String)>), String> {
+    // A file that went through an editor or another system may end its lines CRLF.
     let mut lines = text.split_inclusive('\n');
-    let mut head = String::new();
-    for _ in 0..5 {
-        let l = lines
-            .next()
-            .ok_or_else(|| format!("`{path}` is not a sweep file (its header is cut short)"))?;
-        // A file that went through an editor or another system may end its lines CRLF.
-        head.push_str(&l.replace("\r\n", "\n"));
-    }
-    if !head.starts_with(MAGIC) {
-        return Err(format!("`{path}` is not a sweep file (no `{MAGIC}` line)"));
-    }
-    let columns = head.lines().last().map_or(0, |l| l.split(',').count());
+    let mut line = || {
+        (lines.next())
+            .map(|l| l.trim_end_matches(['\n', '\r']).to_string())
+            .ok_or_else(|| format!("`{path}` is not a sweep file (its header is cut short)"))
+    };
+    let study = if text.starts_with(MAGIC) {
+        let head: Vec<String> = (0..4).map(|_| line()).collect::<Result<_, _>>()?;
+        Study::parse(&head.iter().map(String::as_str).collect::<Vec<_>>(), path)?
+    } else {
+        let side = sidecar(path);
+        let meta = std::fs::read_to_string(&side).map_err(|e| {
+            format!("cannot read `{side}`, which says what study `{path}` is of: {e}")
+        })?;
+        let meta: serde_json::Value = serde_json::from_str(&meta)
+            .map_err(|e| format!("`{side}` is not a sweep's JSON: {e}"))?;
+        Study::from_json(&meta, &side)?
+    };
+    let columns = line()?;
+    drop(line);
+    let width = columns.split(',').count();
     let mut rows = Vec::new();
     for l in lines {
         let Some(body) = l.strip_suffix('\n') else {
             continue; // a half-written last line
         };
         let body = body.strip_suffix('\r').unwrap_or(body);
-        if body.split(',').count() != columns {
+        if body.split(',').count() != width {
             continue;
         }
         if let Some(Ok(i)) = body.split(',').next().map(str::parse::<u64>) {
             rows.push((i, body.to_string()));
         }
     }
-    Ok((head, rows))
+    Ok((study, columns, rows))
 }
 
 /// The `keep` best feasible rows (lowest objective) and the number of feasible rows.
@@ -412,25 +460,19 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
             "`{same}` is where `{out}`'s study is written: write the merged file elsewhere"
         ));
     }
-    let mut study: Option<(String, String)> = None;
+    // The first file's study and columns; every other file's must be the same but for
+    // its shard.
+    let mut first: Option<(Study, String)> = None;
     let mut rows: BTreeMap<u64, String> = BTreeMap::new();
-    let mut total = 0u64;
     for path in inputs {
         let text =
             std::fs::read_to_string(path).map_err(|e| format!("cannot read `{path}`: {e}"))?;
-        let (head, r) = split(&text, path)?;
-        let lines: Vec<&str> = head.lines().collect();
-        let key = (lines[1].to_string(), lines[4].to_string());
-        match &study {
-            None => {
-                total = lines[2]
-                    .trim_start_matches("# grid: ")
-                    .trim_end_matches(" designs")
-                    .parse()
-                    .map_err(|_| format!("`{path}`: a bad `# grid:` line"))?;
-                study = Some(key)
-            }
-            Some(k) if *k != key => {
+        let (study, columns, r) = split(&text, path)?;
+        match &first {
+            None => first = Some((study, columns)),
+            Some((s, c))
+                if (&s.signature, s.grid, c) != (&study.signature, study.grid, &columns) =>
+            {
                 return Err(format!(
                     "`{path}` is a sweep of another study than `{}`",
                     inputs[0]
@@ -449,10 +491,11 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
             rows.insert(i, line);
         }
     }
-    let Some((sig, columns)) = study else {
+    let Some((study, columns)) = first else {
         return Err("give the shard files to merge".into());
     };
-    let missing = total - rows.len() as u64;
+    let total = study.grid;
+    let missing = total.saturating_sub(rows.len() as u64);
     if missing > 0 {
         let first: Vec<String> = (0..total)
             .filter(|i| !rows.contains_key(i))
@@ -464,12 +507,11 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
             first.join(", ")
         ));
     }
-    let mut text = format!("{MAGIC}\n{sig}\n# grid: {total} designs\n# shard: 0/1\n{columns}\n");
-    for r in rows.values() {
-        text.push_str(r);
-        text.push('\n');
-    }
-    write_table(out, &text)?;
+    let whole = Study {
+        shard: Shard::WHOLE,
+        ..study
+    };
+    write_table(out, &whole, &columns, &rows)?;
     // Columns: index, the variables, `feasible`, …
     let nvars = columns
         .split(',')
