@@ -141,10 +141,10 @@ pub struct Problem {
     pub miss: Option<Miss>,
     pub mass: Option<Mass>,
     pub precharge: Option<Precharge>,
-    /// The states of the energies supplied and delivered, and their names.
+    /// The states of the energies supplied and delivered (and `e_out`), and their names.
     pub e_in: usize,
     pub energy_names: [String; 2],
-    /// The energies the problem reads (supplied, delivered, the trace, those its limits.
+    /// The energies the problem reads (supplied, delivered, the trace, those its limits'
     /// outputs are made of): under error control in every run; the others are not.
     pub watched: Vec<usize>,
     pub e_out: usize,

@@ -76,11 +76,7 @@ impl Shared<'_> {
             d.iter_mut().for_each(|v| *v = f64::NAN);
             return None;
         }
-        let rows = match p {
-            Part::Kept => &self.kept,
-            Part::Quad => &self.quad,
-        };
-        for (v, &i) in d.iter_mut().zip(rows) {
+        for (v, &i) in d.iter_mut().zip(self.part(p)) {
             *v = self.dfull[i];
         }
         d.iter().position(|v| !v.is_finite())
