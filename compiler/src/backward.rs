@@ -50,6 +50,7 @@ pub fn derive(g: &BondGraph) -> Result<BondGraph, Diagnostic> {
     b.elements.push(Element {
         name: SOURCE.to_string(),
         kind: Kind::Sf,
+        modulated: false,
         law: Law::Flow(w.speed.clone()),
         bonds: vec![bond],
         domain: Some(domain),

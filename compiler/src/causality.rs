@@ -93,8 +93,8 @@ pub fn assign(g: &BondGraph) -> Result<Causality, Vec<Diagnostic>> {
     for (i, el) in g.elements.iter().enumerate() {
         let i = i as u32;
         match el.kind {
-            Kind::Se | Kind::MSe => s.fix(el.bonds[0], s.other(el.bonds[0], i), i),
-            Kind::Sf | Kind::MSf | Kind::Sq => s.fix(el.bonds[0], i, i),
+            Kind::Se => s.fix(el.bonds[0], s.other(el.bonds[0], i), i),
+            Kind::Sf | Kind::Sq => s.fix(el.bonds[0], i, i),
             _ => {}
         }
     }
@@ -238,7 +238,7 @@ impl Scap<'_> {
                     self.set(b, into, via, work);
                 }
             }
-            Kind::TF | Kind::MTF | Kind::GY | Kind::MGY => {
+            Kind::TF | Kind::GY => {
                 let (b1, b2) = (el.bonds[0], el.bonds[1]);
                 let gy = el.kind.is_gyrator();
                 // TF: effort into the node on exactly one side. GY: on both or neither.

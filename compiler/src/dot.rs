@@ -17,9 +17,9 @@ pub fn to_dot(g: &BondGraph, causality: Option<&Causality>) -> String {
     );
     for (i, e) in g.elements.iter().enumerate() {
         let label = if e.kind.is_junction() {
-            format!("{}\\n{}", e.kind.name(), escape(&e.name))
+            format!("{}\\n{}", e.kind_name(), escape(&e.name))
         } else {
-            format!("{}: {}", e.kind.name(), escape(&e.name))
+            format!("{}: {}", e.kind_name(), escape(&e.name))
         };
         let _ = writeln!(s, "  e{i} [label=\"{label}\"];");
     }

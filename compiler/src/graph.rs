@@ -82,18 +82,13 @@ macro_rules! kinds {
 kinds! {
     Se => "Se",
     Sf => "Sf",
-    MSe => "MSe",
-    MSf => "MSf",
     /// A source of displacement: its bond's flow is the rate of an imposed q(t).
     Sq => "Sq",
     R => "R",
-    MR => "MR",
     C => "C",
     I => "I",
     TF => "TF",
-    MTF => "MTF",
     GY => "GY",
-    MGY => "MGY",
     Zero => "0",
     One => "1",
 }
@@ -103,26 +98,52 @@ impl Kind {
     pub fn elements() -> impl Iterator<Item = Kind> {
         Kind::ALL.iter().copied().filter(|k| !k.is_junction())
     }
-    pub fn from_name(s: &str) -> Option<Kind> {
-        Kind::elements().find(|k| k.name() == s)
+    /// Whether the kind has a modulated twin (`MSe`, `MSf`, `MR`, `MTF`, `MGY`): the same
+    /// element whose law reads signals, named with an `M` as bond graphs write it.
+    pub fn modulable(self) -> bool {
+        matches!(self, Kind::Se | Kind::Sf | Kind::R | Kind::TF | Kind::GY)
+    }
+    /// The name an element of this kind is written with, modulated or not.
+    pub fn name_as(self, modulated: bool) -> &'static str {
+        match (self, modulated && self.modulable()) {
+            (Kind::Se, true) => "MSe",
+            (Kind::Sf, true) => "MSf",
+            (Kind::R, true) => "MR",
+            (Kind::TF, true) => "MTF",
+            (Kind::GY, true) => "MGY",
+            (k, _) => k.name(),
+        }
+    }
+    /// Every name an `element` statement takes, each kind's modulated twin after it.
+    pub fn element_names() -> impl Iterator<Item = &'static str> {
+        Kind::elements().flat_map(|k| {
+            let twin = k.modulable().then(|| k.name_as(true));
+            std::iter::once(k.name()).chain(twin)
+        })
+    }
+    /// The kind a name writes, and whether it is the modulated twin.
+    pub fn from_name(s: &str) -> Option<(Kind, bool)> {
+        Kind::elements()
+            .flat_map(|k| [(k, false), (k, true)])
+            .find(|&(k, m)| (!m || k.modulable()) && k.name_as(m) == s)
     }
     pub fn is_junction(self) -> bool {
         matches!(self, Kind::Zero | Kind::One)
     }
     pub fn is_two_port(self) -> bool {
-        matches!(self, Kind::TF | Kind::MTF | Kind::GY | Kind::MGY)
+        matches!(self, Kind::TF | Kind::GY)
     }
     pub fn is_storage(self) -> bool {
         matches!(self, Kind::C | Kind::I)
     }
     pub fn is_source(self) -> bool {
-        matches!(self, Kind::Se | Kind::Sf | Kind::MSe | Kind::MSf | Kind::Sq)
+        matches!(self, Kind::Se | Kind::Sf | Kind::Sq)
     }
     pub fn is_resistor(self) -> bool {
-        matches!(self, Kind::R | Kind::MR)
+        matches!(self, Kind::R)
     }
     pub fn is_gyrator(self) -> bool {
-        matches!(self, Kind::GY | Kind::MGY)
+        matches!(self, Kind::GY)
     }
 }
 
@@ -148,6 +169,8 @@ pub struct Element {
     /// Hierarchical name, `mp.leak`.
     pub name: String,
     pub kind: Kind,
+    /// Written as the kind's modulated twin (`MTF`): the same element, named so.
+    pub modulated: bool,
     pub law: Law,
     /// Bonds in the order they were written; for two-ports `[input, output]`.
     pub bonds: Vec<u32>,
@@ -163,6 +186,13 @@ pub struct Element {
     /// A C or I held in equilibrium (`--quasi-static`): its stored quantity follows from
     /// dq/dt = 0 (dp/dt = 0) at every instant instead of being integrated.
     pub quasi_static: bool,
+}
+
+impl Element {
+    /// Its kind as written: `MTF` for a modulated transformer.
+    pub fn kind_name(&self) -> &'static str {
+        self.kind.name_as(self.modulated)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -689,7 +719,7 @@ impl fmt::Display for BondGraph {
                 },
                 |d| d.name().to_string(),
             );
-            write!(f, "  e{i} {} {} ({dom})", e.kind.name(), e.name)?;
+            write!(f, "  e{i} {} {} ({dom})", e.kind_name(), e.name)?;
             match &e.law {
                 Law::None => {}
                 Law::Linear(k) => {

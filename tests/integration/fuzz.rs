@@ -32,9 +32,7 @@ const UNITS: [&str; 10] = [
 ];
 /// Every kind an `element` statement declares, from the compiler's own list.
 fn kinds() -> impl Strategy<Value = &'static str> {
-    let names: Vec<&'static str> = shhs_compiler::graph::Kind::elements()
-        .map(|k| k.name())
-        .collect();
+    let names: Vec<&'static str> = shhs_compiler::graph::Kind::element_names().collect();
     prop::sample::select(names)
 }
 const DOMAINS: [&str; 5] = [

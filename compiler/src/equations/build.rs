@@ -186,7 +186,7 @@ impl<'g> Builder<'g> {
             let k = self.states.len() as u32;
             self.state_of_element[i] = Some(k);
             let name = format!("{}.{}", el.name, v.letter());
-            let meaning = format!("{} of {} {}", quantity(d, v), el.kind.name(), el.name);
+            let meaning = format!("{} of {} {}", quantity(d, v), el.kind_name(), el.name);
             self.push_state(name, kind, meaning, d.dim(v), None);
         }
         for (i, s) in g.states.iter().enumerate() {
@@ -216,7 +216,7 @@ impl<'g> Builder<'g> {
                 if el.kind.is_junction() || el.kind.is_two_port() {
                     continue;
                 }
-                let meaning = format!("energy into {} {}", el.kind.name(), el.name);
+                let meaning = format!("energy into {} {}", el.kind_name(), el.name);
                 self.push_state(
                     format!("audit.{}", el.name),
                     StateKind::Audit { element: i as u32 },
@@ -439,7 +439,7 @@ impl<'g> Builder<'g> {
         let el = &g.elements[s as usize];
         self.stack.push(s);
         let out = match el.kind {
-            Kind::Se | Kind::MSe => match &el.law {
+            Kind::Se => match &el.law {
                 Law::Effort(x) => self.conv(x, None),
                 _ => unreachable!("sources have an effort law"),
             },
@@ -460,14 +460,14 @@ impl<'g> Builder<'g> {
                 }
             }
             Kind::I => self.derivative_storage(s, b),
-            Kind::R | Kind::MR => self.resistor(s, b, Side::Effort),
+            Kind::R => self.resistor(s, b, Side::Effort),
             Kind::Zero => {
                 let strong = self.strong_bond(s);
                 self.var(Side::Effort, strong)
             }
             Kind::One => self.junction_sum(s, b, Side::Effort),
-            Kind::TF | Kind::MTF | Kind::GY | Kind::MGY => self.two_port(s, b, Side::Effort),
-            Kind::Sf | Kind::MSf | Kind::Sq => unreachable!("a flow source never sets an effort"),
+            Kind::TF | Kind::GY => self.two_port(s, b, Side::Effort),
+            Kind::Sf | Kind::Sq => unreachable!("a flow source never sets an effort"),
         };
         self.stack.pop();
         out
@@ -480,7 +480,7 @@ impl<'g> Builder<'g> {
         let el = &g.elements[r as usize];
         self.stack.push(r);
         let out = match el.kind {
-            Kind::Sf | Kind::MSf => match &el.law {
+            Kind::Sf => match &el.law {
                 Law::Flow(x) => self.conv(x, None),
                 _ => unreachable!("flow sources have a flow law"),
             },
@@ -507,14 +507,14 @@ impl<'g> Builder<'g> {
                 self.dag.signed(self.sgn(r, b), f_el)
             }
             Kind::C => self.derivative_storage(r, b),
-            Kind::R | Kind::MR => self.resistor(r, b, Side::Flow),
+            Kind::R => self.resistor(r, b, Side::Flow),
             Kind::Zero => self.junction_sum(r, b, Side::Flow),
             Kind::One => {
                 let strong = self.strong_bond(r);
                 self.var(Side::Flow, strong)
             }
-            Kind::TF | Kind::MTF | Kind::GY | Kind::MGY => self.two_port(r, b, Side::Flow),
-            Kind::Se | Kind::MSe => unreachable!("an effort source never sets a flow"),
+            Kind::TF | Kind::GY => self.two_port(r, b, Side::Flow),
+            Kind::Se => unreachable!("an effort source never sets a flow"),
         };
         self.stack.pop();
         out
@@ -704,7 +704,7 @@ impl<'g> Builder<'g> {
                     Code::DerivativeCausality,
                     format!(
                         "{} `{}` is in derivative causality and its {what} is imposed by a source or an algebraic loop, whose time derivative is not known",
-                        el.kind.name(),
+                        el.kind_name(),
                         el.name
                     ),
                 )
@@ -829,7 +829,7 @@ impl<'g> Builder<'g> {
                 Code::DerivativeCausality,
                 format!(
                     "{} `{}` has a nonlinear law and is forced into derivative causality",
-                    el.kind.name(),
+                    el.kind_name(),
                     el.name
                 ),
             )

@@ -164,7 +164,7 @@ impl Builder<'_> {
         for e in &self.eliminated {
             if self.dag.depends(e.effort, reads) || self.dag.depends(e.flow, reads) {
                 let el = &self.g.elements[e.element as usize];
-                return Some(format!("{} `{}`", el.kind.name(), el.name));
+                return Some(format!("{} `{}`", el.kind_name(), el.name));
             }
         }
         for u in &self.unknowns {

@@ -417,7 +417,7 @@ impl fmt::Display for StateSpace {
                     f,
                     "  {} ({}): derivative causality, coupled to {coupled}; e = {}; f = {}",
                     el.name,
-                    el.kind.name(),
+                    el.kind_name(),
                     self.show(e.effort),
                     self.show(e.flow)
                 )?;

@@ -31,7 +31,7 @@ impl Builder<'_> {
                         format!(
                             "`--quasi-static {}`: {} `{}` is in derivative causality, so it has no state to hold in equilibrium",
                             el.name,
-                            el.kind.name(),
+                            el.kind_name(),
                             el.name
                         ),
                     )

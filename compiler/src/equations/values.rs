@@ -78,7 +78,7 @@ impl Builder<'_> {
                 places.push((
                     x,
                     el.span,
-                    format!("the law of {} `{}`", el.kind.name(), el.name),
+                    format!("the law of {} `{}`", el.kind_name(), el.name),
                 ));
             }
         }
@@ -139,7 +139,7 @@ impl Builder<'_> {
                     Code::BadValue,
                     format!(
                         "{what} of {} `{}` is {} (SI): it {must}",
-                        el.kind.name(),
+                        el.kind_name(),
                         el.name,
                         fmt_num(v)
                     ),

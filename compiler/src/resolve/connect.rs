@@ -197,7 +197,7 @@ impl<'a> Resolver<'a> {
             }
             if !(el.kind.is_resistor() || el.kind.is_storage()) {
                 let span = el.span;
-                let kind = el.kind.name();
+                let kind = el.kind.name_as(el.modulated);
                 self.error(
                     Diagnostic::new(
                         Code::BadArgument,
@@ -253,6 +253,7 @@ impl<'a> Resolver<'a> {
             self.elements.push(ElementSlot {
                 name,
                 kind: Kind::One,
+                modulated: false,
                 decl: None,
                 scope,
                 span,
@@ -277,7 +278,7 @@ impl<'a> Resolver<'a> {
                 .iter()
                 .filter(|&&b| self.bonds[b as usize].to == e as u32)
                 .count();
-            let kind = el.kind;
+            let (kind, written) = (el.kind, el.kind.name_as(el.modulated));
             let (name, span) = (el.name.clone(), el.name_span);
             if (el.through && n != 1) || el.tainted {
                 continue; // reported already
@@ -293,22 +294,22 @@ impl<'a> Resolver<'a> {
                 if n != 2 {
                     Some(format!(
                         "{} `{name}` has {n} bond{}; it takes exactly two, one in and one out",
-                        kind.name(),
+                        written,
                         plural(n)
                     ))
                 } else if ins != 1 {
                     let way = if ins == 2 { "into" } else { "out of" };
-                    Some(format!("both bonds of {} `{name}` point {way} it; power passes through a two-port: one bond in, one out", kind.name()))
+                    Some(format!("both bonds of {} `{name}` point {way} it; power passes through a two-port: one bond in, one out", written))
                 } else {
                     None
                 }
             } else if n != 1 {
                 Some(if n == 0 {
-                    format!("{} `{name}` is not bonded to anything", kind.name())
+                    format!("{} `{name}` is not bonded to anything", written)
                 } else {
                     format!(
                         "{} `{name}` has {n} bonds; it is a one-port and takes exactly one",
-                        kind.name()
+                        written
                     )
                 })
             } else {

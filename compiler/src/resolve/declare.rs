@@ -252,11 +252,11 @@ impl<'a> Resolver<'a> {
                     ast::JunctionKind::Zero => Kind::Zero,
                     ast::JunctionKind::One => Kind::One,
                 };
-                self.new_element(scope, &j.name, kind, None, j.span);
+                self.new_element(scope, &j.name, (kind, false), None, j.span);
             }
             Stmt::Element(e) => {
-                let Some(kind) = Kind::from_name(&e.kind.name) else {
-                    let names: Vec<&str> = Kind::elements().map(|k| k.name()).collect();
+                let Some((kind, modulated)) = Kind::from_name(&e.kind.name) else {
+                    let names: Vec<&str> = Kind::element_names().collect();
                     let mut d = Diagnostic::new(
                         Code::UnknownKind,
                         format!("unknown element kind `{}`", e.kind.name),
@@ -273,7 +273,7 @@ impl<'a> Resolver<'a> {
                     self.declare(scope, &e.name, Entity::Poisoned);
                     return;
                 };
-                self.new_element(scope, &e.name, kind, Some(e), e.span);
+                self.new_element(scope, &e.name, (kind, modulated), Some(e), e.span);
             }
             Stmt::Instance(i) => self.declare_instance(i, scope, stack),
             Stmt::Input(i) => {
@@ -377,7 +377,7 @@ impl<'a> Resolver<'a> {
         &mut self,
         scope: ScopeId,
         name: &ast::Ident,
-        kind: Kind,
+        (kind, modulated): (Kind, bool),
         decl: Option<&'a ast::ElementDecl>,
         span: Span,
     ) {
@@ -404,6 +404,7 @@ impl<'a> Resolver<'a> {
         self.elements.push(ElementSlot {
             name: self.scopes[scope].flat(&name.name),
             kind,
+            modulated,
             decl,
             scope,
             span,

@@ -676,7 +676,7 @@ impl<'a> Resolver<'a> {
 
     fn element_var(&mut self, el: u32, n: &ast::Ident) -> Option<(Ref, Ty)> {
         let slot = &self.elements[el as usize];
-        let kind = slot.kind;
+        let (kind, written) = (slot.kind, slot.kind.name_as(slot.modulated));
         let allowed: &[Var] = match kind {
             Kind::Zero => &[Var::Effort],
             Kind::One => &[Var::Flow],
@@ -711,8 +711,7 @@ impl<'a> Resolver<'a> {
                         .label(n.span, "its side has no bond")
                         .help(format!(
                             "a {} takes one bond in and one out: `bond a -> {} -> b`",
-                            kind.name(),
-                            slot.name
+                            written, slot.name
                         )),
                     );
                     return None;
@@ -739,9 +738,9 @@ impl<'a> Resolver<'a> {
                         .to_string(),
                     k if k.is_two_port() => format!(
                         "a {} has two sides: `{}.e1`, `{}.f1` of the bond into it, `{}.e2`, `{}.f2` of the bond out of it",
-                        k.name(), slot.name, slot.name, slot.name, slot.name
+                        written, slot.name, slot.name, slot.name, slot.name
                     ),
-                    k => format!("a {} has {}", k.name(), list.join(", ")),
+                    _ => format!("a {} has {}", written, list.join(", ")),
                 };
                 self.error(
                     Diagnostic::new(

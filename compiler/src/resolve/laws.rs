@@ -10,17 +10,17 @@ use crate::graph::{self, Law};
 fn law_forms(kind: Kind) -> &'static [(&'static str, &'static [Var])] {
     use Kind::*;
     match kind {
-        Se | MSe => &[("effort", &[])],
-        Sf | MSf => &[("flow", &[])],
+        Se => &[("effort", &[])],
+        Sf => &[("flow", &[])],
         Sq => &[("displacement", &[])],
-        R | MR => &[
+        R => &[
             ("r", &[]),
             ("effort", &[Var::Flow]),
             ("flow", &[Var::Effort]),
         ],
         C => &[("c", &[]), ("effort", &[Var::Displacement])],
         I => &[("i", &[]), ("flow", &[Var::Momentum])],
-        TF | MTF | GY | MGY => &[("ratio", &[])],
+        TF | GY => &[("ratio", &[])],
         Zero | One => &[],
     }
 }
@@ -28,14 +28,14 @@ fn law_forms(kind: Kind) -> &'static [(&'static str, &'static [Var])] {
 fn law_help(kind: Kind) -> &'static str {
     use Kind::*;
     match kind {
-        Se | MSe => "a source of effort: `effort = …`",
-        Sf | MSf => "a source of flow: `flow = …`",
+        Se => "a source of effort: `effort = …`",
+        Sf => "a source of flow: `flow = …`",
         Sq => "a source of displacement: `displacement = …` of time, inputs and parameters (its flow is the rate)",
-        R | MR => "linear `r = …` (e = r·f), or `effort = φ(f)`, or `flow = φ(e)`",
+        R => "linear `r = …` (e = r·f), or `effort = φ(f)`, or `flow = φ(e)`",
         C => "linear `c = …` (e = q/c), or `effort = φ(q)`",
         I => "linear `i = …` (f = p/i), or `flow = φ(p)`",
-        TF | MTF => "`ratio = k`: f₂ = k·f₁ and e₁ = k·e₂ (bond 1 in, bond 2 out)",
-        GY | MGY => "`ratio = k`: e₁ = k·f₂ and e₂ = k·f₁ (bond 1 in, bond 2 out)",
+        TF => "`ratio = k`: f₂ = k·f₁ and e₁ = k·e₂ (bond 1 in, bond 2 out)",
+        GY => "`ratio = k`: e₁ = k·f₂ and e₂ = k·f₁ (bond 1 in, bond 2 out)",
         Zero | One => "",
     }
 }
@@ -114,6 +114,7 @@ impl<'a> Resolver<'a> {
             return;
         };
         let kind = self.elements[e].kind;
+        let written = kind.name_as(self.elements[e].modulated);
         let forms = law_forms(kind);
         let name = self.elements[e].name.clone();
         let mut chosen: Option<(&'a ast::NamedArg, &'static str, &'static [Var])> = None;
@@ -138,11 +139,7 @@ impl<'a> Resolver<'a> {
                     let names = forms.iter().map(|(n, _)| *n);
                     let mut d = Diagnostic::new(
                         Code::BadArgument,
-                        format!(
-                            "{} `{name}` takes no argument `{}`",
-                            kind.name(),
-                            a.name.name
-                        ),
+                        format!("{} `{name}` takes no argument `{}`", written, a.name.name),
                     )
                     .label(a.name.span, "not an argument of this kind");
                     d = match crate::diagnostic::did_you_mean(&a.name.name, names) {
@@ -162,7 +159,7 @@ impl<'a> Resolver<'a> {
             self.error(
                 Diagnostic::new(
                     Code::MissingParameter,
-                    format!("{} `{name}` has no law", kind.name()),
+                    format!("{} `{name}` has no law", written),
                 )
                 .label(decl.span, "give it one")
                 .help(law_help(kind)),
@@ -233,12 +230,7 @@ impl<'a> Resolver<'a> {
                         "c" => d.dim(Var::Displacement).div(d.dim(Var::Effort)),
                         _ => d.dim(Var::Momentum).div(d.dim(Var::Flow)),
                     };
-                    self.expect(
-                        ty,
-                        want,
-                        span,
-                        &format!("`{form}` of {} `{name}`", kind.name()),
-                    );
+                    self.expect(ty, want, span, &format!("`{form}` of {} `{name}`", written));
                 }
                 Law::Linear(x)
             }
@@ -255,7 +247,7 @@ impl<'a> Resolver<'a> {
                         span,
                         &format!(
                             "the ratio of {} `{name}` ({} → {})",
-                            kind.name(),
+                            written,
                             a.name(),
                             b.name()
                         ),
@@ -416,6 +408,7 @@ impl<'a> Resolver<'a> {
             .map(|e| graph::Element {
                 name: e.name.clone(),
                 kind: e.kind,
+                modulated: e.modulated,
                 law: e.law.clone(),
                 bonds: e.bonds.clone(),
                 domain: e.domain,

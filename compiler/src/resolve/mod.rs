@@ -212,6 +212,8 @@ pub(crate) struct ParamSlot<'a> {
 pub(crate) struct ElementSlot<'a> {
     pub name: String,
     pub kind: Kind,
+    /// Written as the kind's modulated twin (`MTF`).
+    pub modulated: bool,
     pub decl: Option<&'a ast::ElementDecl>,
     pub scope: ScopeId,
     pub span: Span,
