@@ -1191,13 +1191,8 @@ fn a_two_ports_sides_are_its_bonds_variables() {
         &csv,
     ]);
     assert_eq!(code, 0, "{out}{err}");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let header: Vec<String> = (text.lines().next().unwrap().split(','))
-        .map(|h| h.split(" [").next().unwrap().to_string())
-        .collect();
-    let last: Vec<f64> = (text.lines().last().unwrap().split(','))
-        .map(|f| f.parse().unwrap())
-        .collect();
+    let (header, rows) = crate::read_csv(&csv);
+    let last = rows.last().unwrap();
     let col = |n: &str| last[header.iter().position(|h| h == n).expect(n)];
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
     assert!(close(col("speed_out"), col("speed_in") / 4.0));
@@ -1257,14 +1252,10 @@ fn a_road_step_is_a_displacement_source() {
             &csv,
         ]);
         assert_eq!(code, 0, "{out}{err}");
-        let text = std::fs::read_to_string(&csv).unwrap();
-        let header: Vec<String> = (text.lines().next().unwrap().split(','))
-            .map(|h| h.split(" [").next().unwrap().to_string())
-            .collect();
+        let (header, rows) = crate::read_csv(&csv);
         let col = |n: &str| header.iter().position(|h| h == n).expect(n);
         let (x, deflection, road) = (col("x"), col("deflection"), col("road_height"));
-        for line in text.lines().skip(1) {
-            let v: Vec<f64> = line.split(',').map(|f| f.parse().unwrap()).collect();
+        for v in &rows {
             let t = v[0];
             assert!(
                 (v[x] - wheel(t)).abs() < 1e-6 * h,
@@ -1275,7 +1266,7 @@ fn a_road_step_is_a_displacement_source() {
             // The spring takes the road's height less the wheel's.
             assert!(
                 (v[deflection] - (v[road] - v[x])).abs() < 1e-9 * h,
-                "{method}: {line}"
+                "{method}: {v:?}"
             );
         }
     }
@@ -1305,20 +1296,10 @@ fn a_road_from_a_table_is_followed_as_its_expression_is() {
             "1e-13", "-o", &csv,
         ]);
         assert_eq!(code, 0, "{out}{err}");
-        let text = std::fs::read_to_string(&csv).unwrap();
-        let header: Vec<String> = (text.lines().next().unwrap().split(','))
-            .map(|h| h.split(" [").next().unwrap().to_string())
-            .collect();
-        let (x, d) = (
-            header.iter().position(|h| h == "x").unwrap(),
-            header.iter().position(|h| h == "deflection").unwrap(),
-        );
-        (text.lines().skip(1))
-            .map(|l| {
-                let v: Vec<f64> = l.split(',').map(|f| f.parse().unwrap()).collect();
-                (v[0], v[x], v[d])
-            })
-            .collect::<Vec<_>>()
+        let (header, rows) = crate::read_csv(&csv);
+        let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+        let (x, d) = (col("x"), col("deflection"));
+        (rows.iter().map(|v| (v[0], v[x], v[d]))).collect::<Vec<_>>()
     };
     let (table, expression) = (run("tests/models/road-ramp.shhs"), run(&smooth));
     assert_eq!(table.len(), expression.len());

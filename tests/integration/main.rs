@@ -48,6 +48,19 @@ pub fn shhs(args: &[&str]) -> (i32, String, String) {
     )
 }
 
+/// A CSV that `simulate -o` wrote: its column names (units left off: `t`, `x`) and its rows.
+pub fn read_csv(path: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let names = (lines.next().unwrap().split(','))
+        .map(|h| h.split(" [").next().unwrap().to_string())
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    (names, rows)
+}
+
 /// A path for `name` in this test run's own temporary directory.
 pub fn temp(name: &str) -> String {
     let dir = std::env::temp_dir().join(format!("shhs-tests-{}", std::process::id()));

@@ -175,8 +175,9 @@ impl Builder<'_> {
         None
     }
 
-    /// Rebuild every equation with these leaves replaced.
-    fn substitute_everywhere(&mut self, replace: &HashMap<Node, Id>) {
+    /// Rebuild every equation (derivatives, outputs, eliminated storages' variables,
+    /// residuals) with these leaves replaced.
+    pub(super) fn substitute_everywhere(&mut self, replace: &HashMap<Node, Id>) {
         let mut roots: Vec<Id> = self.dxdt.clone();
         roots.extend(self.outputs.iter().map(|o| o.value));
         roots.extend(self.eliminated.iter().flat_map(|e| [e.effort, e.flow]));

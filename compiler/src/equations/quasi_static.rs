@@ -68,21 +68,7 @@ impl Builder<'_> {
                 replace.insert(Node::State(k as u32), leaf);
             }
         }
-        let mut roots: Vec<Id> = self.dxdt.clone();
-        roots.extend(self.outputs.iter().map(|o| o.value));
-        roots.extend(self.eliminated.iter().flat_map(|e| [e.effort, e.flow]));
-        roots.extend(self.unknowns.iter().filter_map(|u| u.residual));
-        let m = self.dag.substitute(&roots, &replace);
-        for o in &mut self.outputs {
-            o.value = m[&o.value];
-        }
-        for e in &mut self.eliminated {
-            e.effort = m[&e.effort];
-            e.flow = m[&e.flow];
-        }
-        for u in &mut self.unknowns {
-            u.residual = u.residual.map(|r| m[&r]);
-        }
+        self.substitute_everywhere(&replace);
         // In the order of their leaves: unknown `unknowns.len() + i` is `taken[i]`.
         for &k in &taken {
             let s = &self.states[k];
@@ -91,7 +77,7 @@ impl Builder<'_> {
                 self.unknowns.push(Unk {
                     name: s.name.clone(),
                     dim: Some(s.dim),
-                    residual: Some(m[&self.dxdt[k]]),
+                    residual: Some(self.dxdt[k]),
                     origin: UnkOrigin::Demand(source),
                 });
                 continue;
@@ -100,7 +86,7 @@ impl Builder<'_> {
             self.unknowns.push(Unk {
                 name: s.name.clone(),
                 dim: Some(s.dim),
-                residual: Some(m[&self.dxdt[k]]),
+                residual: Some(self.dxdt[k]),
                 origin: UnkOrigin::Steady(element),
             });
             self.quasi.push(element);
@@ -110,7 +96,7 @@ impl Builder<'_> {
             .retain(|_| !gone.next().expect("a flag per state"));
         self.dxdt = (self.dxdt.iter().zip(&steady))
             .filter(|(_, &s)| !s)
-            .map(|(d, _)| m[d])
+            .map(|(&d, _)| d)
             .collect();
     }
 }
