@@ -7,60 +7,40 @@ use crate::source::{SourceMap, Span};
 use std::fmt;
 use std::sync::Arc;
 
-/// Declares `Code` with its stable names, and `Code::ALL` from the same list, so that a
-/// new code is in both or in neither.
-macro_rules! codes {
-    ($($variant:ident => $name:literal),* $(,)?) => {
-        /// The kind of a diagnostic; its text is the stable `code` a user can search for.
-        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-        pub enum Code {
-            $($variant),*
-        }
-
-        impl Code {
-            /// Every code, in declaration order.
-            pub const ALL: &'static [Code] = &[$(Code::$variant),*];
-
-            pub fn as_str(self) -> &'static str {
-                match self {
-                    $(Code::$variant => $name),*
-                }
-            }
-        }
-    };
-}
-
-codes! {
-    Syntax => "shhs::syntax",
-    InvalidNumber => "shhs::invalid-number",
-    UnknownName => "shhs::unknown-name",
-    DuplicateName => "shhs::duplicate-name",
-    UnknownKind => "shhs::unknown-element-kind",
-    UnknownDomain => "shhs::unknown-domain",
-    UnknownUnit => "shhs::unknown-unit",
-    UnknownParameter => "shhs::unknown-parameter",
-    MissingParameter => "shhs::missing-parameter",
-    BadArgument => "shhs::bad-argument",
-    UnconnectedPort => "shhs::unconnected-port",
-    PortConnectedTwice => "shhs::port-connected-twice",
-    PortDirection => "shhs::port-direction",
-    Arity => "shhs::arity",
-    DomainMismatch => "shhs::domain-mismatch",
-    DimensionMismatch => "shhs::dimension-mismatch",
-    ImportMissing => "shhs::import-missing",
-    ImportCycle => "shhs::import-cycle",
-    RecursiveComponent => "shhs::recursive-component",
-    NoModel => "shhs::no-model",
-    TwoModels => "shhs::two-models",
-    BadTable => "shhs::bad-table",
-    BadInitial => "shhs::bad-initial",
-    Causality => "shhs::causality-conflict",
-    AlgebraicLoop => "shhs::algebraic-loop",
-    DerivativeCausality => "shhs::derivative-causality",
-    BadOverride => "shhs::bad-override",
-    BadValue => "shhs::bad-value",
-    BadDesign => "shhs::bad-design",
-    BadFollow => "shhs::bad-follow",
+named_enum! {
+    /// The kind of a diagnostic; its text is the stable `code` a user can search for.
+    pub enum Code, fn as_str {
+        Syntax => "shhs::syntax",
+        InvalidNumber => "shhs::invalid-number",
+        UnknownName => "shhs::unknown-name",
+        DuplicateName => "shhs::duplicate-name",
+        UnknownKind => "shhs::unknown-element-kind",
+        UnknownDomain => "shhs::unknown-domain",
+        UnknownUnit => "shhs::unknown-unit",
+        UnknownParameter => "shhs::unknown-parameter",
+        MissingParameter => "shhs::missing-parameter",
+        BadArgument => "shhs::bad-argument",
+        UnconnectedPort => "shhs::unconnected-port",
+        PortConnectedTwice => "shhs::port-connected-twice",
+        PortDirection => "shhs::port-direction",
+        Arity => "shhs::arity",
+        DomainMismatch => "shhs::domain-mismatch",
+        DimensionMismatch => "shhs::dimension-mismatch",
+        ImportMissing => "shhs::import-missing",
+        ImportCycle => "shhs::import-cycle",
+        RecursiveComponent => "shhs::recursive-component",
+        NoModel => "shhs::no-model",
+        TwoModels => "shhs::two-models",
+        BadTable => "shhs::bad-table",
+        BadInitial => "shhs::bad-initial",
+        Causality => "shhs::causality-conflict",
+        AlgebraicLoop => "shhs::algebraic-loop",
+        DerivativeCausality => "shhs::derivative-causality",
+        BadOverride => "shhs::bad-override",
+        BadValue => "shhs::bad-value",
+        BadDesign => "shhs::bad-design",
+        BadFollow => "shhs::bad-follow",
+    }
 }
 
 /// A labelled place in the source.

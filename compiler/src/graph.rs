@@ -57,40 +57,21 @@ impl Domain {
     }
 }
 
-/// Declares `Kind` with the names the language writes, and `Kind::ALL` from the same
-/// list, so that a new kind is in both or in neither.
-macro_rules! kinds {
-    ($($(#[$doc:meta])* $variant:ident => $name:literal),* $(,)?) => {
-        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-        pub enum Kind {
-            $($(#[$doc])* $variant),*
-        }
-
-        impl Kind {
-            /// Every kind, junctions last.
-            pub const ALL: &'static [Kind] = &[$(Kind::$variant),*];
-
-            pub fn name(self) -> &'static str {
-                match self {
-                    $(Kind::$variant => $name),*
-                }
-            }
-        }
-    };
-}
-
-kinds! {
-    Se => "Se",
-    Sf => "Sf",
-    /// A source of displacement: its bond's flow is the rate of an imposed q(t).
-    Sq => "Sq",
-    R => "R",
-    C => "C",
-    I => "I",
-    TF => "TF",
-    GY => "GY",
-    Zero => "0",
-    One => "1",
+named_enum! {
+    /// An element's kind, by the name the language writes (junctions last).
+    pub enum Kind, fn name {
+        Se => "Se",
+        Sf => "Sf",
+        /// A source of displacement: its bond's flow is the rate of an imposed q(t).
+        Sq => "Sq",
+        R => "R",
+        C => "C",
+        I => "I",
+        TF => "TF",
+        GY => "GY",
+        Zero => "0",
+        One => "1",
+    }
 }
 
 impl Kind {
