@@ -6,6 +6,7 @@ use shhs_runtime::linalg::{lu_in_place, lu_solve};
 use shhs_runtime::{RhsError, System};
 
 mod demand;
+use demand::Trial;
 
 /// One input column sampled over time (SI), interpolated linearly and held constant
 /// beyond its ends.
@@ -651,10 +652,13 @@ struct BlockWork {
     good: Vec<f64>,
     /// The block's residuals, then its ∂r/∂z, as its functions write them.
     buf: Vec<f64>,
-    /// The demand's bracketing (`demand`): the start of every trial, and the bracket's
-    /// solution while Newton polishes it.
-    start: Vec<f64>,
-    bracketed: Vec<f64>,
+    /// The demand's bracketing (`demand`): the last good solution as a trial, the
+    /// bracket's two ends and a spare, and the range's ends as last tried (their
+    /// unknowns empty where none solved).
+    good_trial: Trial,
+    pair: [Trial; 2],
+    spare: Trial,
+    range_ends: [Trial; 2],
     /// Each unknown's typical size (`UnknownInfo::typical`), for the Newton weights.
     typical: Vec<f64>,
 }
@@ -671,8 +675,10 @@ impl BlockWork {
             wts: vec![0.0; n],
             good: vec![0.0; n],
             buf: vec![0.0; n + n * n],
-            start: Vec::with_capacity(n),
-            bracketed: Vec::with_capacity(n),
+            good_trial: Trial::with_capacity(n),
+            pair: [Trial::with_capacity(n), Trial::with_capacity(n)],
+            spare: Trial::with_capacity(n),
+            range_ends: [Trial::with_capacity(n), Trial::with_capacity(n)],
         }
     }
 }

@@ -2,14 +2,45 @@
 //! outside the demand's range (`follow … by d(min = …, max = …)`): the demand is
 //! bracketed on its own, the block's other unknowns solved at every trial value, so the
 //! residual left (the effort the followed junction still needs) is a function of the
-//! demand alone. A sign change over the range is a root, found by the Illinois method;
-//! none means the powertrain saturates, and the end that comes nearest is kept, with
-//! what it leaves short (`Simulation::shortfall`).
+//! demand alone.
+//!
+//! - A secant walk from the last solution's demand looks for a sign change nearby first:
+//!   the demand moves little from one instant to the next, and trials far from the root
+//!   (the ends of the range) cost the most Newton iterations.
+//! - Failing that, the whole range: a sign change over it is a root; none means the
+//!   powertrain saturates, and the end that comes nearest is kept, with what it leaves
+//!   short (`Simulation::shortfall`).
+//!
+//! A root is found by the Illinois method, then polished by the whole block's Newton.
+//! Every trial starts from the block's solution at the nearest demand tried before.
 
 use super::Simulation;
 use shhs_runtime::RhsError;
 
 const MAX_BISECTIONS: usize = 100;
+/// Trials of the secant walk before the whole range is bracketed.
+const WALK: usize = 12;
+/// The walk's first step, as a fraction of the range, and how much it may grow a step.
+const FIRST_STEP: f64 = 1e-2;
+const GROWTH: f64 = 4.0;
+
+/// One trial of the demand: its value, the residual left and the block's unknowns there.
+#[derive(Default)]
+pub(super) struct Trial {
+    d: f64,
+    r: f64,
+    z: Vec<f64>,
+}
+
+impl Trial {
+    /// A trial with room for a block of `n` unknowns.
+    pub(super) fn with_capacity(n: usize) -> Trial {
+        Trial {
+            z: Vec::with_capacity(n),
+            ..Trial::default()
+        }
+    }
+}
 
 impl Simulation<'_> {
     /// The demand's range, from the model's `follow` statement.
@@ -22,110 +53,196 @@ impl Simulation<'_> {
     /// `Ok` with `shortfall` set when it saturates; `Err` when the rest of the block
     /// solves at no demand tried.
     pub(super) fn bracket_demand(&mut self, bi: usize, t: f64, x: &[f64]) -> Result<(), RhsError> {
-        // The block's last good solution, each trial's start: copied into the block's own
-        // buffer (this runs inside the step loop, which allocates nothing).
-        let mut good = std::mem::take(&mut self.work[bi].start);
-        good.clear();
-        good.extend_from_slice(&self.work[bi].good);
-        let r = self.bracket_from(bi, t, x, &good);
-        self.work[bi].start = good;
+        // The trials live in the block's own buffers (this runs inside the step loop,
+        // which allocates nothing): the last good solution, the bracket's two ends, and
+        // the range's ends as last tried.
+        let mut good = std::mem::take(&mut self.work[bi].good_trial);
+        good.z.clear();
+        good.z.extend_from_slice(&self.work[bi].good);
+        let mut pair = std::mem::take(&mut self.work[bi].pair);
+        let mut range = std::mem::take(&mut self.work[bi].range_ends);
+        let r = self.bracket_from(bi, t, x, &good, &mut pair, &mut range);
+        self.work[bi].good_trial = good;
+        self.work[bi].pair = pair;
+        self.work[bi].range_ends = range;
         r
     }
 
-    fn bracket_from(&mut self, bi: usize, t: f64, x: &[f64], good: &[f64]) -> Result<(), RhsError> {
+    fn bracket_from(
+        &mut self,
+        bi: usize,
+        t: f64,
+        x: &[f64],
+        good: &Trial,
+        pair: &mut [Trial; 2],
+        range: &mut [Trial; 2],
+    ) -> Result<(), RhsError> {
         let model = self.model;
-        let block = &model.ss.blocks[bi];
         let k = model.ss.demand.expect("a block with the demand");
         let (lo, hi) = self.demand_range().expect("a demand has a range");
-        let a = (block.unknowns.iter())
-            .position(|&u| u == k)
-            .expect("the demand's block");
-        let restore = |s: &mut Self| {
-            for (j, &u) in block.unknowns.iter().enumerate() {
-                s.z[u as usize] = good[j];
-            }
-        };
-        let at = |s: &mut Self, d: f64| {
-            restore(s);
-            s.at_demand(bi, a, t, x, d).map(|r| (d, r))
-        };
-        let ends = (at(self, lo), at(self, hi));
-        if let (Some((_, r0)), Some((_, r1))) = ends {
-            self.demand_scale = self.demand_scale.max((r1 - r0).abs());
+        if self.bracket_near(bi, t, x, &good.z, pair) {
+            let tol = 1e-12 * self.demand_scale;
+            self.illinois(bi, t, x, pair, tol);
+            return Ok(());
         }
-        let tol = 1e-12 * self.demand_scale;
-        let ((mut d0, mut r0), (mut d1, mut r1)) = match ends {
-            (Some(p), Some(q))
-                if p.1.signum() != q.1.signum() || p.1.abs().min(q.1.abs()) <= tol =>
-            {
-                (p, q)
-            }
-            (Some(p), Some(q)) => {
-                // Saturated: the end that comes nearest, and what it leaves short.
-                let (d, r) = if p.1.abs() <= q.1.abs() { p } else { q };
-                at(self, d);
-                self.shortfall = Some(r);
-                self.keep_good(bi);
-                return Ok(());
-            }
-            _ => {
-                restore(self);
-                return Err(RhsError {
-                    message: format!(
-                        "the backward evaluation's block in `{}` does not solve at the ends of the demand's range",
-                        model.ss.unknowns[k as usize].name
-                    ),
-                });
-            }
-        };
-        // Illinois: secant steps that keep the bracket, halving a stale end's weight.
-        let mut side = 0;
-        for _ in 0..MAX_BISECTIONS {
-            if r0.abs() <= tol || r1.abs() <= tol || (d1 - d0).abs() <= 1e-13 * (hi - lo) {
-                break;
-            }
-            let mut d = d1 - r1 * (d1 - d0) / (r1 - r0);
-            if !d.is_finite() || d <= d0.min(d1) || d >= d0.max(d1) {
-                d = 0.5 * (d0 + d1);
-            }
-            // Where the rest of the block does not solve, the bracket is as good as it gets.
-            let Some((d, r)) = at(self, d) else {
-                break;
-            };
-            if r.signum() == r1.signum() {
-                (d1, r1) = (d, r);
-                if side == 1 {
-                    r0 /= 2.0;
-                }
-                side = 1;
+        // Each end's trial starts where the last one at that end ended, if it solved.
+        let mut solved = [false; 2];
+        for (end, d) in [lo, hi].into_iter().enumerate() {
+            let from = if range[end].z.is_empty() {
+                &good.z
             } else {
-                (d0, r0) = (d1, r1);
-                (d1, r1) = (d, r);
-                side = 0;
+                &range[end].z
+            };
+            self.load(bi, from);
+            let r = self.at_demand(bi, t, x, d);
+            pair[end].d = d;
+            pair[end].r = r.unwrap_or(f64::NAN);
+            self.store(bi, &mut pair[end].z);
+            solved[end] = r.is_some();
+            range[end].z.clear();
+            if solved[end] {
+                range[end].z.extend_from_slice(&pair[end].z);
             }
         }
-        let d = if r0.abs() < r1.abs() { d0 } else { d1 };
-        at(self, d);
-        // Polish with the whole block's Newton from there; keep the bracket's if it fails
-        // or leaves the range.
-        let mut bracketed = std::mem::take(&mut self.work[bi].bracketed);
-        bracketed.clear();
-        bracketed.extend(block.unknowns.iter().map(|&u| self.z[u as usize]));
-        let inside = |z: f64| (lo..=hi).contains(&z);
-        if self.newton(bi, t, x).is_err() || !inside(self.z[k as usize]) {
-            for (j, &u) in block.unknowns.iter().enumerate() {
-                self.z[u as usize] = bracketed[j];
-            }
+        if solved != [true; 2] {
+            self.load(bi, &good.z);
+            return Err(RhsError {
+                message: format!(
+                    "the backward evaluation's block in `{}` does not solve at the ends of the demand's range",
+                    model.ss.unknowns[k as usize].name
+                ),
+            });
         }
-        self.work[bi].bracketed = bracketed;
-        self.keep_good(bi);
+        let (r0, r1) = (pair[0].r, pair[1].r);
+        self.demand_scale = self.demand_scale.max((r1 - r0).abs());
+        let tol = 1e-12 * self.demand_scale;
+        if r0.signum() != r1.signum() || r0.abs().min(r1.abs()) <= tol {
+            self.illinois(bi, t, x, pair, tol);
+        } else {
+            // Saturated: the end that comes nearest, and what it leaves short.
+            let near = &pair[usize::from(r1.abs() < r0.abs())];
+            self.load(bi, &near.z);
+            self.shortfall = Some(near.r);
+            self.keep_good(bi);
+        }
         Ok(())
     }
 
-    /// The demand's residual with the demand (unknown `a` of block `bi`) at `d` and the
-    /// block's other unknowns solved by its Newton iteration from their values in `z`;
-    /// `None` if they do not solve.
-    fn at_demand(&mut self, bi: usize, a: usize, t: f64, x: &[f64], d: f64) -> Option<f64> {
+    /// Look for a sign change of the residual near the last solution's demand, by a
+    /// secant walk from there whose step grows at most `GROWTH`-fold at a time. `true`
+    /// with the bracket in `pair`; `false` if the walk leaves the range, finds the
+    /// residual flat, fails to solve or takes more than `WALK` trials.
+    fn bracket_near(
+        &mut self,
+        bi: usize,
+        t: f64,
+        x: &[f64],
+        good: &[f64],
+        pair: &mut [Trial; 2],
+    ) -> bool {
+        let (lo, hi) = self.demand_range().expect("a demand has a range");
+        let a = self.demand_index(bi);
+        let d0 = good[a].clamp(lo, hi);
+        let step = FIRST_STEP * (hi - lo);
+        let d1 = if d0 + step <= hi {
+            d0 + step
+        } else {
+            d0 - step
+        };
+        self.load(bi, good);
+        if !self.trial(bi, t, x, d0, &mut pair[0]) {
+            return false;
+        }
+        if !self.trial(bi, t, x, d1, &mut pair[1]) {
+            return false;
+        }
+        for _ in 0..WALK {
+            let [p, q] = &*pair;
+            if p.r == 0.0 || q.r == 0.0 || p.r.signum() != q.r.signum() {
+                return true;
+            }
+            let secant = -q.r * (q.d - p.d) / (q.r - p.r);
+            if !secant.is_finite() {
+                return false;
+            }
+            let reach = GROWTH * (q.d - p.d).abs();
+            let d = (q.d + secant.clamp(-reach, reach)).clamp(lo, hi);
+            if d == q.d || d == p.d {
+                return false;
+            }
+            self.load_nearer(bi, pair, d);
+            // The walk keeps its last two trials.
+            pair.swap(0, 1);
+            if !self.trial(bi, t, x, d, &mut pair[1]) {
+                return false;
+            }
+        }
+        false
+    }
+
+    /// Illinois on the bracket `pair`: secant steps that keep the bracket, halving a
+    /// stale end's weight; then the whole block's Newton polishes the root, unless it
+    /// fails or leaves the range.
+    fn illinois(&mut self, bi: usize, t: f64, x: &[f64], pair: &mut [Trial; 2], tol: f64) {
+        let (lo, hi) = self.demand_range().expect("a demand has a range");
+        let mut side = 0;
+        // The trial that would have been the other end, kept for its buffer.
+        let mut spare = std::mem::take(&mut self.work[bi].spare);
+        for _ in 0..MAX_BISECTIONS {
+            let [p, q] = &*pair;
+            if p.r.abs() <= tol || q.r.abs() <= tol || (q.d - p.d).abs() <= 1e-13 * (hi - lo) {
+                break;
+            }
+            let mut d = q.d - q.r * (q.d - p.d) / (q.r - p.r);
+            if !d.is_finite() || d <= p.d.min(q.d) || d >= p.d.max(q.d) {
+                d = 0.5 * (p.d + q.d);
+            }
+            self.load_nearer(bi, pair, d);
+            // Where the rest of the block does not solve, the bracket is as good as it gets.
+            if !self.trial(bi, t, x, d, &mut spare) {
+                break;
+            }
+            if spare.r.signum() == pair[1].r.signum() {
+                std::mem::swap(&mut pair[1], &mut spare);
+                if side == 1 {
+                    pair[0].r /= 2.0;
+                }
+                side = 1;
+            } else {
+                pair.swap(0, 1);
+                std::mem::swap(&mut pair[1], &mut spare);
+                side = 0;
+            }
+        }
+        self.work[bi].spare = spare;
+        let best = usize::from(pair[1].r.abs() <= pair[0].r.abs());
+        self.load(bi, &pair[best].z);
+        // Polish with the whole block's Newton from there; keep the bracket's if it fails
+        // or leaves the range.
+        let k = self.model.ss.demand.expect("a block with the demand") as usize;
+        if self.newton(bi, t, x).is_err() || !(lo..=hi).contains(&self.z[k]) {
+            self.load(bi, &pair[best].z);
+        }
+        self.keep_good(bi);
+    }
+
+    /// Try the demand at `d`, the block's other unknowns from their values in `z`, into
+    /// `into`; `false` if they do not solve there.
+    fn trial(&mut self, bi: usize, t: f64, x: &[f64], d: f64, into: &mut Trial) -> bool {
+        let Some(r) = self.at_demand(bi, t, x, d) else {
+            return false;
+        };
+        into.d = d;
+        into.r = r;
+        self.store(bi, &mut into.z);
+        true
+    }
+
+    /// The demand's residual with the demand at `d` and the block's other unknowns
+    /// solved by its Newton iteration from their values in `z`; `None` if they do not
+    /// solve.
+    fn at_demand(&mut self, bi: usize, t: f64, x: &[f64], d: f64) -> Option<f64> {
+        let a = self.demand_index(bi);
         let block = &self.model.ss.blocks[bi];
         self.z[block.unknowns[a] as usize] = d;
         self.pin = Some((bi, a, d));
@@ -137,5 +254,44 @@ impl Simulation<'_> {
         self.block_system(bi, t, x, false);
         let r = self.work[bi].buf[a];
         r.is_finite().then_some(r)
+    }
+
+    /// The demand's place among block `bi`'s unknowns.
+    fn demand_index(&self, bi: usize) -> usize {
+        let k = self.model.ss.demand.expect("a block with the demand");
+        (self.model.ss.blocks[bi].unknowns.iter())
+            .position(|&u| u == k)
+            .expect("the demand's block")
+    }
+
+    /// Block `bi`'s unknowns from the trial of `pair` whose demand is nearer `d`.
+    fn load_nearer(&mut self, bi: usize, pair: &[Trial; 2], d: f64) {
+        let [p, q] = pair;
+        self.load(
+            bi,
+            if (d - p.d).abs() < (d - q.d).abs() {
+                &p.z
+            } else {
+                &q.z
+            },
+        );
+    }
+
+    /// Set block `bi`'s unknowns to `from`.
+    fn load(&mut self, bi: usize, from: &[f64]) {
+        for (j, &u) in self.model.ss.blocks[bi].unknowns.iter().enumerate() {
+            self.z[u as usize] = from[j];
+        }
+    }
+
+    /// Block `bi`'s unknowns into `into`.
+    fn store(&self, bi: usize, into: &mut Vec<f64>) {
+        into.clear();
+        into.extend(
+            self.model.ss.blocks[bi]
+                .unknowns
+                .iter()
+                .map(|&u| self.z[u as usize]),
+        );
     }
 }
