@@ -11,8 +11,10 @@
 //!   powertrain saturates, and the end that comes nearest is kept, with what it leaves
 //!   short (`Simulation::shortfall`).
 //!
-//! A root is found by the Illinois method, then polished by the whole block's Newton.
-//! Every trial starts from the block's solution at the nearest demand tried before.
+//! Inside a bracket, the whole block's Newton from the secant's estimate of the root
+//! converges in most cases; where it does not, the Illinois method narrows the bracket
+//! first. Every trial starts from the block's solution at the nearest demand tried
+//! before.
 
 use super::Simulation;
 use shhs_runtime::RhsError;
@@ -82,7 +84,7 @@ impl Simulation<'_> {
         let (lo, hi) = self.demand_range().expect("a demand has a range");
         if self.bracket_near(bi, t, x, &good.z, pair) {
             let tol = 1e-12 * self.demand_scale;
-            self.illinois(bi, t, x, pair, tol);
+            self.root_in(bi, t, x, pair, tol);
             return Ok(());
         }
         // Each end's trial starts where the last one at that end ended, if it solved.
@@ -117,7 +119,7 @@ impl Simulation<'_> {
         self.demand_scale = self.demand_scale.max((r1 - r0).abs());
         let tol = 1e-12 * self.demand_scale;
         if r0.signum() != r1.signum() || r0.abs().min(r1.abs()) <= tol {
-            self.illinois(bi, t, x, pair, tol);
+            self.root_in(bi, t, x, pair, tol);
         } else {
             // Saturated: the end that comes nearest, and what it leaves short.
             let near = &pair[usize::from(r1.abs() < r0.abs())];
@@ -180,10 +182,43 @@ impl Simulation<'_> {
         false
     }
 
-    /// Illinois on the bracket `pair`: secant steps that keep the bracket, halving a
-    /// stale end's weight; then the whole block's Newton polishes the root, unless it
-    /// fails or leaves the range.
-    fn illinois(&mut self, bi: usize, t: f64, x: &[f64], pair: &mut [Trial; 2], tol: f64) {
+    /// The root in the bracket `pair`: the whole block's Newton from the secant's
+    /// estimate of it, which converges from near the root; where it fails or leaves the
+    /// range, Illinois steps narrow the bracket to `tol` and the polish is tried again
+    /// from the nearer end, which is kept if that fails too.
+    fn root_in(&mut self, bi: usize, t: f64, x: &[f64], pair: &mut [Trial; 2], tol: f64) {
+        let [p, q] = &*pair;
+        let d = q.d - q.r * (q.d - p.d) / (q.r - p.r);
+        if d.is_finite() && d >= p.d.min(q.d) && d <= p.d.max(q.d) {
+            self.load_nearer(bi, pair, d);
+            let k = self.model.ss.demand.expect("a block with the demand");
+            self.z[k as usize] = d;
+            if self.polish(bi, t, x) {
+                self.keep_good(bi);
+                return;
+            }
+        }
+        self.narrow(bi, t, x, pair, tol);
+        let best = usize::from(pair[1].r.abs() <= pair[0].r.abs());
+        self.load(bi, &pair[best].z);
+        if !self.polish(bi, t, x) {
+            self.load(bi, &pair[best].z);
+        }
+        self.keep_good(bi);
+    }
+
+    /// The whole block's Newton from the unknowns in `z`; `true` if it converges with
+    /// the demand inside its range.
+    fn polish(&mut self, bi: usize, t: f64, x: &[f64]) -> bool {
+        let (lo, hi) = self.demand_range().expect("a demand has a range");
+        let k = self.model.ss.demand.expect("a block with the demand") as usize;
+        self.newton(bi, t, x).is_ok() && (lo..=hi).contains(&self.z[k])
+    }
+
+    /// Narrow the bracket `pair` by Illinois steps (secant steps that keep the bracket,
+    /// halving a stale end's weight) until a residual is within `tol`, the bracket is at
+    /// rounding level or a trial does not solve.
+    fn narrow(&mut self, bi: usize, t: f64, x: &[f64], pair: &mut [Trial; 2], tol: f64) {
         let (lo, hi) = self.demand_range().expect("a demand has a range");
         let mut side = 0;
         // The trial that would have been the other end, kept for its buffer.
@@ -215,15 +250,6 @@ impl Simulation<'_> {
             }
         }
         self.work[bi].spare = spare;
-        let best = usize::from(pair[1].r.abs() <= pair[0].r.abs());
-        self.load(bi, &pair[best].z);
-        // Polish with the whole block's Newton from there; keep the bracket's if it fails
-        // or leaves the range.
-        let k = self.model.ss.demand.expect("a block with the demand") as usize;
-        if self.newton(bi, t, x).is_err() || !(lo..=hi).contains(&self.z[k]) {
-            self.load(bi, &pair[best].z);
-        }
-        self.keep_good(bi);
     }
 
     /// Try the demand at `d`, the block's other unknowns from their values in `z`, into
