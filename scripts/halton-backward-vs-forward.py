@@ -35,8 +35,10 @@ for k in range(1, N + 1):
             m["miss_rms"] = d["trace_miss_m_per_s"]["rms"] if d["trace_miss_m_per_s"] else None
             m["feasible"] = d["complete"] and lim and m["miss_rms"] is not None and m["miss_rms"] <= 0.894
         else:
+            # The studies' rule: the speed lost while short, RMS, within the EPA's bound.
             m["short"] = d["shortfall"]["seconds"]
-            m["feasible"] = d["complete"] and lim and m["short"] == 0
+            m["lost_rms"] = d["shortfall"]["speed_lost_rms_m_per_s"]
+            m["feasible"] = d["complete"] and lim and m["lost_rms"] <= 0.894
         res[mode] = m
     rows.append(res)
     with open(out, "w") as f: json.dump(rows, f)
@@ -54,6 +56,10 @@ ok = [x for x in rows if "eta" in x["fwd"] and "eta" in x["bwd"]]
 agree = lambda f: sum(f(x["fwd"], "fwd") == f(x["bwd"], "bwd") for x in ok)
 print("designs", len(ok))
 print("whole verdict agrees", agree(lambda m, _: m["feasible"]))
-print("trace verdict agrees", agree(lambda m, mode: (m["miss_rms"] or 99) <= 0.894 if mode == "fwd" else m["short"] == 0))
+print("trace verdict agrees", agree(lambda m, mode: (m["miss_rms"] or 99) <= 0.894 if mode == "fwd" else m["lost_rms"] <= 0.894))
+print("trace: forward follows", sum((x["fwd"]["miss_rms"] or 99) <= 0.894 for x in ok), "backward", sum(x["bwd"]["lost_rms"] <= 0.894 for x in ok))
+print("limits: forward keep", sum(x["fwd"]["limits"] for x in ok), "backward", sum(x["bwd"]["limits"] for x in ok))
+both = [x for x in ok if x["fwd"]["feasible"] and x["bwd"]["feasible"]]
+print("both feasible", len(both), "spearman eta there", spearman([x["fwd"]["eta"] for x in both], [x["bwd"]["eta"] for x in both]) if len(both) > 2 else None)
 print("limit verdict agrees", agree(lambda m, _: m["limits"]))
 print("spearman eta", spearman([x["fwd"]["eta"] for x in ok], [x["bwd"]["eta"] for x in ok]))

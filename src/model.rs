@@ -25,6 +25,24 @@ pub struct LoadOptions {
     pub backward: bool,
 }
 
+impl LoadOptions {
+    /// Whether the model loaded so is a reduced evaluation of the one written (storages
+    /// held quasi-static, or the backward-facing evaluation), whose studies' best designs
+    /// are then simulated again as written.
+    pub fn reduced(&self) -> bool {
+        self.backward || !storage_names(&self.quasi_static).is_empty()
+    }
+
+    /// The same parameters, the model as written: forward, no storage held.
+    pub fn as_written(&self) -> LoadOptions {
+        LoadOptions {
+            quasi_static: Vec::new(),
+            backward: false,
+            ..self.clone()
+        }
+    }
+}
+
 /// Check the model at `file`; its diagnostics, or a reason it cannot be read, are the
 /// error.
 pub fn load(file: &str, o: &LoadOptions) -> Result<Resolved, Error> {

@@ -432,25 +432,30 @@ pub struct Shortfall {
     pub at: f64,
     /// The effort's unit.
     pub unit: String,
+    /// The backward analogue of the RMS trace miss, where the study names the vehicle's
+    /// `mass`: the speed a vehicle of that mass loses while short, ∫ shortfall / mass dt
+    /// over each run of short steps, taken as regained when the run ends (as a driver
+    /// catches up once the powertrain can give more), its RMS over the whole run (m/s).
+    /// An estimate: the vehicle that falls behind needs less than the cycle asks (less
+    /// drag), so over long runs it overstates the miss, and the catching up it leaves
+    /// out understates it.
+    pub lost_rms: Option<f64>,
 }
 
 impl Shortfall {
-    /// From the recorded times, the outputs at them, and every solve's (t, shortfall)
-    /// during the run (`Simulation::record_shortfalls`): each step is short where the
-    /// integrator's last evaluation inside it was (the midpoint rule evaluates only there).
-    fn of(
+    /// From the recorded times, the imposed flow at them (the output `follow.flow`) and
+    /// every solve's (t, shortfall) during the run (`Simulation::record_shortfalls`):
+    /// each step is short where the integrator's last evaluation inside it was (the
+    /// midpoint rule evaluates only there). `mass` gives `lost_rms`.
+    pub fn of(
         ss: &StateSpace,
         times: &[f64],
-        outputs: &[Vec<f64>],
+        flow: Option<&[f64]>,
         evaluated: &[(f64, f64)],
+        mass: Option<f64>,
     ) -> Shortfall {
-        let flow_name = format!("{}.flow", shhs_compiler::backward::SOURCE);
-        let flow = ss.outputs.iter().position(|o| o.name == flow_name);
-        let moving = |r: usize| {
-            flow.is_none_or(|k| {
-                outputs[k][r] != 0.0 || outputs[k].get(r + 1).is_some_and(|v| *v != 0.0)
-            })
-        };
+        let moving =
+            |r: usize| flow.is_none_or(|v| v[r] != 0.0 || v.get(r + 1).is_some_and(|v| *v != 0.0));
         let mut s = Shortfall {
             seconds: 0.0,
             first: f64::NAN,
@@ -460,7 +465,9 @@ impl Shortfall {
                 .and_then(|b| ss.graph.elements[b.source as usize].domain)
                 .map(|d| d.dim(shhs_compiler::expr::Var::Effort).to_string())
                 .unwrap_or_default(),
+            lost_rms: None,
         };
+        let (mut lost, mut lost_sq) = (0.0, 0.0);
         let mut e = evaluated.iter().peekable();
         for r in 0..times.len().saturating_sub(1) {
             let (t0, t1) = (times[r], times[r + 1]);
@@ -475,7 +482,15 @@ impl Shortfall {
                 e.next();
             }
             if f == 0.0 || !moving(r) {
+                lost = 0.0;
                 continue;
+            }
+            if let Some(m) = mass {
+                // f is the step's middle's: the speed lost is exact for a linear f; its
+                // square by the trapezoidal rule.
+                let next = lost + f * (t1 - t0) / m;
+                lost_sq += 0.5 * (lost * lost + next * next) * (t1 - t0);
+                lost = next;
             }
             s.seconds += t1 - t0;
             if s.first.is_nan() {
@@ -485,7 +500,26 @@ impl Shortfall {
                 (s.worst, s.at) = (f, 0.5 * (t0 + t1));
             }
         }
+        let span = match (times.first(), times.last()) {
+            (Some(a), Some(b)) if b > a => b - a,
+            _ => f64::NAN,
+        };
+        s.lost_rms = mass.map(|_| (lost_sq / span).sqrt());
         s
+    }
+
+    /// The mass `lost_rms` is reckoned with: the parameter the model's
+    /// `study(mass = …)` names, at its value in `params`.
+    pub fn mass(ss: &StateSpace, params: &[f64]) -> Option<f64> {
+        let m = ss.graph.study.as_ref()?.mass? as usize;
+        let k = ss.param_index(&ss.graph.params[m].name)?;
+        params.get(k).copied().filter(|m| *m > 0.0)
+    }
+
+    /// The imposed flow's output (`follow.flow`), if the model is backward.
+    pub fn flow_output(ss: &StateSpace) -> Option<usize> {
+        let name = format!("{}.flow", shhs_compiler::backward::SOURCE);
+        ss.outputs.iter().position(|o| o.name == name)
     }
 }
 
@@ -638,9 +672,11 @@ pub fn run_compiled(
         _ => None,
     };
     let times: Vec<f64> = rows[..cut].iter().map(|(t, _)| *t).collect();
-    let shortfall = ss
-        .demand
-        .map(|_| Shortfall::of(ss, &times, &series, &evaluated));
+    let shortfall = ss.demand.map(|_| {
+        let flow = Shortfall::flow_output(ss).map(|k| &series[k][..]);
+        let mass = Shortfall::mass(ss, sim.params());
+        Shortfall::of(ss, &times, flow, &evaluated, mass)
+    });
     let states: Vec<Vec<f64>> = (0..ss.states.len())
         .map(|i| rows[..cut].iter().map(|(_, x)| x[i]).collect())
         .collect();
@@ -811,6 +847,7 @@ pub fn summary_json(ss: &StateSpace, o: &Outcome, method: Method) -> serde_json:
             "worst": f.worst,
             "worst_at_s": (f.seconds > 0.0).then_some(f.at),
             "unit": f.unit,
+            "speed_lost_rms_m_per_s": f.lost_rms,
         })),
         "audit": audit.as_ref().map(|a| serde_json::json!({
             "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),

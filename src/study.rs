@@ -17,6 +17,7 @@ fn failed(e: String) -> Error {
 }
 
 /// What both studies need: the problem's words and the simulation settings.
+#[derive(Clone)]
 pub struct Common {
     pub spec: Spec,
     pub cycle: Option<crate::cycle::Cycle>,
@@ -116,7 +117,12 @@ fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, Error> {
     let t_end = c
         .t_end
         .unwrap_or_else(|| crate::simulate::default_t_end(&series));
-    let problem = Problem::new(ss, &c.spec, t_end, c.options.clone()).map_err(Error::Usage)?;
+    // The backward evaluation steps from sample to sample (its only method).
+    let mut options = c.options.clone();
+    if ss.demand.is_some() {
+        options.method = shhs_runtime::Method::Midpoint;
+    }
+    let problem = Problem::new(ss, &c.spec, t_end, options).map_err(Error::Usage)?;
     for n in &problem.notes {
         eprintln!("note: {n}");
     }
@@ -204,6 +210,17 @@ pub struct Report {
     pub json: serde_json::Value,
 }
 
+impl Report {
+    /// The verdicts of the model as written on what the search found, after the rest
+    /// (`verified` in the JSON).
+    pub fn add_verified(&mut self, v: Verified) {
+        self.text += &v.text;
+        if let Some(m) = self.json.as_object_mut() {
+            m.insert("verified".into(), v.json);
+        }
+    }
+}
+
 /// A design's record in a study's JSON: its variables (SI, by name) and how it scored.
 pub fn design_json(p: &Problem, e: &crate::design::Evaluation) -> serde_json::Value {
     serde_json::json!({
@@ -242,10 +259,28 @@ fn study_json(ss: &StateSpace, p: &Problem, cycle: &str) -> serde_json::Value {
 }
 
 pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error> {
+    optimize_found(ss, req).map(|(r, _)| r)
+}
+
+/// `optimize`, and the optima its searches found (to simulate again as written, when
+/// they searched a reduced evaluation).
+pub fn optimize_found(
+    ss: &StateSpace,
+    req: &OptimizeRequest,
+) -> Result<(Report, Vec<Candidate>), Error> {
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let t0 = Instant::now();
-    let model = compile(ss, p.sensitivity_params())?;
+    // The backward evaluation's gradients are differenced (`Evaluator::evaluate`).
+    let backward = ss.demand.is_some();
+    let model = compile(
+        ss,
+        if backward {
+            Vec::new()
+        } else {
+            p.sensitivity_params()
+        },
+    )?;
     let ev = Evaluator {
         problem: p,
         model: &model,
@@ -310,7 +345,14 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
     let quiet = req.on_iterate.is_some();
     if matches!(req.method, Method::Bfgs | Method::Both) {
         if !quiet {
-            eprintln!("BFGS (exact gradients from forward sensitivities):");
+            eprintln!(
+                "BFGS ({}):",
+                if backward {
+                    "the backward evaluation, gradients by central differences"
+                } else {
+                    "exact gradients from forward sensitivities"
+                }
+            );
             eprintln!("{}", report::history(p, &[]).trim_end());
         }
         let t = Instant::now();
@@ -484,7 +526,16 @@ pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error>
         "designs": designs,
         "wall_seconds": t0.elapsed().as_secs_f64(),
     });
-    Ok(Report { text: out, json })
+    // The searches' ends: the columns after the start and the compared designs.
+    let found = (columns.iter().skip(1 + req.compare_with.len()))
+        .map(|(name, e)| Candidate {
+            label: name.clone(),
+            index: None,
+            design: e.design.clone(),
+            objective: e.objective,
+        })
+        .collect();
+    Ok((Report { text: out, json }, found))
 }
 
 /// A search's iterates in JSON.
@@ -527,6 +578,61 @@ fn compile(ss: &StateSpace, sensitivities: Vec<usize>) -> Result<CompiledModel, 
         },
     )
     .map_err(|e| failed(e.to_string()))
+}
+
+/// How many of a sweep's best rows are simulated again as written when it searched
+/// the backward evaluation and `verify` is not given.
+pub const VERIFY_BACKWARD: usize = 10;
+
+/// `run_sweep` on the model as loaded with `load` (`ss`), then, when that is a reduced
+/// evaluation (`LoadOptions::reduced`), its `verify` best rows again with the model as
+/// written (default: `VERIFY_BACKWARD` backward, none quasi-static), their verdicts in
+/// the report. `verify` without a reduced evaluation is a usage error.
+pub fn sweep_verified(
+    ss: &StateSpace,
+    req: &SweepRequest,
+    load: &crate::model::LoadOptions,
+    verify: Option<usize>,
+) -> Result<(Report, Vec<Best>, Option<Verified>), Error> {
+    if verify.is_some_and(|n| n > 0) && !load.reduced() {
+        return Err(usage(
+            "verify re-scores the best designs with the model as written: it needs --quasi-static or --backward (Python: quasi_static or backward=True)".into(),
+        ));
+    }
+    let verify = verify.unwrap_or(if load.backward { VERIFY_BACKWARD } else { 0 });
+    let (mut report, best) = run_sweep(ss, req)?;
+    if verify == 0 || best.is_empty() {
+        return Ok((report, best, None));
+    }
+    let written = as_written(&req.model_path, load)?;
+    let found: Vec<Candidate> = best.iter().take(verify).map(Into::into).collect();
+    let verified = self::verify(&written, &req.common, req.on_design.is_some(), &found)?;
+    report.add_verified(verified.clone());
+    Ok((report, best, Some(verified)))
+}
+
+/// `optimize` on the model as loaded with `load` (`ss`, from `file`), then, when that is
+/// a reduced evaluation, its optima again with the model as written, their verdicts in
+/// the report.
+pub fn optimize_verified(
+    ss: &StateSpace,
+    req: &OptimizeRequest,
+    file: &str,
+    load: &crate::model::LoadOptions,
+) -> Result<(Report, Option<Verified>), Error> {
+    let (mut report, found) = optimize_found(ss, req)?;
+    if !load.reduced() || found.is_empty() {
+        return Ok((report, None));
+    }
+    let written = as_written(file, load)?;
+    let verified = verify(&written, &req.common, req.on_iterate.is_some(), &found)?;
+    report.add_verified(verified.clone());
+    Ok((report, Some(verified)))
+}
+
+/// The model at `file` as written: forward, no storage held, `load`'s parameters.
+fn as_written(file: &str, load: &crate::model::LoadOptions) -> Result<StateSpace, Error> {
+    crate::model::derive(&crate::model::load(file, &load.as_written())?, false)
 }
 
 /// A sweep's report, and its best feasible designs (SI values, best first).
@@ -627,11 +733,38 @@ pub struct Best {
     pub eta: f64,
 }
 
-/// `sweep --quasi-static … --verify N`: the best designs simulated again with the model as
-/// written (`ss`: no storage held), beside the reduced model's objective. The reduced
-/// model is for the search, the full one for the verdict.
-pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Verified, Error> {
-    let s = setup(ss, &req.common)?;
+/// A design a reduced evaluation found, to be simulated again as written: what it is
+/// called in the report (`#123` for a sweep's row, `BFGS optimum`), its variables (SI)
+/// and the reduced evaluation's objective.
+pub struct Candidate {
+    pub label: String,
+    pub index: Option<u64>,
+    pub design: Vec<f64>,
+    pub objective: f64,
+}
+
+impl From<&Best> for Candidate {
+    fn from(b: &Best) -> Candidate {
+        Candidate {
+            label: format!("#{}", b.index),
+            index: Some(b.index),
+            design: b.design.clone(),
+            objective: b.objective,
+        }
+    }
+}
+
+/// The designs a reduced evaluation found (`sweep --quasi-static …` or `--backward`,
+/// `optimize --backward`) simulated again with the model as written (`ss`: forward, no
+/// storage held), beside the reduced evaluation's objective: the reduced one is for the
+/// search, the model as written for the verdict, with the study's method and tolerances.
+pub fn verify(
+    ss: &StateSpace,
+    common: &Common,
+    quiet: bool,
+    found: &[Candidate],
+) -> Result<Verified, Error> {
+    let s = setup(ss, common)?;
     let p = &s.problem;
     let model = compile(ss, Vec::new())?;
     let ev = Evaluator {
@@ -640,22 +773,27 @@ pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Veri
         series: &s.series,
     };
     let mut out = format!(
-        "the {} best designs again with the model as written (no storage quasi-static):\n",
-        best.len()
+        "{} again with the model as written (forward, no storage held), {}:
+",
+        match found.len() {
+            1 => "the design found".to_string(),
+            n => format!("the {n} best designs"),
+        },
+        common.options.method.name()
     );
-    let mut full = Vec::with_capacity(best.len());
-    let mut json = Vec::with_capacity(best.len());
-    for b in best {
-        if req.on_design.is_none() {
-            eprintln!("verify: design #{}", b.index);
+    let mut full = Vec::with_capacity(found.len());
+    let mut json = Vec::with_capacity(found.len());
+    for c in found {
+        if !quiet {
+            eprintln!("verify: {}", c.label);
         }
-        let e = ev.evaluate(&b.design, false, false);
+        let e = ev.evaluate(&c.design, false, false);
         let mut line = format!(
-            "  #{:<8} quasi-static {:.6}  full {:.6}  ({:+.2e})",
-            b.index,
-            b.objective,
+            "  {:<12} searched {:.6}  as written {:.6}  ({:+.2e})",
+            c.label,
+            c.objective,
             e.objective,
-            e.objective - b.objective
+            e.objective - c.objective
         );
         if e.feasible() {
             line.push_str("  feasible");
@@ -668,9 +806,10 @@ pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Veri
         out.push_str(&line);
         out.push('\n');
         json.push(serde_json::json!({
-            "index": b.index,
-            "quasi_static_objective": b.objective,
-            "full": design_json(p, &e),
+            "label": c.label,
+            "index": c.index,
+            "searched_objective": c.objective,
+            "as_written": design_json(p, &e),
         }));
         full.push(e);
     }
@@ -681,9 +820,10 @@ pub fn verify(ss: &StateSpace, req: &SweepRequest, best: &[Best]) -> Result<Veri
     })
 }
 
-/// `verify`'s report: its text, each design's full evaluation (in `best`'s order), and
-/// the same in a sweep's JSON (`verified`: each design's index, the reduced model's
-/// objective and the full model's record).
+/// `verify`'s report: its text, each design's evaluation as written (in `found`'s
+/// order), and the same in a study's JSON (`verified`: each design's label and index,
+/// the reduced evaluation's objective and the record as written).
+#[derive(Clone)]
 pub struct Verified {
     pub text: String,
     pub full: Vec<crate::design::Evaluation>,

@@ -384,7 +384,10 @@ pub struct Study {
     /// Outputs: the vehicle's speed and the speed it is to follow.
     pub speed: Option<u32>,
     pub reference: Option<u32>,
-    /// The mass a design adds to a parameter: `mass = m, added_mass = RATE * V`.
+    /// The vehicle's mass, a parameter: what the backward evaluation reckons the speed
+    /// lost while short with (`study(mass = m)`).
+    pub mass: Option<u32>,
+    /// The mass a design adds to it: `mass = m, added_mass = RATE * V`.
     pub added_mass: Option<AddedMass>,
     /// The precharge rule: parameter `.0` at most 0.9 × the lowest value of output `.1`.
     pub precharge: Option<(u32, u32)>,

@@ -136,7 +136,7 @@ class Model:
               method: str = "rodas4", resume: bool = False, shard: Optional[str] = None,
               threads: Optional[int] = None,
               progress: Union[None, bool, Callable[[int, int], Any]] = None,
-              verify: int = 0):
+              verify: Optional[int] = None):
         """``shhs sweep``: every design of the grid (``var=["V_a=8L..20L:4L", …]``, or
         the model's ``design`` ranges), on all cores, written to ``output`` as it goes
         (``resume=True`` goes on with an interrupted one; ``shard="K/N"`` takes a part).
@@ -150,11 +150,12 @@ class Model:
         exception it raises, or Ctrl-C (``KeyboardInterrupt``), stops the sweep and is raised:
         the rows done stay in ``output + ".partial"``, and ``resume=True`` goes on.
 
-        ``verify=N`` (a model loaded with ``quasi_static``): the N best designs are
-        simulated again with the model as written, the reduced model having done the
-        searching. ``df.attrs["verified"]`` lists them, best first: ``index`` (the row's),
-        ``quasi_static`` and ``full`` (the objective of each), ``eta`` (full),
-        ``feasible`` and ``why`` (what the full model violates)."""
+        ``verify=N`` (a model loaded with ``quasi_static`` or ``backward=True``; default 10
+        backward, none quasi-static): the N best designs are simulated again with the
+        model as written, the reduced evaluation having done the searching.
+        ``df.attrs["verified"]`` lists them, best first: ``index`` (the row's),
+        ``quasi_static`` and ``full`` (the objective searched and as written), ``eta`` (as
+        written), ``feasible`` and ``why`` (what the model as written violates)."""
         import pandas as pd
 
         words = _study(var, objective, mass_penalty, limit, no_default_limits, max_miss_rms,
@@ -168,7 +169,8 @@ class Model:
         bar = _bar(desc="sweep", unit="design") if progress is True else None
         try:
             report, verified = self._core.sweep(words, str(output), method, bool(resume), shard,
-                                                threads, callback, int(verify))
+                                                threads, callback,
+                                                None if verify is None else int(verify))
         finally:
             if bar is not None:
                 bar.close()
@@ -192,6 +194,9 @@ class Model:
         Returns an :class:`Optimum`; ``history`` and ``plot`` also write the iterations'
         CSV and the figures' SVG. ``compare_with``: parameter files whose designs are set
         beside the start and the optimum (``models/shhs-table5.params``, the paper's).
+        On a model loaded with ``backward=True`` it searches the backward evaluation
+        (gradients by central differences) and simulates its optimum again with the model
+        as written: ``summary["verified"]``, as ``shhs optimize --backward``'s JSON.
 
         ``progress``: by default the iterations are printed on stderr as they come;
         ``True`` a tqdm bar of the evaluations spent against the budget, with the last

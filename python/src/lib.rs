@@ -241,10 +241,11 @@ impl PyModel {
     /// shardable); the report. `progress(done, total)`, if given, is called after every
     /// design (from the sweep's threads, holding the GIL) instead of printing progress;
     /// an exception it raises stops the sweep (the designs being simulated finish, their
-    /// rows stay in the `.partial` file) and is raised. `verify` of the best designs are
-    /// simulated again with the model as written (the storages not held); the report,
-    /// and one dict per design verified.
-    #[pyo3(signature = (words, output, method, resume, shard, threads, progress=None, verify=0))]
+    /// rows stay in the `.partial` file) and is raised. When the model was loaded reduced
+    /// (`quasi_static`, `backward`), `verify` of the best designs (default: 10 backward,
+    /// none quasi-static) are simulated again with the model as written; the report, and
+    /// one dict per design verified.
+    #[pyo3(signature = (words, output, method, resume, shard, threads, progress=None, verify=None))]
     #[allow(clippy::too_many_arguments)]
     fn sweep(
         &self,
@@ -256,7 +257,7 @@ impl PyModel {
         shard: Option<String>,
         threads: Option<usize>,
         progress: Option<Py<PyAny>>,
-        verify: usize,
+        verify: Option<usize>,
     ) -> PyResult<(String, Vec<Verified>)> {
         // The designs told so far (counted here, under the lock, so that the calls see
         // them in order) and the callback's first exception.
@@ -276,12 +277,6 @@ impl PyModel {
         let stop = Arc::new(AtomicBool::new(false));
         let interrupted: Mutex<Option<PyErr>> = Mutex::new(None);
         let run = || -> Result<(String, Vec<Verified>), Error> {
-            let held = !model::storage_names(&self.load.quasi_static).is_empty();
-            if verify > 0 && !held {
-                return Err(Error::Usage(
-                    "verify re-scores the best designs with the full model: load it with quasi_static".into(),
-                ));
-            }
             let mut common = self.common(words)?;
             common.options.method = match method.as_str() {
                 "rodas4" => Method::Rodas4,
@@ -308,29 +303,21 @@ impl PyModel {
                 on_design,
                 stop: Some(stop.clone()),
             };
-            let ss = &self.plain.ss;
-            let (r, interrupt) =
-                py.detach(|| interruptible(&stop, || shhs::study::run_sweep(ss, &req)));
-            *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
-            let (report, mut best) = r?;
-            let text = report.text;
-            if verify == 0 || best.is_empty() {
-                return Ok((text, Vec::new()));
-            }
-            let full = LoadOptions {
-                quasi_static: Vec::new(),
-                ..self.load.clone()
-            };
-            best.truncate(verify);
-            let checked = py.detach(|| -> Result<_, Error> {
-                let ss = model::derive(&model::load(&self.file, &full)?, false)?;
-                shhs::study::verify(&ss, &req, &best)
+            let (ss, load) = (&self.plain.ss, &self.load);
+            let (r, interrupt) = py.detach(|| {
+                interruptible(&stop, || {
+                    shhs::study::sweep_verified(ss, &req, load, verify)
+                })
             });
-            let checked = checked?;
-            let rows = (best.iter().zip(&checked.full))
-                .map(|(b, e)| Verified::new(b, e))
-                .collect();
-            Ok((text + &checked.text, rows))
+            *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
+            let (report, best, checked) = r?;
+            let rows = match checked {
+                Some(c) => (best.iter().zip(&c.full))
+                    .map(|(b, e)| Verified::new(b, e))
+                    .collect(),
+                None => Vec::new(),
+            };
+            Ok((report.text, rows))
         };
         let report = run().map_err(|e| to_py(py, e));
         // Ctrl-C first, then the callback's exception: either is why the sweep stopped.
@@ -408,11 +395,14 @@ impl PyModel {
                 stop: Some(stop.clone()),
                 on_iterate,
             };
-            let ss = &self.plain.ss;
-            let (r, interrupt) =
-                py.detach(|| interruptible(&stop, || shhs::study::optimize(ss, &req)));
+            let (ss, file, load) = (&self.plain.ss, &self.file, &self.load);
+            let (r, interrupt) = py.detach(|| {
+                interruptible(&stop, || {
+                    shhs::study::optimize_verified(ss, &req, file, load)
+                })
+            });
             *interrupted.lock().unwrap_or_else(|p| p.into_inner()) = interrupt;
-            r.map(|r| (r.text, r.json.to_string()))
+            r.map(|(r, _)| (r.text, r.json.to_string()))
         };
         let report = run().map_err(|e| to_py(py, e));
         if let Some(e) = interrupted.lock().unwrap_or_else(|p| p.into_inner()).take() {
@@ -520,13 +510,8 @@ struct StudyWords {
 }
 
 impl PyModel {
-    /// The study's settings, refused for a backward model as on the command line.
+    /// The study's settings.
     fn common(&self, w: StudyWords) -> Result<shhs::study::Common, Error> {
-        if self.plain.ss.graph.backward.is_some() {
-            return Err(Error::Usage(
-                "the design studies run the forward model only, so far: load it without backward=True".into(),
-            ));
-        }
         let spec = shhs::design::problem::Spec {
             vars: w.vars,
             objective: w.objective,

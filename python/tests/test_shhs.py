@@ -240,22 +240,45 @@ def test_a_sweeps_verify_rescores_its_best_with_the_model_as_written_as_the_cli(
     done = subprocess.run([cli, "sweep", "models/shhs.shhs", "--quasi-static", "*.oil", *words,
                            "--verify", "2", "-o", str(tmp_path / "cli.csv")],
                           check=True, capture_output=True, text=True)
-    lines = [l.split() for l in done.stdout.splitlines() if l.startswith("  #") and "full" in l]
+    lines = [l.split() for l in done.stdout.splitlines() if l.startswith("  #") and " as written " in l]
     m = shhs.load("models/shhs.shhs", quasi_static="*.oil")
     df = m.sweep(str(tmp_path / "py.csv"), var="V_a=8L..16L:4L", t_end="100 s", verify=2, progress=False)
     verified = df.attrs["verified"]
     assert len(verified) == len(lines) == 2
     for v, l in zip(verified, lines):
         assert l[0] == f"#{v['index']}"
-        assert l[2] == f"{v['quasi_static']:.6f}" and l[4] == f"{v['full']:.6f}"
-        assert (l[6] == "feasible") == v["feasible"] and v["feasible"] == (v["why"] == [])
+        assert l[1:3] == ["searched", f"{v['quasi_static']:.6f}"]
+        assert l[3:6] == ["as", "written", f"{v['full']:.6f}"]
+        assert (l[7] == "feasible") == v["feasible"] and v["feasible"] == (v["why"] == [])
         # The search's objective is the reduced model's row; the verdict differs from it.
         row = df[df["index"] == v["index"]].iloc[0]
         assert row["objective"] == pytest.approx(v["quasi_static"], rel=1e-12)
         assert 0 < v["eta"] < 1
     assert "again with the model as written" in df.attrs["report"]
-    with pytest.raises(ValueError, match="load it with quasi_static"):
+    with pytest.raises(ValueError, match="quasi_static or backward=True"):
         shhs.load("models/shhs.shhs").sweep(str(tmp_path / "x.csv"), var="V_a=8L..16L:4L", verify=1)
+
+
+def test_studies_search_backward_and_verify_as_written_as_the_cli(cli, tmp_path):
+    # The backward evaluation searches the sized cart; its 8 feasible rows are simulated
+    # again as written (the default 10 at most), with the command line's verdicts.
+    cart = "tests/models/sized-cart.shhs"
+    done = subprocess.run([cli, "sweep", cart, "--backward", "-o", str(tmp_path / "cli.csv")],
+                          check=True, capture_output=True, text=True)
+    lines = [l.split() for l in done.stdout.splitlines() if l.startswith("  #") and " as written " in l]
+    m = shhs.load(cart, backward=True)
+    df = m.sweep(str(tmp_path / "py.csv"), progress=False)
+    verified = df.attrs["verified"]
+    assert len(verified) == len(lines) == 8
+    for v, l in zip(verified, lines):
+        assert l[0] == f"#{v['index']}" and l[5] == f"{v['full']:.6f}"
+    # The optimum (on the trace bound, between the sweep's 140 N and 160 N), checked as written.
+    o = m.optimize(progress=False)
+    best = next(d for d in o.summary["designs"] if d["name"] == "BFGS optimum")
+    assert 140 < best["design"]["F_max"] < 160
+    [checked] = o.summary["verified"]
+    assert checked["label"] == "BFGS optimum"
+    assert checked["as_written"]["design"] == best["design"]
 
 
 def test_an_optimisations_iterates_are_told_to_a_callback_and_its_exception_raised(tmp_path, capfd):

@@ -23,6 +23,9 @@ pub struct ModelArgs {
     /// vehicle's speed is the cycle's, the driver's demand is solved at every instant so
     /// that the powertrain gives the force that takes, and the storages it names are
     /// held quasi-static. `simulate` then steps from sample to sample (`midpoint`).
+    /// `sweep` and `optimize` search with it, the trace miss their limit estimates from
+    /// the speed lost while short, and they finish by simulating what they found with
+    /// the model as written (`--verify`).
     #[arg(long)]
     pub backward: bool,
 }
@@ -106,11 +109,6 @@ impl StudyArgs {
     /// The study's settings (`study::Common::new`).
     pub fn common(&self, file: &str) -> Result<crate::study::Common, Error> {
         let (rtol, atol) = self.tolerances.checked()?;
-        if self.model.backward {
-            // Its sensitivities and the studies' integrators are not yet the backward
-            // evaluation's (issue 15): refused rather than run as something else.
-            return Err(Error::Usage("--backward: the design studies run the forward model only, so far; screen designs with `simulate --backward --set …`".into()));
-        }
         let spec = crate::design::problem::Spec {
             vars: self.vars.clone(),
             objective: self.objective.clone(),

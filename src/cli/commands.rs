@@ -316,13 +316,15 @@ pub fn optimize(a: &OptimizeArgs) -> Result<(), Error> {
         on_iterate: None,
     };
     let json = a.format == Format::Json;
-    let r = model::load(file, &study.model.load_options())?;
+    let load = study.model.load_options();
+    let r = model::load(file, &load)?;
     let ss = model::derive(&r, false)?;
     let outs = [req.plot.as_deref(), req.history.as_deref()];
     let cycle = req.common.cycle.as_ref().map(|c| c.path.as_str());
     let reads = [cycle, study.model.params.as_deref()];
     refuse_sources(&r, &ss, &reads, &outs)?;
-    print_report(&crate::study::optimize(&ss, &req)?, json);
+    let (report, _) = crate::study::optimize_verified(&ss, &req, file, &load)?;
+    print_report(&report, json);
     Ok(())
 }
 
@@ -345,13 +347,16 @@ pub struct SweepArgs {
     #[arg(long)]
     pub threads: Option<usize>,
     /// The integrator of every design's run: `rodas4` (the optimiser's, so the two
-    /// compare like with like) or `bdf` (diffsol's, faster at rtol 1e-6 here).
+    /// compare like with like) or `bdf` (diffsol's, faster at rtol 1e-6 here); with
+    /// `--backward`, of the runs as written that `--verify` makes (the backward
+    /// evaluation steps from sample to sample).
     #[arg(long, value_enum, default_value = "rodas4")]
     pub method: SweepMethod,
-    /// With `--quasi-static`: simulate the N best designs again with the model as
-    /// written (no storage held), and report both verdicts (at most 5).
-    #[arg(long, value_name = "N", default_value_t = 0)]
-    pub verify: usize,
+    /// With `--quasi-static` or `--backward`: simulate the N best designs again with the
+    /// model as written (forward, no storage held), and report both verdicts (default:
+    /// 10 with `--backward`, none with `--quasi-static`).
+    #[arg(long, value_name = "N")]
+    pub verify: Option<usize>,
     /// `text`, or `json`: one object, as every command's `--format json` (see the README).
     #[arg(long, value_enum, default_value = "text")]
     pub format: Format,
@@ -359,13 +364,7 @@ pub struct SweepArgs {
 
 pub fn sweep(a: &SweepArgs) -> Result<(), Error> {
     let (file, study) = (a.file.as_str(), &a.study);
-    let held = !model::storage_names(&study.model.quasi_static).is_empty();
-    if a.verify > 0 && !held {
-        return Err(Error::Usage(
-            "--verify re-scores the best designs with the full model: it needs --quasi-static"
-                .into(),
-        ));
-    }
+    let load = study.model.load_options();
     let mut common = study.common(file)?;
     common.options.method = a.method.into();
     let shard = (a.shard.as_deref())
@@ -386,30 +385,13 @@ pub fn sweep(a: &SweepArgs) -> Result<(), Error> {
         on_design: None,
         stop: None,
     };
-    let load = study.model.load_options();
     let r = model::load(file, &load)?;
     let ss = model::derive(&r, false)?;
     let cycle = req.common.cycle.as_ref().map(|c| c.path.as_str());
     let reads = [cycle, study.model.params.as_deref()];
     let sidecar = crate::design::sweep::sidecar(&req.out);
     refuse_sources(&r, &ss, &reads, &[Some(&req.out), Some(&sidecar)])?;
-    let (mut report, mut best) = crate::study::run_sweep(&ss, &req)?;
-    if a.verify == 0 || best.is_empty() {
-        print_report(&report, a.format == Format::Json);
-        return Ok(());
-    }
-    // The same study on the model as written.
-    let full = model::LoadOptions {
-        quasi_static: Vec::new(),
-        ..load
-    };
-    let ss = model::derive(&model::load(file, &full)?, false)?;
-    best.truncate(a.verify);
-    let verified = crate::study::verify(&ss, &req, &best)?;
-    report.text += &verified.text;
-    if let Some(m) = report.json.as_object_mut() {
-        m.insert("verified".into(), verified.json);
-    }
+    let (report, _, _) = crate::study::sweep_verified(&ss, &req, &load, a.verify)?;
     print_report(&report, a.format == Format::Json);
     Ok(())
 }

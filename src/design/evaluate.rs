@@ -2,6 +2,7 @@
 //! gradient is asked for), then the objective, the trace miss and every constraint.
 
 use super::problem::{Agg, Objective, Problem};
+use crate::simulate::Shortfall;
 use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Simulation};
 use shhs_runtime::{integrate, Stats, System};
 
@@ -14,6 +15,11 @@ use shhs_runtime::{integrate, Stats, System};
 /// 3,935 (10×: 1e-4, in 8,751; the test asks for 1e-3 in under twice a plain run).
 pub const SENSITIVITY_TOLERANCE: f64 = 20.0;
 
+/// The central differences' step in the backward evaluation, as a fraction of each
+/// variable's range: well above its demand's Newton tolerance (1e-10 of each unknown),
+/// small against the curvature of η over Table 4's box.
+pub const DIFFERENCE_STEP: f64 = 1e-3;
+
 /// What one design scored. `objective` is minimised (η enters as −η).
 #[derive(Clone, Debug)]
 pub struct Evaluation {
@@ -23,8 +29,11 @@ pub struct Evaluation {
     pub eta: f64,
     pub e_in: f64,
     pub e_out: f64,
-    /// RMS speed error over the cycle (NaN without a trace-miss constraint).
+    /// RMS speed error over the cycle (NaN without a trace-miss constraint); in the
+    /// backward evaluation, the RMS speed lost while short (`Shortfall::lost_rms`).
     pub miss_rms: f64,
+    /// The backward evaluation's time short of the cycle (s); `None` forward.
+    pub short_seconds: Option<f64>,
     /// Each limit's value over the run (`Problem::limits` order).
     pub limit_values: Vec<f64>,
     /// P0 / min(p_acc), with the precharge rule.
@@ -74,6 +83,9 @@ impl Evaluator<'_> {
     }
 
     pub fn evaluate(&self, design: &[f64], gradient: bool, keep_energies: bool) -> Evaluation {
+        if gradient && self.model.ss.demand.is_some() {
+            return self.evaluate_differenced(design, keep_energies);
+        }
         let pr = self.problem;
         let ss = &self.model.ss;
         let n = ss.states.len();
@@ -84,6 +96,7 @@ impl Evaluator<'_> {
             e_in: f64::NAN,
             e_out: f64::NAN,
             miss_rms: f64::NAN,
+            short_seconds: None,
             limit_values: vec![f64::NAN; pr.limits.len()],
             precharge_ratio: None,
             violations: Vec::new(),
@@ -110,6 +123,8 @@ impl Evaluator<'_> {
         // audit's) are left to follow, so that they neither cost steps nor move them.
         let watched = &pr.watched;
         sim.watch_energies(watched);
+        let backward = ss.demand.is_some();
+        let mut shortfalls = Vec::new();
         let (result, final_x, dxdp) = if gradient {
             let cols = pr.sensitivity_params();
             assert_eq!(
@@ -137,7 +152,9 @@ impl Evaluator<'_> {
             (r, xa[..n].to_vec(), Some(d))
         } else {
             let mut x = sim.initial();
+            sim.record_shortfalls(backward);
             let r = integrate(&mut sim, 0.0, pr.t_end, &mut x, &pr.options, &mut observe);
+            shortfalls = sim.record_shortfalls(false);
             (r, x, None)
         };
         match result {
@@ -176,13 +193,56 @@ impl Evaluator<'_> {
                 .map(|(t, x)| (*t, x[pr.e_in], x[pr.e_out]))
                 .collect();
         }
-        let extremes = self.constraints(&mut sim, &rows, &mut e);
+        let (extremes, flow) = self.constraints(&mut sim, &rows, &mut e);
+        if backward {
+            self.shortfall_verdict(design, &rows, &flow, &shortfalls, &mut e);
+        }
         if gradient {
             e.limit_gradients = extremes
                 .iter()
                 .map(|&(l, r)| self.limit_gradient(&mut sim, design, &rows[r], &scales, l))
                 .collect();
         }
+        e
+    }
+
+    /// The backward evaluation with its gradients by central differences: it has no
+    /// forward sensitivities (its midpoint steps take no block structure), and a run
+    /// costs a fiftieth of a forward one. The 2n runs beside go on all cores.
+    fn evaluate_differenced(&self, design: &[f64], keep_energies: bool) -> Evaluation {
+        use rayon::prelude::*;
+        let pr = self.problem;
+        let mut e = self.evaluate(design, false, keep_energies);
+        let n = pr.vars.len();
+        let h: Vec<f64> = (pr.vars.iter())
+            .map(|v| DIFFERENCE_STEP * (v.hi - v.lo))
+            .collect();
+        let sides: Vec<Evaluation> = (0..2 * n)
+            .into_par_iter()
+            .map(|j| {
+                let mut d = design.to_vec();
+                d[j / 2] += if j % 2 == 0 { h[j / 2] } else { -h[j / 2] };
+                self.evaluate(&d, false, false)
+            })
+            .collect();
+        // A value that is not finite on either side (a failed run) has no slope.
+        let slope = |f: &dyn Fn(&Evaluation) -> f64| -> Vec<f64> {
+            (0..n)
+                .map(|k| {
+                    let g = (f(&sides[2 * k]) - f(&sides[2 * k + 1])) / (2.0 * h[k]);
+                    if g.is_finite() {
+                        g
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        };
+        e.gradient = Some(slope(&|x| x.objective));
+        e.miss_gradient = pr.miss.as_ref().map(|_| slope(&|x| x.miss_rms));
+        e.limit_gradients = (0..pr.limits.len())
+            .map(|l| slope(&|x| x.limit_values[l]))
+            .collect();
         e
     }
 
@@ -279,14 +339,53 @@ impl Evaluator<'_> {
         (g, pr.miss.as_ref().map(|_| gm))
     }
 
+    /// The backward evaluation's trace verdict: the time short of the cycle and the RMS
+    /// speed lost while short, which stands for the trace miss (in the forward verdict,
+    /// the RMS speed error); without the study's `mass`, any time short fails it.
+    fn shortfall_verdict(
+        &self,
+        design: &[f64],
+        rows: &[(f64, Vec<f64>)],
+        flow: &[f64],
+        shortfalls: &[(f64, f64)],
+        e: &mut Evaluation,
+    ) {
+        let ss = &self.model.ss;
+        let times: Vec<f64> = rows.iter().map(|(t, _)| *t).collect();
+        let flow = (flow.len() == times.len()).then_some(flow);
+        let mass = Shortfall::mass(ss, &self.params(design));
+        let s = Shortfall::of(ss, &times, flow, shortfalls, mass);
+        e.short_seconds = Some(s.seconds);
+        let Some(m) = &self.problem.miss else {
+            return;
+        };
+        e.miss_rms = s
+            .lost_rms
+            .unwrap_or(if s.seconds > 0.0 { f64::INFINITY } else { 0.0 });
+        // The forward miss's violation, said of the backward run instead.
+        e.violations.retain(|v| !v.starts_with(MISSED));
+        if !(e.miss_rms <= m.bound) {
+            e.violations.push(match s.lost_rms {
+                Some(lost) => format!(
+                    "{MISSED}: short of it for {} s, speed lost while short RMS {lost:.3} m/s > {:.3} m/s (backward estimate)",
+                    s.seconds, m.bound
+                ),
+                None => format!(
+                    "{MISSED}: short of it for {} s (backward; the study names no `mass` to reckon the speed lost with)",
+                    s.seconds
+                ),
+            });
+        }
+    }
+
     /// Every constraint over the recorded trajectory; for each limit, the row of its
-    /// extreme: (limit, row).
+    /// extreme: (limit, row); and the imposed flow at every row (backward).
     fn constraints(
         &self,
         sim: &mut Simulation,
         rows: &[(f64, Vec<f64>)],
         e: &mut Evaluation,
-    ) -> Vec<(usize, usize)> {
+    ) -> (Vec<(usize, usize)>, Vec<f64>) {
         let pr = self.problem;
         let ss = &self.model.ss;
         let n = ss.states.len();
@@ -294,10 +393,13 @@ impl Evaluator<'_> {
         let mut lo = vec![(f64::INFINITY, 0); out.len()];
         let mut hi = vec![(f64::NEG_INFINITY, 0); out.len()];
         let mut last = vec![f64::NAN; out.len()];
+        let flow_k = Shortfall::flow_output(ss);
+        let mut flow = Vec::new();
         for (r, (t, x)) in rows.iter().enumerate() {
             if sim.outputs(*t, &x[..n], &mut out).is_err() {
                 out.iter_mut().for_each(|v| *v = f64::NAN);
             }
+            flow.extend(flow_k.map(|k| out[k]));
             for k in 0..out.len() {
                 // NaN poisons the extremes, so a bad value cannot pass a limit.
                 if out[k].is_nan() {
@@ -333,7 +435,7 @@ impl Evaluator<'_> {
         if let Some(m) = &pr.miss {
             if !(e.miss_rms <= m.bound) {
                 e.violations.push(format!(
-                    "the cycle is not followed: RMS speed error {:.3} m/s > {:.3} m/s",
+                    "{MISSED}: RMS speed error {:.3} m/s > {:.3} m/s",
                     e.miss_rms, m.bound
                 ));
             }
@@ -352,6 +454,9 @@ impl Evaluator<'_> {
             e.violations
                 .push("η_EE is not finite (no input energy?)".to_string());
         }
-        extremes
+        (extremes, flow)
     }
 }
+
+/// How the trace-miss violation begins.
+const MISSED: &str = "the cycle is not followed";

@@ -344,7 +344,7 @@ pub fn run(
     let sorted: BTreeMap<u64, String> = rows.into_iter().collect();
     write_table(&o.out, &study, &columns, &sorted)?;
     let _ = std::fs::remove_file(&partial);
-    let (best, feasible) = best_rows(&sorted, problem.vars.len(), 5);
+    let (best, feasible) = best_rows(&sorted, problem.vars.len(), BEST);
     Ok(Summary {
         simulated: todo_len as usize,
         resumed: done.len(),
@@ -421,6 +421,10 @@ fn split(text: &str, path: &str) -> Result<(Study, String, Vec<(u64, String)>), 
     }
     Ok((study, columns, rows))
 }
+
+/// How many of the best feasible rows a sweep and a merge list (and `--verify` may
+/// simulate again as written).
+pub const BEST: usize = 10;
 
 /// The `keep` best feasible rows (lowest objective) and the number of feasible rows.
 fn best_rows(
@@ -517,7 +521,7 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
         .split(',')
         .position(|c| c == "feasible")
         .map_or(0, |p| p - 1);
-    let (best, _) = best_rows(&rows, nvars, 5);
+    let (best, _) = best_rows(&rows, nvars, BEST);
     Ok((rows.len(), best))
 }
 

@@ -83,6 +83,24 @@ fn a_saturated_demand_is_reported_with_its_shortfall() {
     );
 }
 
+/// The speed the capped cart loses while short: ∫ (100 + 5t − 120) / 100 kg dt from
+/// t = 4 s, 0.025 (t − 4)² m/s, regained when the ramp ends. Its RMS over the 20 s is
+/// √(∫₀⁶ (0.025 u²)² du / 20) = 0.2205 m/s in closed form; at the 1 s samples the speed
+/// lost is exact (the shortfall is linear, taken at each step's middle) and its square
+/// is summed by the trapezoidal rule: √(6.25e-4 · 1627 / 20) = 0.22548 m/s.
+#[test]
+fn the_speed_lost_while_short_is_reckoned_with_the_study_s_mass() {
+    let s = summary(CART, &["--backward", "--set", "F_max=120N"]);
+    let lost = s["shortfall"]["speed_lost_rms_m_per_s"].as_f64().unwrap();
+    let trapezoid = (6.25e-4 * 1627.0 / 20.0f64).sqrt();
+    assert!((lost - trapezoid).abs() < 1e-6, "{lost} vs {trapezoid}");
+    let exact = (6.25e-4 * 6.0f64.powi(5) / 5.0 / 20.0).sqrt();
+    assert!((lost / exact - 1.0).abs() < 0.03, "{lost} vs {exact}");
+    // Not short: nothing lost.
+    let s = summary(CART, &["--backward"]);
+    assert_eq!(s["shortfall"]["speed_lost_rms_m_per_s"].as_f64(), Some(0.0));
+}
+
 /// Within the bounds: E_in and E_out within 2 %, η_EE within 1 point, fuel
 /// within 2 %, where the forward model follows the cycle (the flagship's sound design
 /// does not on the WLTC, nor series-4q on the UDDS: both modes say so, see below).
@@ -185,20 +203,90 @@ fn the_backward_equations_are_listed() {
     });
 }
 
-/// The design studies do not run the backward evaluation yet: asked to, they refuse
-/// (exit 2) rather than run the backward graph with the forward integrators.
+const SIZED: &str = "tests/models/sized-cart.shhs";
+
+/// `sweep --backward` on the sized cart searches backward: the actuators below 150 N
+/// lose more speed than the study's 0.05 m/s (the backward estimate says so), the rest
+/// follow; the best rows are then simulated as written, and each objective so found is
+/// the forward sweep's for that row.
 #[test]
-fn the_studies_refuse_backward_until_they_run_it() {
+fn a_backward_sweep_verifies_its_best_rows_as_written() {
     let csv = crate::temp("backward-sweep.csv");
-    for args in [vec!["optimize"], vec!["sweep", "-o", &csv]] {
-        let cmd = args[0];
-        let (code, _, err) = shhs(&[&args[..], &["models/shhs.shhs", "--backward"]].concat());
-        assert_eq!(code, 2, "{cmd}: {err}");
-        assert!(
-            err.contains("--backward: the design studies run the forward model only"),
-            "{cmd}: {err}"
-        );
+    let (code, out, err) = shhs(&["sweep", SIZED, "--backward", "-o", &csv]);
+    assert_eq!(code, 0, "{err}");
+    let rows = std::fs::read_to_string(&csv).unwrap();
+    let row = |i: usize| {
+        (rows.lines())
+            .find(|r| r.starts_with(&format!("{i},")))
+            .unwrap_or_else(|| panic!("row {i}: {rows}"))
+            .to_string()
+    };
+    for i in 0..3 {
+        assert!(row(i).contains("(backward estimate)"), "{}", row(i));
     }
+    for i in 3..11 {
+        assert!(row(i).ends_with(",ok"), "{}", row(i));
+    }
+    // Every feasible row (8, within the default 10) again as written.
+    let checked: Vec<&str> = (out.lines())
+        .filter(|l| l.trim_start().starts_with('#') && l.contains(" as written "))
+        .collect();
+    assert_eq!(checked.len(), 8, "{out}");
+    let forward = crate::temp("backward-sweep-forward.csv");
+    let (code, _, err) = shhs(&["sweep", SIZED, "-o", &forward]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&forward).unwrap();
+    for line in checked {
+        let index = line
+            .trim_start_matches([' ', '#'])
+            .split_whitespace()
+            .next()
+            .unwrap();
+        let said: f64 = (line.split(" as written ").nth(1).unwrap())
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let row = (text.lines())
+            .find(|r| r.starts_with(&format!("{index},")))
+            .unwrap_or_else(|| panic!("no row {index}: {text}"));
+        let simulated: f64 = row.split(',').nth(3).unwrap().parse().unwrap();
+        assert!((said - simulated).abs() <= 1e-6, "{line} vs {row}");
+    }
+    // --verify needs a reduced evaluation to verify.
+    let (code, _, err) = shhs(&["sweep", SIZED, "-o", &forward, "--verify", "2"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("needs --quasi-static or --backward"), "{err}");
+}
+
+/// `optimize --backward` (BFGS, gradients by central differences) ends where the cart
+/// loses just the study's 0.05 m/s, between the 140 N and 160 N the sweep brackets it
+/// with; the optimum is then simulated as written, which gives its own verdict.
+#[test]
+fn a_backward_optimum_is_on_the_trace_bound_and_checked_as_written() {
+    let (code, out, err) = shhs(&["optimize", SIZED, "--backward", "--format", "json"]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).expect("json");
+    let designs = j["designs"].as_array().unwrap();
+    let best = (designs.iter())
+        .find(|d| d["name"] == "BFGS optimum")
+        .expect("the optimum");
+    let f = best["design"]["F_max"].as_f64().unwrap();
+    assert!((140.0..160.0).contains(&f), "{best}");
+    let miss = best["miss_rms_m_per_s"].as_f64().unwrap();
+    assert!((miss / 0.05 - 1.0).abs() < 0.02, "{best}");
+    assert_eq!(best["feasible"], true, "{best}");
+    let verified = j["verified"].as_array().expect("verified");
+    assert_eq!(verified.len(), 1, "{verified:?}");
+    assert_eq!(verified[0]["label"], "BFGS optimum");
+    let as_written = &verified[0]["as_written"];
+    assert_eq!(as_written["design"]["F_max"].as_f64(), Some(f));
+    let eta = as_written["eta_EE"].as_f64().unwrap();
+    assert!(
+        (eta - best["eta_EE"].as_f64().unwrap()).abs() < 0.02,
+        "{as_written}"
+    );
 }
 
 /// Backward runs take the midpoint rule: another method's stages would fall on the

@@ -752,9 +752,9 @@ fn bfgs_finds_a_constrained_optimum_known_by_hand() {
 }
 
 /// `sweep --quasi-static … --verify N` simulates the N best designs again with the model
-/// as written: each line has the reduced model's objective (the sweep's) and the full
-/// model's, which is what a full sweep of that design gives; without `--quasi-static`
-/// there is nothing to verify (exit 2).
+/// as written: each line has the reduced model's objective (the sweep's) and the one as
+/// written, which is what a full sweep of that design gives; without `--quasi-static`
+/// (or `--backward`) there is nothing to verify (exit 2).
 #[test]
 fn a_quasi_static_sweep_verifies_its_best_with_the_full_model() {
     let grid = [
@@ -771,7 +771,9 @@ fn a_quasi_static_sweep_verifies_its_best_with_the_full_model() {
     args.extend(["--quasi-static", "*.oil", "--verify", "2"]);
     let (code, out, err) = shhs(&args);
     assert_eq!(code, 0, "{err}");
-    let lines: Vec<&str> = out.lines().filter(|l| l.contains(" full ")).collect();
+    let lines: Vec<&str> = (out.lines())
+        .filter(|l| l.trim_start().starts_with('#') && l.contains(" as written "))
+        .collect();
     assert_eq!(lines.len(), 2, "{out}");
     let full = temp("verify-full.csv");
     let mut args = vec!["sweep", "models/shhs.shhs", "-o", &full];
@@ -788,7 +790,7 @@ fn a_quasi_static_sweep_verifies_its_best_with_the_full_model() {
             .parse()
             .unwrap();
         let said: f64 = line
-            .split(" full ")
+            .split(" as written ")
             .nth(1)
             .unwrap()
             .split_whitespace()
@@ -814,7 +816,7 @@ fn a_quasi_static_sweep_verifies_its_best_with_the_full_model() {
         "1",
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("needs --quasi-static"), "{err}");
+    assert!(err.contains("needs --quasi-static or --backward"), "{err}");
 }
 
 /// `optimize --starts 4` on the divider: the model's design, then Halton points over the

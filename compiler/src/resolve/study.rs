@@ -23,7 +23,10 @@ const ROLES: [(&str, &str); 10] = [
     ("max_miss", "the bound on the trace's RMS, a speed"),
     ("speed", "an output: the vehicle's speed"),
     ("reference", "an output: the speed it is to follow"),
-    ("mass", "a parameter: the mass a design adds to"),
+    (
+        "mass",
+        "a parameter: the vehicle's mass (what `added_mass` adds to; the backward trace estimate's)",
+    ),
     ("added_mass", "RATE * PARAMETER: the mass a design adds"),
     (
         "precharge",
@@ -62,6 +65,7 @@ impl<'a> Resolver<'a> {
             trace: None,
             speed: None,
             reference: None,
+            mass: None,
             added_mass: None,
             precharge: None,
             span: first.span,
@@ -117,17 +121,17 @@ impl<'a> Resolver<'a> {
                 _ => true,
             };
         }
-        // Roles that only mean something together.
+        // Roles that only mean something together (`mass` means something alone).
         let pairs = [
-            ("supplied", "delivered"),
-            ("trace", "max_miss"),
-            ("mass", "added_mass"),
-            ("precharge", "pressure"),
+            ("supplied", "delivered", true),
+            ("trace", "max_miss", true),
+            ("mass", "added_mass", false),
+            ("precharge", "pressure", true),
         ];
-        for (a, b) in pairs {
+        for (a, b, both_ways) in pairs {
             let given = |r: &str| seen.iter().find(|(n, _)| *n == r).map(|&(_, at)| at);
             let (lone, missing, at) = match (given(a), given(b)) {
-                (Some(at), None) => (a, b, at),
+                (Some(at), None) if both_ways => (a, b, at),
                 (None, Some(at)) => (b, a, at),
                 _ => continue,
             };
@@ -147,6 +151,7 @@ impl<'a> Resolver<'a> {
             );
             sound = false;
         }
+        s.mass = mass.filter(|_| sound);
         if let (Some((m, (per, rate))), true) = (mass.zip(added), sound) {
             s.added_mass = Some(AddedMass { mass: m, per, rate });
         }
