@@ -116,7 +116,7 @@ macro_rules! unary {
 }
 
 unary! {
-    shhs_exp => f64::exp,
+    shhs_exp => exp,
     shhs_ln => f64::ln,
     shhs_log10 => f64::log10,
     shhs_sin => f64::sin,
@@ -124,6 +124,18 @@ unary! {
     shhs_tan => f64::tan,
     shhs_tanh => f64::tanh,
     shhs_atan => f64::atan,
+}
+
+/// eˣ, with the arguments whose value is +0 answered here: libm takes its slow
+/// underflow path (errno) for them, five times a plain call, and a closed valve's smooth
+/// step (exp(−1/max(1e-3, s))) asks for e⁻¹⁰⁰⁰ at every evaluation. Below −745.14 the
+/// correctly rounded eˣ is +0, so this is libm's value bit for bit.
+fn exp(x: f64) -> f64 {
+    if x < -746.0 {
+        0.0
+    } else {
+        x.exp()
+    }
 }
 
 extern "C" fn shhs_pow(a: f64, b: f64) -> f64 {
@@ -176,3 +188,21 @@ pub const SYMBOLS: [(&str, *const u8, usize); 9] = [
     ("shhs_atan", shhs_atan as *const u8, 1),
     ("shhs_pow", shhs_pow as *const u8, 2),
 ];
+
+#[cfg(test)]
+mod tests {
+    /// The shortcut answers only where libm's eˣ is +0, and libm's value everywhere.
+    #[test]
+    fn exp_is_libm_s_bit_for_bit() {
+        let near = [
+            -1e300, -1000.0, -746.5, -746.0, -745.2, -745.1, -708.5, -1.0, 0.0, 1.0,
+        ];
+        for x in near
+            .into_iter()
+            .chain((0..4000).map(|k| -760.0 + 0.01 * k as f64))
+        {
+            assert_eq!(super::exp(x).to_bits(), x.exp().to_bits(), "e^{x}");
+        }
+        assert!(super::exp(f64::NAN).is_nan());
+    }
+}
