@@ -230,6 +230,7 @@ pub fn design_json(p: &Problem, e: &crate::design::Evaluation) -> serde_json::Va
         "E_in_J": e.e_in,
         "E_out_J": e.e_out,
         "miss_rms_m_per_s": e.miss_rms,
+        "short_s": e.short_seconds,
         "feasible": e.feasible(),
         "violations": e.violations,
         "failure": e.failure,
@@ -258,16 +259,9 @@ fn study_json(ss: &StateSpace, p: &Problem, cycle: &str) -> serde_json::Value {
     })
 }
 
-pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<Report, Error> {
-    optimize_found(ss, req).map(|(r, _)| r)
-}
-
-/// `optimize`, and the optima its searches found (to simulate again as written, when
-/// they searched a reduced evaluation).
-pub fn optimize_found(
-    ss: &StateSpace,
-    req: &OptimizeRequest,
-) -> Result<(Report, Vec<Candidate>), Error> {
+/// The optimisation's report, and the optima its searches found (to simulate again as
+/// written, when they searched a reduced evaluation: `optimize_verified`).
+pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<(Report, Vec<Candidate>), Error> {
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let t0 = Instant::now();
@@ -620,7 +614,7 @@ pub fn optimize_verified(
     file: &str,
     load: &crate::model::LoadOptions,
 ) -> Result<(Report, Option<Verified>), Error> {
-    let (mut report, found) = optimize_found(ss, req)?;
+    let (mut report, found) = optimize(ss, req)?;
     if !load.reduced() || found.is_empty() {
         return Ok((report, None));
     }
@@ -773,8 +767,7 @@ pub fn verify(
         series: &s.series,
     };
     let mut out = format!(
-        "{} again with the model as written (forward, no storage held), {}:
-",
+        "{} again with the model as written (forward, no storage held), {}:\n",
         match found.len() {
             1 => "the design found".to_string(),
             n => format!("the {n} best designs"),

@@ -206,7 +206,9 @@ class Model:
         "nelder-mead"), ``start`` (which start, 0 for the model's design), ``iteration``,
         ``evaluations``, ``trials``, ``merit``, ``design`` (SI, by name), ``objective``,
         ``eta_EE``, ``E_in_J``, ``E_out_J``, ``miss_rms_m_per_s`` (None without a
-        trace-miss constraint), ``feasible``, ``violations`` and ``failure``. An exception
+        trace-miss constraint; backward, the RMS speed lost while short), ``short_s``
+        (backward, the time short of the cycle; None forward), ``feasible``,
+        ``violations`` and ``failure``. An exception
         it raises, or Ctrl-C (``KeyboardInterrupt``), stops the searches at that iterate,
         writes ``history`` as far as they got, and is raised."""
         import pandas as pd
