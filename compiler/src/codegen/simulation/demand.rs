@@ -87,16 +87,19 @@ impl Simulation<'_> {
             self.root_in(bi, t, x, pair, tol);
             return Ok(());
         }
-        // Each end's trial starts where the last one at that end ended, if it solved.
+        // Each end's trial starts where the last one at that end ended, if it solved,
+        // and else (or if it does not solve from there) from the last good solution.
         let mut solved = [false; 2];
         for (end, d) in [lo, hi].into_iter().enumerate() {
-            let from = if range[end].z.is_empty() {
-                &good.z
-            } else {
-                &range[end].z
-            };
-            self.load(bi, from);
-            let r = self.at_demand(bi, t, x, d);
+            let mut r = None;
+            if !range[end].z.is_empty() {
+                self.load(bi, &range[end].z);
+                r = self.at_demand(bi, t, x, d);
+            }
+            if r.is_none() {
+                self.load(bi, &good.z);
+                r = self.at_demand(bi, t, x, d);
+            }
             pair[end].d = d;
             pair[end].r = r.unwrap_or(f64::NAN);
             self.store(bi, &mut pair[end].z);
