@@ -2,10 +2,11 @@
 //! designs simulated per second over the full UDDS on one core and on all cores, the
 //! cost of a gradient (forward sensitivities) relative to a plain run, and what those
 //! make of the paper's 703,170-design grid and of a 60-evaluation BFGS.
-//! Goals (issue #6): the whole grid in ≤ 15 min on 2 cores; BFGS in ≤ 60 evaluations, ≤ 1 s.
+//! Goals (issue #6, and #15 for the backward evaluation): the whole grid in ≤ 15 min on 2
+//! cores; BFGS in ≤ 60 evaluations, ≤ 1 s; a gradient ≤ 4× a plain run.
 //!
 //! `cargo bench --bench design` (a plain harness: each sample is a whole drive cycle),
-//! for the model as written and with its oil volumes quasi-static.
+//! for the model as written, with its oil volumes quasi-static, and backward.
 
 use rayon::prelude::*;
 use shhs::design::problem::{Problem, Spec};
@@ -24,27 +25,43 @@ fn main() {
         ..Overrides::default()
     };
     measure("models/shhs.shhs --quasi-static '*.oil'", &qs);
+    // The backward evaluation (`--backward`): midpoint steps at the samples, gradients by
+    // central differences (2n side runs on all cores).
+    let backward = Overrides {
+        backward: true,
+        ..Overrides::default()
+    };
+    measure("models/shhs.shhs --backward", &backward);
 }
 
 fn measure(label: &str, overrides: &Overrides) {
     let r = check("models/shhs.shhs", &FsLoader, overrides).expect("checks");
     let ss = derive(&r.graph).unwrap_or_else(|_| panic!("derives"));
     let series = shhs::simulate::load_series(&ss).expect("cycle");
+    let backward = overrides.backward;
     let opts = shhs_runtime::Options {
         rtol: 1e-6,
         atol: 1e-10,
+        method: if backward {
+            shhs_runtime::Method::Midpoint
+        } else {
+            shhs_runtime::Method::Rodas4
+        },
         ..Default::default()
     };
     let p = Problem::new(&ss, &Spec::default(), 1369.0, opts.clone()).expect("problem");
     let plain = CompiledModel::new(&ss, &CompileOptions::default()).expect("compiles");
-    let sens = CompiledModel::new(
-        &ss,
-        &CompileOptions {
-            sensitivities: p.sensitivity_params(),
-            ..Default::default()
-        },
-    )
-    .expect("compiles");
+    // Backward, the gradient is differenced on the plain model.
+    let sens = (!backward).then(|| {
+        CompiledModel::new(
+            &ss,
+            &CompileOptions {
+                sensitivities: p.sensitivity_params(),
+                ..Default::default()
+            },
+        )
+        .expect("compiles")
+    });
     let ev = Evaluator {
         problem: &p,
         model: &plain,
@@ -52,7 +69,7 @@ fn measure(label: &str, overrides: &Overrides) {
     };
     let evs = Evaluator {
         problem: &p,
-        model: &sens,
+        model: sens.as_ref().unwrap_or(&plain),
         series: &series,
     };
     // Sixteen designs spread over Table 4's grid (enough that two threads share them evenly).
@@ -78,7 +95,7 @@ fn measure(label: &str, overrides: &Overrides) {
         t.elapsed().as_secs_f64() / designs.len() as f64
     };
     let all = parallel(&ev);
-    // The same plain runs with diffsol's BDF (`sweep --method bdf`).
+    // The same plain runs with diffsol's BDF (`sweep --method bdf`), forward only.
     let pb = Problem::new(
         &ss,
         &Spec::default(),
@@ -94,7 +111,7 @@ fn measure(label: &str, overrides: &Overrides) {
         model: &plain,
         series: &series,
     };
-    let all_bdf = parallel(&evb);
+    let all_bdf = if backward { f64::NAN } else { parallel(&evb) };
     let x0: Vec<f64> = p.vars.iter().map(|v| ss.params[v.param].value).collect();
     let t = Instant::now();
     let g = evs.evaluate(&x0, true, false);
@@ -121,15 +138,22 @@ fn measure(label: &str, overrides: &Overrides) {
         grid_s / 900.0,
         n as f64 * one / 3600.0
     );
+    if !backward {
+        println!(
+            "  with BDF (`sweep --method bdf`): {:.2} designs/s on {threads} threads ({:.2}× Rodas4's), the grid in {:.1} h ({:.0}× the goal)",
+            1.0 / all_bdf,
+            all / all_bdf,
+            n as f64 * all_bdf / 3600.0,
+            n as f64 * all_bdf / 900.0
+        );
+    }
     println!(
-        "  with BDF (`sweep --method bdf`): {:.2} designs/s on {threads} threads ({:.2}× Rodas4's), the grid in {:.1} h ({:.0}× the goal)",
-        1.0 / all_bdf,
-        all / all_bdf,
-        n as f64 * all_bdf / 3600.0,
-        n as f64 * all_bdf / 900.0
-    );
-    println!(
-        "  a gradient (4 forward sensitivities + the accumulator's mass) costs {:.1}× a plain run ({} vs {} steps)",
+        "  a gradient ({}) costs {:.1}× a plain run ({} vs {} steps)",
+        if backward {
+            "central differences, 8 side runs on all threads"
+        } else {
+            "4 forward sensitivities + the accumulator's mass"
+        },
         grad / base,
         g.stats.steps,
         ev.evaluate(&x0, false, false).stats.steps
