@@ -17,7 +17,6 @@ fn failed(e: String) -> Error {
 }
 
 /// What both studies need: the problem's words and the simulation settings.
-#[derive(Clone)]
 pub struct Common {
     pub spec: Spec,
     pub cycle: Option<crate::cycle::Cycle>,
@@ -213,10 +212,10 @@ pub struct Report {
 impl Report {
     /// The verdicts of the model as written on what the search found, after the rest
     /// (`verified` in the JSON).
-    pub fn add_verified(&mut self, v: Verified) {
+    pub fn add_verified(&mut self, v: &Verified) {
         self.text += &v.text;
         if let Some(m) = self.json.as_object_mut() {
-            m.insert("verified".into(), v.json);
+            m.insert("verified".into(), v.json.clone());
         }
     }
 }
@@ -601,7 +600,7 @@ pub fn sweep_verified(
     let written = as_written(&req.model_path, load)?;
     let found: Vec<Candidate> = best.iter().take(verify).map(Into::into).collect();
     let verified = self::verify(&written, &req.common, req.on_design.is_some(), &found)?;
-    report.add_verified(verified.clone());
+    report.add_verified(&verified);
     Ok((report, best, Some(verified)))
 }
 
@@ -620,7 +619,7 @@ pub fn optimize_verified(
     }
     let written = as_written(file, load)?;
     let verified = verify(&written, &req.common, req.on_iterate.is_some(), &found)?;
-    report.add_verified(verified.clone());
+    report.add_verified(&verified);
     Ok((report, Some(verified)))
 }
 
@@ -816,7 +815,6 @@ pub fn verify(
 /// `verify`'s report: its text, each design's evaluation as written (in `found`'s
 /// order), and the same in a study's JSON (`verified`: each design's label and index,
 /// the reduced evaluation's objective and the record as written).
-#[derive(Clone)]
 pub struct Verified {
     pub text: String,
     pub full: Vec<crate::design::Evaluation>,

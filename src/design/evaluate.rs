@@ -362,8 +362,6 @@ impl Evaluator<'_> {
         e.miss_rms = s
             .lost_rms
             .unwrap_or(if s.seconds > 0.0 { f64::INFINITY } else { 0.0 });
-        // The forward miss's violation, said of the backward run instead.
-        e.violations.retain(|v| !v.starts_with(MISSED));
         if !(e.miss_rms <= m.bound) {
             e.violations.push(match s.lost_rms {
                 Some(lost) => format!(
@@ -432,7 +430,8 @@ impl Evaluator<'_> {
                     .push(format!("{} does not hold: {value:.4e} {unit}", l.text));
             }
         }
-        if let Some(m) = &pr.miss {
+        // Backward, the trace verdict is the shortfall's (`shortfall_verdict`).
+        if let Some(m) = pr.miss.as_ref().filter(|_| ss.demand.is_none()) {
             if !(e.miss_rms <= m.bound) {
                 e.violations.push(format!(
                     "{MISSED}: RMS speed error {:.3} m/s > {:.3} m/s",

@@ -653,12 +653,12 @@ struct BlockWork {
     /// The block's residuals, then its ∂r/∂z, as its functions write them.
     buf: Vec<f64>,
     /// The demand's bracketing (`demand`): the last good solution as a trial, the
-    /// bracket's two ends and a spare, and the range's ends as last tried (their
-    /// unknowns empty where none solved).
+    /// bracket's two ends and a spare, and the block's unknowns at the range's ends as
+    /// last tried (empty where they did not solve).
     good_trial: Trial,
     pair: [Trial; 2],
     spare: Trial,
-    range_ends: [Trial; 2],
+    range_ends: [Vec<f64>; 2],
     /// Each unknown's typical size (`UnknownInfo::typical`), for the Newton weights.
     typical: Vec<f64>,
 }
@@ -678,7 +678,7 @@ impl BlockWork {
             good_trial: Trial::with_capacity(n),
             pair: [Trial::with_capacity(n), Trial::with_capacity(n)],
             spare: Trial::with_capacity(n),
-            range_ends: [Trial::with_capacity(n), Trial::with_capacity(n)],
+            range_ends: [Vec::with_capacity(n), Vec::with_capacity(n)],
         }
     }
 }

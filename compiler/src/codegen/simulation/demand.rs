@@ -77,7 +77,7 @@ impl Simulation<'_> {
         x: &[f64],
         good: &Trial,
         pair: &mut [Trial; 2],
-        range: &mut [Trial; 2],
+        range: &mut [Vec<f64>; 2],
     ) -> Result<(), RhsError> {
         let model = self.model;
         let k = model.ss.demand.expect("a block with the demand");
@@ -92,8 +92,8 @@ impl Simulation<'_> {
         let mut solved = [false; 2];
         for (end, d) in [lo, hi].into_iter().enumerate() {
             let mut r = None;
-            if !range[end].z.is_empty() {
-                self.load(bi, &range[end].z);
+            if !range[end].is_empty() {
+                self.load(bi, &range[end]);
                 r = self.at_demand(bi, t, x, d);
             }
             if r.is_none() {
@@ -104,9 +104,9 @@ impl Simulation<'_> {
             pair[end].r = r.unwrap_or(f64::NAN);
             self.store(bi, &mut pair[end].z);
             solved[end] = r.is_some();
-            range[end].z.clear();
+            range[end].clear();
             if solved[end] {
-                range[end].z.extend_from_slice(&pair[end].z);
+                range[end].extend_from_slice(&pair[end].z);
             }
         }
         if solved != [true; 2] {
