@@ -193,7 +193,7 @@ fn quasi_static_somewhere(
     let storages = || {
         (models.iter())
             .flat_map(|(_, ss)| ss.graph.elements.iter())
-            .filter(|e| e.kind.is_storage())
+            .filter(|e| e.kind().is_storage())
     };
     for name in &names {
         if !storages().any(|e| shhs_compiler::resolve::selects_storage(name, &e.name)) {

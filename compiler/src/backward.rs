@@ -21,7 +21,7 @@
 
 use crate::diagnostic::{Code, Diagnostic};
 use crate::expr::{Expr, Ref, Var};
-use crate::graph::{Backward, Bond, BondGraph, Element, Kind, Law, Output, State};
+use crate::graph::{Backward, Bond, BondGraph, Element, Law, Output, State};
 
 /// The name of the source `derive` adds and the prefix of what it records.
 pub const SOURCE: &str = "follow";
@@ -49,9 +49,8 @@ pub fn derive(g: &BondGraph) -> Result<BondGraph, Diagnostic> {
     b.elements[w.junction as usize].bonds.push(bond);
     b.elements.push(Element {
         name: SOURCE.to_string(),
-        kind: Kind::Sf,
+        law: Law::Sf(w.speed.clone()),
         modulated: false,
-        law: Law::Flow(w.speed.clone()),
         bonds: vec![bond],
         domain: Some(domain),
         initial: None,

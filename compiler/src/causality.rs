@@ -14,7 +14,7 @@
 //! 0-junction) is a diagnostic naming both elements and the junction.
 
 use crate::diagnostic::{Code, Diagnostic};
-use crate::graph::{BondGraph, Kind, Law};
+use crate::graph::{BondGraph, Kind, Law, ResistorLaw};
 use std::fmt;
 
 /// How a storage element got its causality.
@@ -92,20 +92,26 @@ pub fn assign(g: &BondGraph) -> Result<Causality, Vec<Diagnostic>> {
     // 1. Sources.
     for (i, el) in g.elements.iter().enumerate() {
         let i = i as u32;
-        match el.kind {
+        match el.kind() {
             Kind::Se => s.fix(el.bonds[0], s.other(el.bonds[0], i), i),
             Kind::Sf | Kind::Sq => s.fix(el.bonds[0], i, i),
-            _ => {}
+            // Storages and resistors are assigned below; two-ports and junctions only
+            // pass on what reaches them.
+            Kind::R | Kind::C | Kind::I | Kind::TF | Kind::GY | Kind::Zero | Kind::One => {}
         }
     }
     // 2. Storages, preferring integral causality.
     for (i, el) in g.elements.iter().enumerate() {
         let i = i as u32;
-        if !el.kind.is_storage() {
+        if !el.kind().is_storage() {
             continue;
         }
         let b = el.bonds[0];
-        let integral_into = if el.kind == Kind::C { s.other(b, i) } else { i };
+        let integral_into = if el.kind() == Kind::C {
+            s.other(b, i)
+        } else {
+            i
+        };
         if s.into[b as usize].is_none() {
             s.fix(b, integral_into, i);
         }
@@ -119,21 +125,25 @@ pub fn assign(g: &BondGraph) -> Result<Causality, Vec<Diagnostic>> {
     for pass in [false, true] {
         for (i, el) in g.elements.iter().enumerate() {
             let i = i as u32;
-            if !el.kind.is_resistor() || matches!(el.law, Law::Linear(_)) != pass {
+            let Law::R(law) = &el.law else {
+                continue;
+            };
+            if matches!(law, ResistorLaw::Linear(_)) != pass {
                 continue;
             }
             let b = el.bonds[0];
             if s.into[b as usize].is_none() {
-                let wants = match el.law {
-                    Law::Flow(_) => i,
-                    _ => s.other(b, i),
+                // A law f = φ(e) takes the effort in; e = φ(f) and e = r·f the flow.
+                let wants = match law {
+                    ResistorLaw::Flow(_) => i,
+                    ResistorLaw::Effort(_) | ResistorLaw::Linear(_) => s.other(b, i),
                 };
                 s.fix(b, wants, i);
             }
         }
     }
     for (i, el) in g.elements.iter().enumerate() {
-        if el.kind.is_resistor() {
+        if el.kind().is_resistor() {
             let b = el.bonds[0];
             form[i] = Some(if s.into[b as usize] == Some(i as u32) {
                 Form::Admittance
@@ -205,11 +215,11 @@ impl Scap<'_> {
             element: origin.element,
             via: Some(node),
         };
-        match el.kind {
+        match el.kind() {
             // 0: one bond brings the effort in; 1: one bond brings the flow in, i.e. on
             // exactly one bond the effort goes out of the junction.
             Kind::Zero | Kind::One => {
-                let strong_in = el.kind == Kind::Zero; // strong bond: effort into the node
+                let strong_in = el.kind() == Kind::Zero; // strong bond: effort into the node
                 let is_strong =
                     |s: &Self, b: u32| s.into[b as usize].map(|x| (x == node) == strong_in);
                 let bonds = el.bonds.clone();
@@ -240,7 +250,7 @@ impl Scap<'_> {
             }
             Kind::TF | Kind::GY => {
                 let (b1, b2) = (el.bonds[0], el.bonds[1]);
-                let gy = el.kind.is_gyrator();
+                let gy = el.kind().is_gyrator();
                 // TF: effort into the node on exactly one side. GY: on both or neither.
                 for (a, c) in [(b1, b2), (b2, b1)] {
                     if let Some(x) = self.into[a as usize] {
@@ -251,7 +261,8 @@ impl Scap<'_> {
                     }
                 }
             }
-            _ => {}
+            // A one-port's bond was fixed when the port was; nothing goes on from it.
+            Kind::Se | Kind::Sf | Kind::Sq | Kind::R | Kind::C | Kind::I => {}
         }
     }
 
@@ -279,7 +290,7 @@ impl Scap<'_> {
             via: None,
         };
         let name = |e: u32| g.elements[e as usize].name.clone();
-        let what = match g.elements[at as usize].kind {
+        let what = match g.elements[at as usize].kind() {
             Kind::Zero => format!("the effort of 0-junction `{}`", name(at)),
             Kind::One => format!("the flow of 1-junction `{}`", name(at)),
             k => format!("the causality of {} `{}`", k.name(), name(at)),
@@ -303,7 +314,7 @@ impl Scap<'_> {
         if at != new.element && at != old.element {
             d = d.label(g.elements[at as usize].span, "where they meet");
         }
-        d = d.help(match g.elements[at as usize].kind {
+        d = d.help(match g.elements[at as usize].kind() {
             Kind::Zero => "a 0-junction has one effort: two sources of effort on it contradict each other; join them through a resistor or a compliance",
             Kind::One => "a 1-junction has one flow: two sources of flow on it contradict each other; join them through a resistor or an inertance",
             _ => "the two sources impose the same variable; put a storage or a resistor between them",

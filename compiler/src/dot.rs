@@ -16,7 +16,7 @@ pub fn to_dot(g: &BondGraph, causality: Option<&Causality>) -> String {
         "  edge [arrowhead=lhalf, fontname=\"Helvetica\", fontsize=9];"
     );
     for (i, e) in g.elements.iter().enumerate() {
-        let label = if e.kind.is_junction() {
+        let label = if e.kind().is_junction() {
             format!("{}\\n{}", e.kind_name(), escape(&e.name))
         } else {
             format!("{}: {}", e.kind_name(), escape(&e.name))

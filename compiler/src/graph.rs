@@ -128,31 +128,95 @@ impl Kind {
     }
 }
 
-/// A constitutive law. Linear laws keep their coefficient so later stages can invert them.
+/// An element's kind with its constitutive law: each kind carries the laws it may have,
+/// so a law that does not fit its kind cannot be written. Linear laws keep their
+/// coefficient so later stages can invert them.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Law {
-    /// Junctions have none.
-    None,
-    /// R: e = k·f; C: e = q/k; I: f = p/k.
+    /// Source of effort: e = φ(time, inputs, signals, parameters).
+    Se(Expr),
+    /// Source of flow: f = φ(…).
+    Sf(Expr),
+    /// Source of displacement: q = φ(time, inputs, parameters); its bond's flow is dq/dt.
+    Sq(Expr),
+    R(ResistorLaw),
+    /// Compliance: e = q/c, or e = φ(q).
+    C(StorageLaw),
+    /// Inertance: f = p/i, or f = φ(p).
+    I(StorageLaw),
+    /// Transformer: f₂ = k·f₁, e₁ = k·e₂ (bond 1 in, bond 2 out).
+    TF(Expr),
+    /// Gyrator: e₁ = k·f₂, e₂ = k·f₁.
+    GY(Expr),
+    /// Common-effort junction: no law of its own.
+    Zero,
+    /// Common-flow junction.
+    One,
+}
+
+/// A resistor's law.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ResistorLaw {
+    /// e = r·f, `r` kept.
     Linear(Expr),
-    /// Se/MSe: e = φ(…); R: e = φ(f); C: e = φ(q).
+    /// e = φ(f).
     Effort(Expr),
-    /// Sf/MSf: f = φ(…); R: f = φ(e); I: f = φ(p).
+    /// f = φ(e).
     Flow(Expr),
-    /// TF/MTF: f₂ = k·f₁, e₁ = k·e₂. GY/MGY: e₁ = k·f₂, e₂ = k·f₁.
-    Ratio(Expr),
-    /// Sq: q = φ(time, inputs, parameters), its bond's flow dq/dt.
-    Displacement(Expr),
+}
+
+/// A storage's law, from its stored quantity (q of a C, p of an I) to its port variable
+/// (e of a C, f of an I).
+#[derive(Clone, Debug, PartialEq)]
+pub enum StorageLaw {
+    /// e = q/c or f = p/i, the coefficient `c` or `i` kept.
+    Linear(Expr),
+    /// e = φ(q) or f = φ(p).
+    Curve(Expr),
+}
+
+impl Law {
+    pub fn kind(&self) -> Kind {
+        match self {
+            Law::Se(_) => Kind::Se,
+            Law::Sf(_) => Kind::Sf,
+            Law::Sq(_) => Kind::Sq,
+            Law::R(_) => Kind::R,
+            Law::C(_) => Kind::C,
+            Law::I(_) => Kind::I,
+            Law::TF(_) => Kind::TF,
+            Law::GY(_) => Kind::GY,
+            Law::Zero => Kind::Zero,
+            Law::One => Kind::One,
+        }
+    }
+    /// A placeholder for a law an error left unresolved (the graph is then not handed
+    /// out), or the law of a junction.
+    pub fn unresolved(kind: Kind) -> Law {
+        let nan = || Expr::Num(f64::NAN, None);
+        match kind {
+            Kind::Se => Law::Se(nan()),
+            Kind::Sf => Law::Sf(nan()),
+            Kind::Sq => Law::Sq(nan()),
+            Kind::R => Law::R(ResistorLaw::Linear(nan())),
+            Kind::C => Law::C(StorageLaw::Linear(nan())),
+            Kind::I => Law::I(StorageLaw::Linear(nan())),
+            Kind::TF => Law::TF(nan()),
+            Kind::GY => Law::GY(nan()),
+            Kind::Zero => Law::Zero,
+            Kind::One => Law::One,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
 pub struct Element {
     /// Hierarchical name, `mp.leak`.
     pub name: String,
-    pub kind: Kind,
+    /// Its kind and law.
+    pub law: Law,
     /// Written as the kind's modulated twin (`MTF`): the same element, named so.
     pub modulated: bool,
-    pub law: Law,
     /// Bonds in the order they were written; for two-ports `[input, output]`.
     pub bonds: Vec<u32>,
     /// The common domain of a 1-port or junction; two-ports take theirs from the bonds.
@@ -170,9 +234,12 @@ pub struct Element {
 }
 
 impl Element {
+    pub fn kind(&self) -> Kind {
+        self.law.kind()
+    }
     /// Its kind as written: `MTF` for a modulated transformer.
     pub fn kind_name(&self) -> &'static str {
-        self.kind.name_as(self.modulated)
+        self.kind().name_as(self.modulated)
     }
 }
 
@@ -430,12 +497,15 @@ impl BondGraph {
     pub fn junction_count(&self) -> usize {
         self.elements
             .iter()
-            .filter(|e| e.kind.is_junction())
+            .filter(|e| e.kind().is_junction())
             .count()
     }
     /// States before causality: every C and I, controller states, energies.
     pub fn storage_count(&self) -> usize {
-        self.elements.iter().filter(|e| e.kind.is_storage()).count()
+        self.elements
+            .iter()
+            .filter(|e| e.kind().is_storage())
+            .count()
             + self.states.len()
             + self.energies.len()
     }
@@ -705,25 +775,24 @@ impl fmt::Display for BondGraph {
             );
             write!(f, "  e{i} {} {} ({dom})", e.kind_name(), e.name)?;
             match &e.law {
-                Law::None => {}
-                Law::Linear(k) => {
-                    let what = match e.kind {
-                        Kind::C => "c",
-                        Kind::I => "i",
-                        _ => "r",
-                    };
-                    write!(f, " {what} = {}", self.show(k))?
+                Law::Zero | Law::One => {}
+                Law::R(ResistorLaw::Linear(k)) => write!(f, " r = {}", self.show(k))?,
+                Law::C(StorageLaw::Linear(k)) => write!(f, " c = {}", self.show(k))?,
+                Law::I(StorageLaw::Linear(k)) => write!(f, " i = {}", self.show(k))?,
+                Law::Se(x) | Law::R(ResistorLaw::Effort(x)) | Law::C(StorageLaw::Curve(x)) => {
+                    write!(f, " e = {}", self.show(x))?
                 }
-                Law::Effort(x) => write!(f, " e = {}", self.show(x))?,
-                Law::Flow(x) => write!(f, " f = {}", self.show(x))?,
-                Law::Ratio(x) => write!(f, " ratio = {}", self.show(x))?,
-                Law::Displacement(x) => write!(f, " q = {}", self.show(x))?,
+                Law::Sf(x) | Law::R(ResistorLaw::Flow(x)) | Law::I(StorageLaw::Curve(x)) => {
+                    write!(f, " f = {}", self.show(x))?
+                }
+                Law::TF(x) | Law::GY(x) => write!(f, " ratio = {}", self.show(x))?,
+                Law::Sq(x) => write!(f, " q = {}", self.show(x))?,
             }
             if let Some((x, _)) = &e.initial {
                 write!(
                     f,
                     "; initial {} = {}",
-                    if e.kind == Kind::C { "q" } else { "p" },
+                    if e.kind() == Kind::C { "q" } else { "p" },
                     self.show(x)
                 )?;
             }

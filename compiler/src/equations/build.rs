@@ -6,7 +6,7 @@ use crate::causality::{self, Storage};
 use crate::dag::{Bin, Un};
 use crate::diagnostic::{Code, Diagnostic};
 use crate::expr::{Expr, Func, Ref, Var};
-use crate::graph::{Domain, InputSource, Kind, Law};
+use crate::graph::{Domain, InputSource, Kind, Law, ResistorLaw, StorageLaw};
 use crate::source::Span;
 
 /// Derive the state equations of a checked bond graph.
@@ -175,7 +175,7 @@ impl<'g> Builder<'g> {
                 continue;
             }
             let d = el.domain.expect("1-ports have a domain");
-            let (v, kind) = if el.kind == Kind::C {
+            let (v, kind) = if el.kind() == Kind::C {
                 (
                     Var::Displacement,
                     StateKind::Displacement { element: i as u32 },
@@ -213,7 +213,7 @@ impl<'g> Builder<'g> {
         }
         if audit {
             for (i, el) in g.elements.iter().enumerate() {
-                if el.kind.is_junction() || el.kind.is_two_port() {
+                if el.kind().is_junction() || el.kind().is_two_port() {
                     continue;
                 }
                 let meaning = format!("energy into {} {}", el.kind_name(), el.name);
@@ -438,36 +438,35 @@ impl<'g> Builder<'g> {
         let s = self.c.effort_setter(g, b);
         let el = &g.elements[s as usize];
         self.stack.push(s);
-        let out = match el.kind {
-            Kind::Se => match &el.law {
-                Law::Effort(x) => self.conv(x, None),
-                _ => unreachable!("sources have an effort law"),
-            },
-            Kind::C => {
+        let out = match &el.law {
+            Law::Se(x) => self.conv(x, None),
+            Law::C(law) => {
                 let q = self.dag.leaf(
                     Node::State(
                         self.state_of_element[s as usize].expect("an effort-setting C is integral"),
                     ),
                     el.domain.expect("domain").dim(Var::Displacement),
                 );
-                match &el.law {
-                    Law::Linear(c) => {
+                match law {
+                    StorageLaw::Linear(c) => {
                         let c = self.conv(c, None);
                         self.dag.div(q, c)
                     }
-                    Law::Effort(x) => self.conv(x, Some((s, Var::Displacement, q))),
-                    _ => unreachable!("a C has a linear or an effort law"),
+                    StorageLaw::Curve(x) => self.conv(x, Some((s, Var::Displacement, q))),
                 }
             }
-            Kind::I => self.derivative_storage(s, b),
-            Kind::R => self.resistor(s, b, Side::Effort),
-            Kind::Zero => {
+            Law::I(law) => self.derivative_storage(s, b, law),
+            Law::R(law) => self.resistor(s, b, Side::Effort, law),
+            Law::Zero => {
                 let strong = self.strong_bond(s);
                 self.var(Side::Effort, strong)
             }
-            Kind::One => self.junction_sum(s, b, Side::Effort),
-            Kind::TF | Kind::GY => self.two_port(s, b, Side::Effort),
-            Kind::Sf | Kind::Sq => unreachable!("a flow source never sets an effort"),
+            Law::One => self.junction_sum(s, b, Side::Effort),
+            Law::TF(k) => self.two_port(s, b, Side::Effort, k, false),
+            Law::GY(k) => self.two_port(s, b, Side::Effort, k, true),
+            Law::Sf(_) | Law::Sq(_) => {
+                unreachable!("causality: a flow source never sets an effort")
+            }
         };
         self.stack.pop();
         out
@@ -479,42 +478,39 @@ impl<'g> Builder<'g> {
         let r = self.c.effort_into[b as usize];
         let el = &g.elements[r as usize];
         self.stack.push(r);
-        let out = match el.kind {
-            Kind::Sf => match &el.law {
-                Law::Flow(x) => self.conv(x, None),
-                _ => unreachable!("flow sources have a flow law"),
-            },
+        let out = match &el.law {
+            Law::Sf(x) => self.conv(x, None),
             // Its rate, once every equation is built (`displacement_sources`).
-            Kind::Sq => {
+            Law::Sq(_) => {
                 let d = el.domain.expect("1-ports have a domain");
                 self.dag.leaf(Node::Rate(r), d.dim(Var::Flow))
             }
-            Kind::I => {
+            Law::I(law) => {
                 let p = self.dag.leaf(
                     Node::State(
                         self.state_of_element[r as usize].expect("a flow-setting I is integral"),
                     ),
                     el.domain.expect("domain").dim(Var::Momentum),
                 );
-                let f_el = match &el.law {
-                    Law::Linear(i) => {
+                let f_el = match law {
+                    StorageLaw::Linear(i) => {
                         let i = self.conv(i, None);
                         self.dag.div(p, i)
                     }
-                    Law::Flow(x) => self.conv(x, Some((r, Var::Momentum, p))),
-                    _ => unreachable!("an I has a linear or a flow law"),
+                    StorageLaw::Curve(x) => self.conv(x, Some((r, Var::Momentum, p))),
                 };
                 self.dag.signed(self.sgn(r, b), f_el)
             }
-            Kind::C => self.derivative_storage(r, b),
-            Kind::R => self.resistor(r, b, Side::Flow),
-            Kind::Zero => self.junction_sum(r, b, Side::Flow),
-            Kind::One => {
+            Law::C(law) => self.derivative_storage(r, b, law),
+            Law::R(law) => self.resistor(r, b, Side::Flow, law),
+            Law::Zero => self.junction_sum(r, b, Side::Flow),
+            Law::One => {
                 let strong = self.strong_bond(r);
                 self.var(Side::Flow, strong)
             }
-            Kind::TF | Kind::GY => self.two_port(r, b, Side::Flow),
-            Kind::Se => unreachable!("an effort source never sets a flow"),
+            Law::TF(k) => self.two_port(r, b, Side::Flow, k, false),
+            Law::GY(k) => self.two_port(r, b, Side::Flow, k, true),
+            Law::Se(_) => unreachable!("causality: an effort source never sets a flow"),
         };
         self.stack.pop();
         out
@@ -524,7 +520,7 @@ impl<'g> Builder<'g> {
     /// that brings the flow in.
     fn strong_bond(&self, j: u32) -> u32 {
         let el = &self.g.elements[j as usize];
-        let zero = el.kind == Kind::Zero;
+        let zero = el.kind() == Kind::Zero;
         *el.bonds
             .iter()
             .find(|&&b| self.c.effort_in(b, j) == zero)
@@ -545,17 +541,13 @@ impl<'g> Builder<'g> {
         self.dag.signed(-self.sgn(j, b), s)
     }
 
-    /// A TF or GY computing the variable `side` of bond `b`.
-    fn two_port(&mut self, t: u32, b: u32, side: Side) -> Id {
+    /// A TF (or a GY, `gy`) of ratio `k` computing the variable `side` of bond `b`.
+    fn two_port(&mut self, t: u32, b: u32, side: Side, k: &Expr, gy: bool) -> Id {
         let el = &self.g.elements[t as usize];
-        let Law::Ratio(k) = &el.law else {
-            unreachable!("two-ports have a ratio")
-        };
         let k = self.conv(k, None);
         let (b1, b2) = (el.bonds[0], el.bonds[1]);
         let first = b == b1;
         let other = if first { b2 } else { b1 };
-        let gy = el.kind.is_gyrator();
         // TF: e1 = k·e2, f2 = k·f1.   GY: e1 = k·f2, e2 = k·f1.
         match (gy, side, first) {
             (false, Side::Effort, true) => {
@@ -588,34 +580,33 @@ impl<'g> Builder<'g> {
     /// An R computing `side` (its effort in impedance form, its flow in admittance form).
     /// A law written in the other form is solved for the variable at run time or, when
     /// linear, symbolically.
-    fn resistor(&mut self, r: u32, b: u32, side: Side) -> Id {
-        let el = &self.g.elements[r as usize];
+    fn resistor(&mut self, r: u32, b: u32, side: Side, law: &ResistorLaw) -> Id {
         let sg = self.sgn(r, b);
-        match (side, &el.law) {
-            (Side::Effort, Law::Linear(k)) => {
+        match (side, law) {
+            (Side::Effort, ResistorLaw::Linear(k)) => {
                 let k = self.conv(k, None);
                 let f = self.var(Side::Flow, b);
                 let f_el = self.dag.signed(sg, f);
                 self.dag.mul(k, f_el)
             }
-            (Side::Flow, Law::Linear(k)) => {
+            (Side::Flow, ResistorLaw::Linear(k)) => {
                 let k = self.conv(k, None);
                 let e = self.var(Side::Effort, b);
                 let f_el = self.dag.div(e, k);
                 self.dag.signed(sg, f_el)
             }
-            (Side::Effort, Law::Effort(x)) => {
+            (Side::Effort, ResistorLaw::Effort(x)) => {
                 let f = self.var(Side::Flow, b);
                 let f_el = self.dag.signed(sg, f);
                 self.conv(x, Some((r, Var::Flow, f_el)))
             }
-            (Side::Flow, Law::Flow(x)) => {
+            (Side::Flow, ResistorLaw::Flow(x)) => {
                 let e = self.var(Side::Effort, b);
                 let f_el = self.conv(x, Some((r, Var::Effort, e)));
                 self.dag.signed(sg, f_el)
             }
             // Forced out of its law's form: the law becomes a residual in a new unknown.
-            (Side::Effort, Law::Flow(x)) => {
+            (Side::Effort, ResistorLaw::Flow(x)) => {
                 let u = self.inverse_unknown(r, b, Side::Effort);
                 let z = self
                     .dag
@@ -627,7 +618,7 @@ impl<'g> Builder<'g> {
                 self.unknowns[u as usize].residual = Some(res);
                 z
             }
-            (Side::Flow, Law::Effort(x)) => {
+            (Side::Flow, ResistorLaw::Effort(x)) => {
                 let u = self.inverse_unknown(r, b, Side::Flow);
                 let z = self
                     .dag
@@ -638,7 +629,6 @@ impl<'g> Builder<'g> {
                 self.unknowns[u as usize].residual = Some(res);
                 self.dag.signed(sg, z)
             }
-            _ => unreachable!("resistors have r, effort or flow laws"),
         }
     }
 
@@ -657,16 +647,16 @@ impl<'g> Builder<'g> {
 
     /// A C or I in derivative causality: its state follows from the variable imposed on
     /// it, so its output is the time derivative of that (C: f = c·de/dt; I: e = i·df/dt).
-    fn derivative_storage(&mut self, s: u32, b: u32) -> Id {
+    fn derivative_storage(&mut self, s: u32, b: u32, law: &StorageLaw) -> Id {
         let g = self.g;
         let el = &g.elements[s as usize];
         let sg = self.sgn(s, b);
-        let Law::Linear(k) = &el.law else {
+        let StorageLaw::Linear(k) = law else {
             self.nonlinear_dependent(s);
             return self.dag.num(0.0);
         };
         let k = self.conv(k, None);
-        if el.kind == Kind::C {
+        if el.kind() == Kind::C {
             let e = self.var(Side::Effort, b);
             let de = self.ddt(e, s);
             let f_el = self.dag.mul(k, de);
@@ -692,8 +682,12 @@ impl<'g> Builder<'g> {
         };
         if self.dag.depends(x, imposed) {
             let el = &self.g.elements[storage as usize];
-            let what = if el.kind == Kind::C { "effort" } else { "flow" };
-            let fix = if el.kind == Kind::C {
+            let what = if el.kind() == Kind::C {
+                "effort"
+            } else {
+                "flow"
+            };
+            let fix = if el.kind() == Kind::C {
                 "a resistance or an inertance"
             } else {
                 "a compliance or a resistance"
@@ -783,7 +777,7 @@ impl<'g> Builder<'g> {
     /// given to a coupled storage, contradict it). Refused, naming who holds the state.
     fn dependent_initial(&mut self, s: u32, at: Span, coupled: &[String]) {
         let el = &self.g.elements[s as usize];
-        let (what, var, fix) = if el.kind == Kind::C {
+        let (what, var, fix) = if el.kind() == Kind::C {
             ("stored quantity", "q", "a resistance")
         } else {
             ("momentum", "p", "a compliance")
@@ -818,7 +812,7 @@ impl<'g> Builder<'g> {
 
     fn nonlinear_dependent(&mut self, s: u32) {
         let el = &self.g.elements[s as usize];
-        let fix = if el.kind == Kind::C {
+        let fix = if el.kind() == Kind::C {
             "an inertance (I) or a resistance (R)"
         } else {
             "a compliance (C) or a resistance (R)"
@@ -883,15 +877,12 @@ impl<'g> Builder<'g> {
     fn element_var(&mut self, e: u32, v: Var) -> Id {
         let el = &self.g.elements[e as usize];
         let b = el.bonds[0];
-        match (el.kind, v) {
-            (Kind::Zero, _) | (_, Var::Effort) => self.var(Side::Effort, b),
-            (Kind::One, _) => self.var(Side::Flow, b),
+        match (&el.law, v) {
+            (Law::Zero, _) | (_, Var::Effort) => self.var(Side::Effort, b),
+            (Law::One, _) => self.var(Side::Flow, b),
             // A source's variables are its bond's, in the direction of the half-arrow.
-            (k, Var::Flow) if k.is_source() => self.var(Side::Flow, b),
-            (Kind::Sq, _) => match &el.law {
-                Law::Displacement(x) => self.conv(x, None),
-                _ => unreachable!("a displacement source has a displacement law"),
-            },
+            (Law::Se(_) | Law::Sf(_) | Law::Sq(_), Var::Flow) => self.var(Side::Flow, b),
+            (Law::Sq(x), _) => self.conv(x, None),
             (_, Var::Flow) => {
                 let f = self.var(Side::Flow, b);
                 self.dag.signed(self.sgn(e, b), f)
@@ -902,7 +893,8 @@ impl<'g> Builder<'g> {
                     .leaf(Node::State(s), el.domain.expect("domain").dim(v)),
                 None => {
                     // A storage in derivative causality: its state follows from its law.
-                    let Law::Linear(k) = &el.law else {
+                    let (Law::C(StorageLaw::Linear(k)) | Law::I(StorageLaw::Linear(k))) = &el.law
+                    else {
                         self.nonlinear_dependent(e);
                         return self.dag.num(0.0);
                     };

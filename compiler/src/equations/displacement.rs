@@ -16,17 +16,16 @@
 use super::build::Builder;
 use super::*;
 use crate::diagnostic::{Code, Diagnostic};
-use crate::graph::{Kind, Law};
+use crate::graph::Law;
 use rustc_hash::FxHashMap as HashMap;
 
 impl Builder<'_> {
     pub(super) fn displacement_sources(&mut self) {
         let g = self.g;
         for (i, el) in g.elements.iter().enumerate() {
-            let Law::Displacement(law) = &el.law else {
+            let Law::Sq(law) = &el.law else {
                 continue;
             };
-            debug_assert_eq!(el.kind, Kind::Sq);
             let q = self.conv(law, None);
             let leaf = Node::Rate(i as u32);
             let reads = |n: Node| n == leaf;

@@ -7,7 +7,7 @@
 use super::build::Builder;
 use crate::diagnostic::{Code, Diagnostic};
 use crate::expr::{Expr, Ref};
-use crate::graph::{fmt_num, BondGraph, Kind, Law};
+use crate::graph::{fmt_num, BondGraph, Law, ResistorLaw, StorageLaw};
 
 impl Builder<'_> {
     pub(super) fn check_values(&mut self) {
@@ -74,7 +74,12 @@ impl Builder<'_> {
         // Divisions by a constant zero, wherever an expression is evaluated in time.
         let mut places: Vec<(&Expr, crate::source::Span, String)> = Vec::new();
         for el in &g.elements {
-            if let Law::Effort(x) | Law::Flow(x) = &el.law {
+            if let Law::Se(x)
+            | Law::Sf(x)
+            | Law::R(ResistorLaw::Effort(x) | ResistorLaw::Flow(x))
+            | Law::C(StorageLaw::Curve(x))
+            | Law::I(StorageLaw::Curve(x)) = &el.law
+            {
                 places.push((
                     x,
                     el.span,
@@ -98,15 +103,15 @@ impl Builder<'_> {
             }
         }
         for el in &g.elements {
-            let (what, need) = match (el.kind, &el.law) {
-                (Kind::C, Law::Linear(_)) => ("the compliance `c`", Need::Positive),
-                (Kind::I, Law::Linear(_)) => ("the inertance `i`", Need::Positive),
-                (Kind::R, Law::Linear(_)) => ("the resistance `r`", Need::NotNegative),
-                (Kind::TF | Kind::GY, Law::Ratio(_)) => ("the ratio", Need::NonZero),
-                _ => continue,
-            };
-            let (Law::Linear(x) | Law::Ratio(x)) = &el.law else {
-                continue;
+            let (x, what, need) = match &el.law {
+                Law::C(StorageLaw::Linear(x)) => (x, "the compliance `c`", Need::Positive),
+                Law::I(StorageLaw::Linear(x)) => (x, "the inertance `i`", Need::Positive),
+                Law::R(ResistorLaw::Linear(x)) => (x, "the resistance `r`", Need::NotNegative),
+                Law::TF(x) | Law::GY(x) => (x, "the ratio", Need::NonZero),
+                // Laws that are functions: their values are checked where evaluated.
+                Law::Se(_) | Law::Sf(_) | Law::Sq(_) | Law::Zero | Law::One => continue,
+                Law::R(ResistorLaw::Effort(_) | ResistorLaw::Flow(_)) => continue,
+                Law::C(StorageLaw::Curve(_)) | Law::I(StorageLaw::Curve(_)) => continue,
             };
             let Some(v) = value(g, x) else {
                 continue;

@@ -412,7 +412,7 @@ impl<'a> Resolver<'a> {
             domain,
             through,
             initial: None,
-            law: crate::graph::Law::None,
+            law: None,
             name_span: name.span,
             instance,
             tainted,

@@ -136,7 +136,7 @@ impl<'a> Resolver<'a> {
             r => r,
         };
         if let Ref::Var(e, Var::Flow) = r {
-            if g.elements[e as usize].kind == Kind::One {
+            if g.elements[e as usize].kind() == Kind::One {
                 return Some(e);
             }
         }

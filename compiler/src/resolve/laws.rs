@@ -4,25 +4,53 @@
 use super::exprs::{describe, Allow, Ctx};
 use super::*;
 use crate::expr::{Ref, Var};
-use crate::graph::{self, Law};
+use crate::graph::{self, Law, ResistorLaw, StorageLaw};
 
-/// The arguments each kind takes, and for each the variables its law may name.
-fn law_forms(kind: Kind) -> &'static [(&'static str, &'static [Var])] {
-    use Kind::*;
+/// One argument an element's law may be given: its name, the variables of the element
+/// it may read, and the law it makes.
+struct Form {
+    name: &'static str,
+    reads: &'static [Var],
+    law: fn(Expr) -> Law,
+}
+
+/// The arguments each kind takes.
+fn law_forms(kind: Kind) -> &'static [Form] {
+    const SE: &[Form] = &[form("effort", &[], Law::Se)];
+    const SF: &[Form] = &[form("flow", &[], Law::Sf)];
+    const SQ: &[Form] = &[form("displacement", &[], Law::Sq)];
+    const R: &[Form] = &[
+        form("r", &[], |x| Law::R(ResistorLaw::Linear(x))),
+        form("effort", &[Var::Flow], |x| Law::R(ResistorLaw::Effort(x))),
+        form("flow", &[Var::Effort], |x| Law::R(ResistorLaw::Flow(x))),
+    ];
+    const C: &[Form] = &[
+        form("c", &[], |x| Law::C(StorageLaw::Linear(x))),
+        form("effort", &[Var::Displacement], |x| {
+            Law::C(StorageLaw::Curve(x))
+        }),
+    ];
+    const I: &[Form] = &[
+        form("i", &[], |x| Law::I(StorageLaw::Linear(x))),
+        form("flow", &[Var::Momentum], |x| Law::I(StorageLaw::Curve(x))),
+    ];
+    const TF: &[Form] = &[form("ratio", &[], Law::TF)];
+    const GY: &[Form] = &[form("ratio", &[], Law::GY)];
     match kind {
-        Se => &[("effort", &[])],
-        Sf => &[("flow", &[])],
-        Sq => &[("displacement", &[])],
-        R => &[
-            ("r", &[]),
-            ("effort", &[Var::Flow]),
-            ("flow", &[Var::Effort]),
-        ],
-        C => &[("c", &[]), ("effort", &[Var::Displacement])],
-        I => &[("i", &[]), ("flow", &[Var::Momentum])],
-        TF | GY => &[("ratio", &[])],
-        Zero | One => &[],
+        Kind::Se => SE,
+        Kind::Sf => SF,
+        Kind::Sq => SQ,
+        Kind::R => R,
+        Kind::C => C,
+        Kind::I => I,
+        Kind::TF => TF,
+        Kind::GY => GY,
+        Kind::Zero | Kind::One => &[],
     }
+}
+
+const fn form(name: &'static str, reads: &'static [Var], law: fn(Expr) -> Law) -> Form {
+    Form { name, reads, law }
 }
 
 fn law_help(kind: Kind) -> &'static str {
@@ -117,11 +145,11 @@ impl<'a> Resolver<'a> {
         let written = kind.name_as(self.elements[e].modulated);
         let forms = law_forms(kind);
         let name = self.elements[e].name.clone();
-        let mut chosen: Option<(&'a ast::NamedArg, &'static str, &'static [Var])> = None;
+        let mut chosen: Option<(&'a ast::NamedArg, &'static Form)> = None;
         for a in &decl.args {
-            match forms.iter().find(|(n, _)| *n == a.name.name) {
-                Some(&(n, vars)) => {
-                    if let Some((first, _, _)) = chosen {
+            match forms.iter().find(|f| f.name == a.name.name) {
+                Some(f) => {
+                    if let Some((first, _)) = chosen {
                         self.error(
                             Diagnostic::new(
                                 Code::BadArgument,
@@ -132,11 +160,11 @@ impl<'a> Resolver<'a> {
                             .help(law_help(kind)),
                         );
                     } else {
-                        chosen = Some((a, n, vars));
+                        chosen = Some((a, f));
                     }
                 }
                 None => {
-                    let names = forms.iter().map(|(n, _)| *n);
+                    let names = forms.iter().map(|f| f.name);
                     let mut d = Diagnostic::new(
                         Code::BadArgument,
                         format!("{} `{name}` takes no argument `{}`", written, a.name.name),
@@ -155,7 +183,7 @@ impl<'a> Resolver<'a> {
                 self.domain(f);
             }
         }
-        let Some((arg, form, vars)) = chosen else {
+        let Some((arg, form)) = chosen else {
             self.error(
                 Diagnostic::new(
                     Code::MissingParameter,
@@ -170,7 +198,7 @@ impl<'a> Resolver<'a> {
         // An imposed displacement is a function of time: its rate is taken symbolically.
         let ctx = Ctx {
             scope,
-            local: Some((e as u32, vars)),
+            local: Some((e as u32, form.reads)),
             allow: if kind == Kind::Sq {
                 Allow::Time
             } else {
@@ -198,73 +226,73 @@ impl<'a> Resolver<'a> {
         } else {
             None
         };
-        let law = match form {
-            "effort" => {
-                if let Some(d) = dom {
-                    self.expect(
-                        ty,
-                        d.dim(Var::Effort),
-                        span,
-                        &format!("the effort of `{name}`"),
-                    );
-                }
-                Law::Effort(x)
-            }
-            "flow" => {
-                if let Some(d) = dom {
-                    self.expect(ty, d.dim(Var::Flow), span, &format!("the flow of `{name}`"));
-                }
-                Law::Flow(x)
-            }
-            "displacement" => {
-                if let Some(d) = dom {
-                    let what = format!("the displacement of `{name}`");
-                    self.expect(ty, d.dim(Var::Displacement), span, &what);
-                }
-                Law::Displacement(x)
-            }
-            "r" | "c" | "i" => {
-                if let Some(d) = dom {
-                    let want = match form {
-                        "r" => d.dim(Var::Effort).div(d.dim(Var::Flow)),
-                        "c" => d.dim(Var::Displacement).div(d.dim(Var::Effort)),
-                        _ => d.dim(Var::Momentum).div(d.dim(Var::Flow)),
-                    };
-                    self.expect(ty, want, span, &format!("`{form}` of {} `{name}`", written));
-                }
-                Law::Linear(x)
-            }
-            _ => {
-                if let Some((a, b)) = sides {
-                    let want = if kind.is_gyrator() {
-                        b.dim(Var::Effort).div(a.dim(Var::Flow))
-                    } else {
-                        b.dim(Var::Flow).div(a.dim(Var::Flow))
-                    };
-                    self.expect(
-                        ty,
-                        want,
-                        span,
-                        &format!(
-                            "the ratio of {} `{name}` ({} → {})",
-                            written,
-                            a.name(),
-                            b.name()
-                        ),
-                    );
-                    // Only a constant displacement is checked for its angle: a modulated
-                    // one may carry the angle through its signals (a torque D·p is per
-                    // radian), where the bookkeeping no longer says anything.
-                    let mut refs = Vec::new();
-                    x.refs(&mut refs);
-                    if refs.iter().all(|r| matches!(r, crate::expr::Ref::Param(_))) {
-                        self.check_displacement_angle(kind, (a, b), ty, span, &name);
-                    }
-                }
-                Law::Ratio(x)
-            }
+        let law = (form.law)(x);
+        let coefficient = |d: Domain, num: Var, den: Var| {
+            let what = format!("`{}` of {written} `{name}`", form.name);
+            (d.dim(num).div(d.dim(den)), what)
         };
-        self.elements[e].law = law;
+        let want = match &law {
+            Law::Se(_) | Law::R(ResistorLaw::Effort(_)) | Law::C(StorageLaw::Curve(_)) => {
+                dom.map(|d| (d.dim(Var::Effort), format!("the effort of `{name}`")))
+            }
+            Law::Sf(_) | Law::R(ResistorLaw::Flow(_)) | Law::I(StorageLaw::Curve(_)) => {
+                dom.map(|d| (d.dim(Var::Flow), format!("the flow of `{name}`")))
+            }
+            Law::Sq(_) => dom.map(|d| {
+                let what = format!("the displacement of `{name}`");
+                (d.dim(Var::Displacement), what)
+            }),
+            Law::R(ResistorLaw::Linear(_)) => dom.map(|d| coefficient(d, Var::Effort, Var::Flow)),
+            Law::C(StorageLaw::Linear(_)) => {
+                dom.map(|d| coefficient(d, Var::Displacement, Var::Effort))
+            }
+            Law::I(StorageLaw::Linear(_)) => dom.map(|d| coefficient(d, Var::Momentum, Var::Flow)),
+            Law::TF(k) | Law::GY(k) => {
+                if let Some((a, b)) = sides {
+                    self.ratio_dims(kind, k, (a, b), ty, span, &name, written);
+                }
+                None
+            }
+            Law::Zero | Law::One => None,
+        };
+        if let Some((want, what)) = want {
+            self.expect(ty, want, span, &what);
+        }
+        self.elements[e].law = Some(law);
+    }
+
+    /// A two-port's ratio is the output's over the input's (a TF's flows; a GY's effort
+    /// over a flow).
+    #[allow(clippy::too_many_arguments)]
+    fn ratio_dims(
+        &mut self,
+        kind: Kind,
+        k: &Expr,
+        (a, b): (Domain, Domain),
+        ty: Ty,
+        span: Span,
+        name: &str,
+        written: &str,
+    ) {
+        let want = if kind.is_gyrator() {
+            b.dim(Var::Effort).div(a.dim(Var::Flow))
+        } else {
+            b.dim(Var::Flow).div(a.dim(Var::Flow))
+        };
+        let what = format!(
+            "the ratio of {written} `{name}` ({} → {})",
+            a.name(),
+            b.name()
+        );
+        self.expect(ty, want, span, &what);
+        // Only a constant displacement is checked for its angle: a modulated one may
+        // carry the angle through its signals (a torque D·p is per radian), where the
+        // bookkeeping no longer says anything.
+        let mut refs = Vec::new();
+        k.refs(&mut refs);
+        if refs.iter().all(|r| matches!(r, crate::expr::Ref::Param(_))) {
+            self.check_displacement_angle(kind, (a, b), ty, span, name);
+        }
     }
 
     /// A displacement between a shaft and a fluid is per angle: `11 cc` instead of
@@ -407,9 +435,8 @@ impl<'a> Resolver<'a> {
             .iter()
             .map(|e| graph::Element {
                 name: e.name.clone(),
-                kind: e.kind,
                 modulated: e.modulated,
-                law: e.law.clone(),
+                law: e.law.clone().unwrap_or_else(|| Law::unresolved(e.kind)),
                 bonds: e.bonds.clone(),
                 domain: e.domain,
                 initial: e.initial.clone(),

@@ -221,7 +221,8 @@ pub(crate) struct ElementSlot<'a> {
     pub domain: Option<Domain>,
     pub through: bool,
     pub initial: Option<(Expr, Span)>,
-    pub law: crate::graph::Law,
+    /// Set once the element's law resolved; a junction's is its kind.
+    pub law: Option<crate::graph::Law>,
     /// The element's name where it was declared, for labels.
     pub name_span: Span,
     /// The statement in the model that brought it in (`mp = Pump(…)`), if any.

@@ -33,14 +33,14 @@ pub(super) fn mark(g: &mut BondGraph, names: &[String], optional: bool) -> Vec<D
 /// The C and I elements `name` selects (`selects`), by index.
 pub(super) fn storages(g: &BondGraph, name: &str) -> Vec<u32> {
     (g.elements.iter().enumerate())
-        .filter(|(_, e)| e.kind.is_storage() && selects(name, &e.name))
+        .filter(|(_, e)| e.kind().is_storage() && selects(name, &e.name))
         .map(|(i, _)| i as u32)
         .collect()
 }
 
 /// The storage whose name is nearest `name`, for "did you mean".
 pub(super) fn nearest_storage<'g>(g: &'g BondGraph, name: &str) -> Option<&'g str> {
-    let names = g.elements.iter().filter(|e| e.kind.is_storage());
+    let names = g.elements.iter().filter(|e| e.kind().is_storage());
     did_you_mean(name, names.map(|e| e.name.as_str()))
 }
 
