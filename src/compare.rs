@@ -196,7 +196,7 @@ fn quasi_static_somewhere(
             .filter(|e| e.kind().is_storage())
     };
     for name in &names {
-        if !storages().any(|e| shhs_compiler::resolve::selects_storage(name, &e.name)) {
+        if !storages().any(|e| shhs_compiler::selects_storage(name, &e.name)) {
             let all = storages().map(|e| e.name.as_str());
             let hint = match shhs_compiler::diagnostic::did_you_mean(name, all) {
                 Some(s) => format!("; did you mean `{s}`?"),

@@ -518,7 +518,7 @@ impl Shortfall {
 
     /// The imposed flow's output (`follow.flow`), if the model is backward.
     pub fn flow_output(ss: &StateSpace) -> Option<usize> {
-        let name = format!("{}.flow", shhs_compiler::backward::SOURCE);
+        let name = format!("{}.flow", shhs_compiler::BACKWARD_SOURCE);
         ss.outputs.iter().position(|o| o.name == name)
     }
 }

@@ -49,7 +49,6 @@ pub struct Component {
     /// Parameters from the `(…)` list, then `param` statements of the body, in order.
     pub params: Vec<ParamDecl>,
     pub body: Vec<Stmt>,
-    pub span: Span,
 }
 
 #[derive(Clone, Debug)]
@@ -134,7 +133,6 @@ pub enum Arrow {
 pub struct BondDecl {
     pub ends: Vec<Path>,
     pub arrows: Vec<Arrow>,
-    pub span: Span,
 }
 
 #[derive(Clone, Debug)]
@@ -180,7 +178,6 @@ pub struct ColumnMap {
 pub struct ControllerDecl {
     pub name: Ident,
     pub stmts: Vec<CtrlStmt>,
-    pub span: Span,
 }
 
 #[derive(Clone, Debug)]

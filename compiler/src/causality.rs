@@ -29,7 +29,9 @@ pub enum Storage {
 /// How a resistor computes: `Impedance` sets the effort from the flow.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Form {
+    /// e = φ(f): the flow comes in, the effort goes out.
     Impedance,
+    /// f = φ(e): the effort comes in, the flow goes out.
     Admittance,
 }
 
@@ -325,7 +327,9 @@ impl Scap<'_> {
 
 /// Printable strokes and storage causalities, for the listing.
 pub struct Show<'a> {
+    /// The bond graph shown.
     pub g: &'a BondGraph,
+    /// Its causality.
     pub c: &'a Causality,
 }
 

@@ -12,39 +12,68 @@ pub use shhs_runtime::map::Part;
 use std::fmt;
 use std::sync::Arc;
 
+/// A node's index in its [`Dag`].
 pub type Id = u32;
 
+/// An operation of one operand.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Un {
+    /// −x.
     Neg,
+    /// 1 if x is 0, else 0.
     Not,
+    /// √x.
     Sqrt,
+    /// |x|.
     Abs,
+    /// eˣ.
     Exp,
+    /// ln x.
     Ln,
+    /// log₁₀ x.
     Log10,
+    /// sin x.
     Sin,
+    /// cos x.
     Cos,
+    /// tan x.
     Tan,
+    /// tanh x.
     Tanh,
+    /// atan x.
     Atan,
+    /// The language's `sign(x)`.
     Sign,
+    /// The language's `step(x)`.
     Step,
 }
 
+/// An operation of two operands (comparisons and logic give 1 or 0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Bin {
+    /// a + b.
     Add,
+    /// a · b.
     Mul,
+    /// a / b.
     Div,
+    /// aᵇ.
     Pow,
+    /// The smaller.
     Min,
+    /// The larger.
     Max,
+    /// a < b.
     Lt,
+    /// a ≤ b.
     Le,
+    /// a = b.
     Eq,
+    /// a ≠ b.
     Ne,
+    /// Both not 0.
     And,
+    /// Either not 0.
     Or,
     /// Map `0` (`Dag::maps`) or one of its partial derivatives at `(a, b)`; `b` is zero
     /// for a map of one variable.
@@ -55,9 +84,13 @@ pub enum Bin {
 /// which is handed the address) and the dimensions of its value and axes.
 #[derive(Clone, Debug)]
 pub struct DagMap {
+    /// Its name in the model.
     pub name: String,
+    /// Its grid and values, SI.
     pub data: Arc<shhs_runtime::map::Map>,
+    /// The dimension of its value.
     pub value: Dim,
+    /// The dimension of its first axis.
     pub x: Dim,
     /// `None` for a map of one variable.
     pub y: Option<Dim>,
@@ -79,10 +112,13 @@ impl DagMap {
 /// with their dimension, so that `1 m/s` is not the number 1 and survives simplification.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Node {
+    /// A number (its bits) and its dimension.
     Const(u64, Dim),
+    /// Time.
     Time,
     /// An independent parameter (`StateSpace::params`).
     Param(u32),
+    /// A state (`StateSpace::states`).
     State(u32),
     /// A table input's current value (`StateSpace::inputs`).
     Input(u32),
@@ -91,7 +127,9 @@ pub enum Node {
     /// The flow of displacement source (`Sq`) element `i` while the equations are built;
     /// replaced by its rate before they leave `equations::build`.
     Rate(u32),
+    /// An operation of one node.
     Un(Un, Id),
+    /// An operation of two nodes.
     Bin(Bin, Id, Id),
     /// `if c then a else b`
     Select(Id, Id, Id),
@@ -103,6 +141,7 @@ pub struct Dag {
     nodes: Vec<Node>,
     dims: Vec<Option<Dim>>,
     index: HashMap<Node, Id>,
+    /// The maps `Bin::Map` nodes read.
     pub maps: Vec<DagMap>,
 }
 
@@ -115,12 +154,15 @@ fn canon(v: f64) -> u64 {
 }
 
 impl Dag {
+    /// How many nodes.
     pub fn len(&self) -> usize {
         self.nodes.len()
     }
+    /// Whether it holds no node.
     pub fn is_empty(&self) -> bool {
         self.nodes.is_empty()
     }
+    /// The node `id`.
     pub fn node(&self, id: Id) -> Node {
         self.nodes[id as usize]
     }
@@ -128,6 +170,7 @@ impl Dag {
     pub fn dim(&self, id: Id) -> Option<Dim> {
         self.dims[id as usize]
     }
+    /// Its value, if `id` is a constant.
     pub fn constant(&self, id: Id) -> Option<f64> {
         match self.nodes[id as usize] {
             Node::Const(b, _) => Some(f64::from_bits(b)),
@@ -153,6 +196,7 @@ impl Dag {
         id
     }
 
+    /// A dimensionless constant (zero fits every dimension).
     pub fn num(&mut self, v: f64) -> Id {
         let dim = if v == 0.0 { None } else { Some(Dim::NONE) };
         self.intern(Node::Const(canon(v), Dim::NONE), dim)
@@ -164,6 +208,7 @@ impl Dag {
         }
         self.intern(Node::Const(canon(v), dim), Some(dim))
     }
+    /// A leaf of dimension `dim`.
     pub fn leaf(&mut self, n: Node, dim: Dim) -> Id {
         self.intern(n, Some(dim))
     }
@@ -176,6 +221,7 @@ impl Dag {
         id
     }
 
+    /// op(a), folded when `a` is a constant.
     pub fn un(&mut self, op: Un, a: Id) -> Id {
         if let Some(x) = self.constant(a) {
             let dim = match op {
@@ -222,6 +268,7 @@ impl Dag {
         }
     }
 
+    /// a op b, folded and simplified where the operands allow.
     pub fn bin(&mut self, op: Bin, a: Id, b: Id) -> Id {
         if let Bin::Map(m, part) = op {
             return self.map(m, part, a, b);
@@ -342,6 +389,7 @@ impl Dag {
         }
     }
 
+    /// `if c then a else b`, `c` when it is constant.
     pub fn select(&mut self, c: Id, a: Id, b: Id) -> Id {
         if let Some(x) = self.constant(c) {
             return if x != 0.0 { a } else { b };
@@ -353,19 +401,24 @@ impl Dag {
         self.intern(Node::Select(c, a, b), dim)
     }
 
+    /// a + b.
     pub fn add(&mut self, a: Id, b: Id) -> Id {
         self.bin(Bin::Add, a, b)
     }
+    /// a − b.
     pub fn sub(&mut self, a: Id, b: Id) -> Id {
         let nb = self.un(Un::Neg, b);
         self.bin(Bin::Add, a, nb)
     }
+    /// a · b.
     pub fn mul(&mut self, a: Id, b: Id) -> Id {
         self.bin(Bin::Mul, a, b)
     }
+    /// a / b.
     pub fn div(&mut self, a: Id, b: Id) -> Id {
         self.bin(Bin::Div, a, b)
     }
+    /// −a.
     pub fn neg(&mut self, a: Id) -> Id {
         self.un(Un::Neg, a)
     }
@@ -377,6 +430,7 @@ impl Dag {
             a
         }
     }
+    /// The sum of the terms (0 for none).
     pub fn sum(&mut self, terms: &[Id]) -> Id {
         let mut acc = self.num(0.0);
         for &t in terms {
@@ -759,6 +813,7 @@ impl Dag {
     }
 }
 
+/// The value of op(x), as every evaluator computes it.
 pub fn eval_un(op: Un, x: f64) -> f64 {
     use crate::expr::{eval_func, Func};
     match op {
@@ -779,6 +834,7 @@ pub fn eval_un(op: Un, x: f64) -> f64 {
     }
 }
 
+/// The value of a op b, as every evaluator computes it.
 pub fn eval_bin(op: Bin, a: f64, b: f64) -> f64 {
     use crate::ast::BinOp;
     use crate::expr::eval_bin as e;

@@ -46,20 +46,27 @@ named_enum! {
 /// A labelled place in the source.
 #[derive(Clone, Debug)]
 pub struct Label {
+    /// Where.
     pub span: Span,
+    /// What is there.
     pub text: String,
 }
 
 /// One problem with a model. The first label is the primary place.
 #[derive(Clone, Debug)]
 pub struct Diagnostic {
+    /// Its stable code (`shhs::…`).
     pub code: Code,
+    /// What is wrong.
     pub message: String,
+    /// Where, the primary place first.
     pub labels: Vec<Label>,
+    /// What to do about it.
     pub help: Option<String>,
 }
 
 impl Diagnostic {
+    /// A diagnostic with no place yet.
     pub fn new(code: Code, message: impl Into<String>) -> Self {
         Diagnostic {
             code,
@@ -68,6 +75,7 @@ impl Diagnostic {
             help: None,
         }
     }
+    /// Adds a place (the first is the primary one).
     pub fn label(mut self, span: Span, text: impl Into<String>) -> Self {
         self.labels.push(Label {
             span,
@@ -75,6 +83,7 @@ impl Diagnostic {
         });
         self
     }
+    /// Sets what to do about it.
     pub fn help(mut self, text: impl Into<String>) -> Self {
         self.help = Some(text.into());
         self
@@ -93,7 +102,9 @@ impl fmt::Display for Diagnostic {
 
 /// All diagnostics of one compilation, with the sources they point into.
 pub struct Failure {
+    /// Every file read, for rendering.
     pub sources: SourceMap,
+    /// The problems, in the order found.
     pub diagnostics: Vec<Diagnostic>,
 }
 

@@ -6,6 +6,7 @@ use crate::causality::Causality;
 use crate::graph::BondGraph;
 use std::fmt::Write;
 
+/// Graphviz's `dot` text of the bond graph, its strokes drawn where `causality` is given.
 pub fn to_dot(g: &BondGraph, causality: Option<&Causality>) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "digraph \"{}\" {{", escape(&g.name));

@@ -9,13 +9,19 @@ use crate::units::Dim;
 pub enum Expr {
     /// An SI value; `Some(dim)` if a unit was written, `None` for a bare number.
     Num(f64, Option<Dim>),
+    /// A name: a parameter, a variable, an input, a signal …
     Ref(Ref),
+    /// −x.
     Neg(Box<Expr>),
+    /// not x (1 or 0).
     Not(Box<Expr>),
+    /// An operator of two operands.
     Bin(BinOp, Box<Expr>, Box<Expr>),
+    /// A built-in function.
     Call(Func, Vec<Expr>),
     /// Map `0` of the graph (`BondGraph::maps`) at its axes' values.
     Map(u32, Vec<Expr>),
+    /// `if c then a else b`.
     If(Box<Expr>, Box<Expr>, Box<Expr>),
 }
 
@@ -33,6 +39,7 @@ pub enum Var {
 }
 
 impl Var {
+    /// Its letter in names (`mp.leak.f`).
     pub fn letter(self) -> &'static str {
         match self {
             Var::Effort => "e",
@@ -41,6 +48,7 @@ impl Var {
             Var::Momentum => "p",
         }
     }
+    /// The variable a letter names.
     pub fn from_letter(s: &str) -> Option<Var> {
         Some(match s {
             "e" => Var::Effort,
@@ -55,7 +63,9 @@ impl Var {
 /// What a name in an expression stands for. Indices are into the `BondGraph`'s vectors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Ref {
+    /// `t`.
     Time,
+    /// A parameter.
     Param(u32),
     /// A power variable of an element (1-ports: its bond; junctions: the common variable).
     Var(u32, Var),
@@ -63,77 +73,44 @@ pub enum Ref {
     Bond(u32, Var),
     /// Column `1` of input `0` (expression inputs have one column, 0).
     Input(u32, u32),
+    /// A controller's signal.
     Signal(u32),
+    /// A controller's state.
     State(u32),
+    /// An output.
     Output(u32),
+    /// An energy (its integral so far).
     Energy(u32),
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Func {
-    Sqrt,
-    Abs,
-    Min,
-    Max,
-    Clamp,
-    Exp,
-    Ln,
-    Log10,
-    Sin,
-    Cos,
-    Tan,
-    Tanh,
-    Atan,
-    Sign,
-    Step,
-    SqrtReg,
-    SmoothStep,
+named_enum! {
+    /// A function of the language, by the name it is called with.
+    pub enum Func, fn name {
+        Sqrt => "sqrt",
+        Abs => "abs",
+        Min => "min",
+        Max => "max",
+        Clamp => "clamp",
+        Exp => "exp",
+        Ln => "ln",
+        Log10 => "log10",
+        Sin => "sin",
+        Cos => "cos",
+        Tan => "tan",
+        Tanh => "tanh",
+        Atan => "atan",
+        Sign => "sign",
+        Step => "step",
+        /// A signed square root made linear near 0 (`Func::signature`).
+        SqrtReg => "sqrt_reg",
+        SmoothStep => "smooth_step",
+    }
 }
 
 impl Func {
-    pub const ALL: [Func; 17] = [
-        Func::Sqrt,
-        Func::Abs,
-        Func::Min,
-        Func::Max,
-        Func::Clamp,
-        Func::Exp,
-        Func::Ln,
-        Func::Log10,
-        Func::Sin,
-        Func::Cos,
-        Func::Tan,
-        Func::Tanh,
-        Func::Atan,
-        Func::Sign,
-        Func::Step,
-        Func::SqrtReg,
-        Func::SmoothStep,
-    ];
-    pub fn name(self) -> &'static str {
-        use Func::*;
-        match self {
-            Sqrt => "sqrt",
-            Abs => "abs",
-            Min => "min",
-            Max => "max",
-            Clamp => "clamp",
-            Exp => "exp",
-            Ln => "ln",
-            Log10 => "log10",
-            Sin => "sin",
-            Cos => "cos",
-            Tan => "tan",
-            Tanh => "tanh",
-            Atan => "atan",
-            Sign => "sign",
-            Step => "step",
-            SqrtReg => "sqrt_reg",
-            SmoothStep => "smooth_step",
-        }
-    }
+    /// The function called `s`.
     pub fn from_name(s: &str) -> Option<Func> {
-        Func::ALL.into_iter().find(|f| f.name() == s)
+        Func::ALL.iter().copied().find(|f| f.name() == s)
     }
     /// How many arguments it takes.
     pub fn arity(self) -> usize {

@@ -12,13 +12,18 @@ use std::fmt;
 /// Energy domains: what effort and flow mean on a bond.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Domain {
+    /// Pressure (Pa) and volume flow (m³/s).
     Hydraulic,
+    /// Torque (N·m/rad) and angular speed (rad/s).
     Rotational,
+    /// Force (N) and speed (m/s).
     Translational,
+    /// Voltage (V) and current (A).
     Electrical,
 }
 
 impl Domain {
+    /// Every domain.
     pub const ALL: [Domain; 4] = [
         Domain::Hydraulic,
         Domain::Rotational,
@@ -26,6 +31,7 @@ impl Domain {
         Domain::Electrical,
     ];
 
+    /// Its name in the language.
     pub fn name(self) -> &'static str {
         match self {
             Domain::Hydraulic => "hydraulic",
@@ -34,6 +40,7 @@ impl Domain {
             Domain::Electrical => "electrical",
         }
     }
+    /// The domain of that name.
     pub fn from_name(s: &str) -> Option<Domain> {
         Domain::ALL.into_iter().find(|d| d.name() == s)
     }
@@ -108,21 +115,27 @@ impl Kind {
             .flat_map(|k| [(k, false), (k, true)])
             .find(|&(k, m)| (!m || k.modulable()) && k.name_as(m) == s)
     }
+    /// A 0- or 1-junction.
     pub fn is_junction(self) -> bool {
         matches!(self, Kind::Zero | Kind::One)
     }
+    /// A TF or a GY.
     pub fn is_two_port(self) -> bool {
         matches!(self, Kind::TF | Kind::GY)
     }
+    /// A C or an I.
     pub fn is_storage(self) -> bool {
         matches!(self, Kind::C | Kind::I)
     }
+    /// An Se, Sf or Sq.
     pub fn is_source(self) -> bool {
         matches!(self, Kind::Se | Kind::Sf | Kind::Sq)
     }
+    /// An R.
     pub fn is_resistor(self) -> bool {
         matches!(self, Kind::R)
     }
+    /// A GY.
     pub fn is_gyrator(self) -> bool {
         matches!(self, Kind::GY)
     }
@@ -139,6 +152,7 @@ pub enum Law {
     Sf(Expr),
     /// Source of displacement: q = φ(time, inputs, parameters); its bond's flow is dq/dt.
     Sq(Expr),
+    /// Resistor: e = r·f, e = φ(f) or f = φ(e).
     R(ResistorLaw),
     /// Compliance: e = q/c, or e = φ(q).
     C(StorageLaw),
@@ -176,6 +190,7 @@ pub enum StorageLaw {
 }
 
 impl Law {
+    /// The kind it is the law of.
     pub fn kind(&self) -> Kind {
         match self {
             Law::Se(_) => Kind::Se,
@@ -209,6 +224,7 @@ impl Law {
     }
 }
 
+/// An element of the flat graph: a one-port, a two-port or a junction.
 #[derive(Clone, Debug)]
 pub struct Element {
     /// Hierarchical name, `mp.leak`.
@@ -234,6 +250,7 @@ pub struct Element {
 }
 
 impl Element {
+    /// Its kind, from its law.
     pub fn kind(&self) -> Kind {
         self.law.kind()
     }
@@ -243,27 +260,36 @@ impl Element {
     }
 }
 
+/// A bond between two elements (indices in `elements`).
 #[derive(Clone, Debug)]
 pub struct Bond {
     /// Positive power flows from `from` to `to` (the half-arrow).
     pub from: u32,
+    /// The element the half-arrow points to.
     pub to: u32,
+    /// What its effort and flow are.
     pub domain: Domain,
+    /// Where it was written.
     pub span: Span,
 }
 
+/// A parameter of the model.
 #[derive(Clone, Debug)]
 pub struct Param {
+    /// Its flat name (`mp.D`).
     pub name: String,
     /// SI; a constant expression of literals and other parameters.
     pub value: Expr,
+    /// Its dimension.
     pub dim: Dim,
+    /// Where it was declared.
     pub span: Span,
     /// Its value sets a dimension (`p ^ gamma`, `p` with a unit): a constant of the
     /// compiled model, not a parameter a run can set.
     pub fixed: bool,
 }
 
+/// A column of a table, as the model reads it.
 #[derive(Clone, Debug)]
 pub struct Column {
     /// The name the model uses, `cycle.speed`.
@@ -272,6 +298,7 @@ pub struct Column {
     pub column: String,
     /// Multiplies the file's numbers into SI.
     pub factor: f64,
+    /// Its dimension in SI.
     pub dim: Dim,
 }
 
@@ -289,22 +316,30 @@ impl fmt::Display for Column {
     }
 }
 
+/// Where an input's values come from.
 #[derive(Clone, Debug)]
 pub enum InputSource {
     /// A CSV table, interpolated linearly in its first (time) column.
     Table {
+        /// The file, as the model names it.
         path: String,
+        /// The time column.
         time: Column,
+        /// The columns the model reads.
         columns: Vec<Column>,
     },
     /// A function of time and parameters.
     Expr(Expr, Dim),
 }
 
+/// An `input` statement: a table or a function of time.
 #[derive(Clone, Debug)]
 pub struct Input {
+    /// Its name (`cycle`).
     pub name: String,
+    /// Its values.
     pub source: InputSource,
+    /// Where it was declared.
     pub span: Span,
 }
 
@@ -312,55 +347,81 @@ pub struct Input {
 /// expressions as `bsfc(w, T)`.
 #[derive(Clone, Debug)]
 pub struct Map {
+    /// Its name, as calls write it.
     pub name: String,
+    /// The file, as the model names it.
     pub path: String,
     /// The axes in the order the calls give them; `name` is the mapping's name.
     pub axes: Vec<Column>,
+    /// The tabulated quantity.
     pub value: Column,
     /// In SI.
     pub data: std::sync::Arc<shhs_runtime::map::Map>,
+    /// Where it was declared.
     pub span: Span,
 }
 
 /// A named expression of a controller.
 #[derive(Clone, Debug)]
 pub struct Signal {
+    /// Its flat name (`ems.demand`).
     pub name: String,
+    /// Its expression.
     pub value: Expr,
+    /// Its dimension.
     pub dim: Dim,
+    /// Where it was declared.
     pub span: Span,
 }
 
 /// A controller's own state: `state x = x0`, `der(x) = …`.
 #[derive(Clone, Debug)]
 pub struct State {
+    /// Its flat name.
     pub name: String,
+    /// x(0), an expression of parameters.
     pub initial: Expr,
+    /// dx/dt.
     pub derivative: Expr,
+    /// Its dimension.
     pub dim: Dim,
+    /// Where it was declared.
     pub span: Span,
 }
 
 /// An output (recorded) or an energy (∫ of its integrand, an extra state).
 #[derive(Clone, Debug)]
 pub struct Output {
+    /// Its name.
     pub name: String,
+    /// The value recorded, or the energy's integrand.
     pub value: Expr,
+    /// Its dimension.
     pub dim: Dim,
+    /// Where it was declared.
     pub span: Span,
 }
 
 /// The checked, flattened model.
 #[derive(Clone, Debug, Default)]
 pub struct BondGraph {
+    /// The model's name.
     pub name: String,
+    /// Every parameter, of the model and its instances.
     pub params: Vec<Param>,
+    /// Inputs (tables, functions of time).
     pub inputs: Vec<Input>,
+    /// Maps (`map … = table(…)`).
     pub maps: Vec<Map>,
+    /// Elements, instances' included, junctions last.
     pub elements: Vec<Element>,
+    /// Bonds, ports joined.
     pub bonds: Vec<Bond>,
+    /// Controllers' signals.
     pub signals: Vec<Signal>,
+    /// Controllers' states.
     pub states: Vec<State>,
+    /// What a run records.
     pub outputs: Vec<Output>,
     /// `dim` is that of the integral.
     pub energies: Vec<Output>,
@@ -368,6 +429,7 @@ pub struct BondGraph {
     pub designs: Vec<Design>,
     /// The roles of its quantities in design studies (`study(…)`), and its `limit`s.
     pub study: Option<Study>,
+    /// Its `limit` statements.
     pub limits: Vec<Limit>,
     /// Every `require` statement of the model and its instances.
     pub requirements: Vec<Requirement>,
@@ -391,9 +453,11 @@ pub struct Follow {
     pub demand: u32,
     /// The demand's range (SI): no root inside it means the powertrain saturates.
     pub lo: f64,
+    /// The demand's upper end (SI).
     pub hi: f64,
     /// C and I elements, by index.
     pub holding: Vec<u32>,
+    /// Where the statement was written.
     pub span: Span,
 }
 
@@ -416,9 +480,11 @@ pub struct Requirement {
     pub cond: Expr,
     /// The condition as written, and the author's reason, for messages.
     pub text: String,
+    /// The author's reason, if given.
     pub message: Option<String>,
     /// The scope's prefix (`acc.`), empty in the model.
     pub prefix: String,
+    /// Where it was written.
     pub span: Span,
     /// The instance statement in the model that brought it in.
     pub instance: Option<Span>,
@@ -430,11 +496,15 @@ pub struct Requirement {
 pub struct Design {
     /// Index in `params`; its value is a number (an independent parameter).
     pub param: u32,
+    /// Lower bound, SI.
     pub lo: f64,
+    /// Upper bound, SI.
     pub hi: f64,
+    /// The grid's step, SI.
     pub step: Option<f64>,
     /// The unit `min` was written in and its SI factor, for reports (`""`, 1: none).
     pub unit: (String, f64),
+    /// Where it was written.
     pub span: Span,
 }
 
@@ -445,11 +515,13 @@ pub struct Study {
     /// Energies (indices in `energies`): what the powertrain is given and what it
     /// delivers; η = delivered / supplied.
     pub supplied: Option<u32>,
+    /// What it delivers (index in `energies`).
     pub delivered: Option<u32>,
     /// An energy ∫(v_ref − v)² dt / (1 m/s) and the bound on the RMS it gives (m/s).
     pub trace: Option<(u32, f64)>,
     /// Outputs: the vehicle's speed and the speed it is to follow.
     pub speed: Option<u32>,
+    /// The speed it is to follow (index in `outputs`).
     pub reference: Option<u32>,
     /// The vehicle's mass, a parameter: what the backward evaluation reckons the speed
     /// lost while short with (`study(mass = m)`).
@@ -458,21 +530,27 @@ pub struct Study {
     pub added_mass: Option<AddedMass>,
     /// The precharge rule: parameter `.0` at most 0.9 × the lowest value of output `.1`.
     pub precharge: Option<(u32, u32)>,
+    /// Where `study(…)` was written.
     pub span: Span,
 }
 
 /// `mass = m, added_mass = 1.5 kg/L * V_a`: m grows by `rate` per unit of parameter `per`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AddedMass {
+    /// The mass parameter.
     pub mass: u32,
+    /// The parameter the mass grows with.
     pub per: u32,
+    /// Mass per unit of `per`, SI.
     pub rate: f64,
 }
 
 /// How a limit reads its output over a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Agg {
+    /// Its largest value over the run.
     Max,
+    /// Its smallest value.
     Min,
     /// Its value at the end.
     Final,
@@ -484,16 +562,20 @@ pub enum Agg {
 pub struct Limit {
     /// As written, for reports: `max(p_acc) <= 40 MPa`.
     pub text: String,
+    /// How the output is read.
     pub agg: Agg,
+    /// The output (index in `outputs`).
     pub output: u32,
     /// `<=` (an upper bound) or `>=`.
     pub upper: bool,
     /// SI.
     pub bound: f64,
+    /// Where it was written.
     pub span: Span,
 }
 
 impl BondGraph {
+    /// How many 0- and 1-junctions.
     pub fn junction_count(&self) -> usize {
         self.elements
             .iter()
@@ -509,6 +591,7 @@ impl BondGraph {
             + self.states.len()
             + self.energies.len()
     }
+    /// The index of the parameter called `name`.
     pub fn param_index(&self, name: &str) -> Option<usize> {
         self.params.iter().position(|p| p.name == name)
     }
@@ -516,6 +599,7 @@ impl BondGraph {
     pub fn show<'a>(&'a self, e: &'a Expr) -> Show<'a> {
         Show { g: self, e }
     }
+    /// The name a reference is written with.
     pub fn ref_name(&self, r: Ref) -> String {
         match r {
             Ref::Time => "t".into(),

@@ -11,9 +11,11 @@ use nalgebra::{DMatrix, DVector};
 pub struct SolveFailure {
     /// The unknown with the largest remaining step.
     pub unknown: String,
+    /// Newton iterations spent.
     pub iterations: usize,
 }
 
+/// The tree-walking interpreter of a [`StateSpace`]: the reference the generated code is held to.
 pub struct Interp {
     ss: StateSpace,
     parts: Partials,
@@ -26,6 +28,7 @@ pub struct Interp {
 const MAX_NEWTON: usize = 100;
 
 impl Interp {
+    /// An interpreter of `ss`.
     pub fn new(ss: &StateSpace) -> Interp {
         let mut ss = ss.clone();
         let parts = ss.partials(&[]);
@@ -48,6 +51,7 @@ impl Interp {
         }
     }
 
+    /// The state-space form it interprets.
     pub fn state_space(&self) -> &StateSpace {
         &self.ss
     }
@@ -233,6 +237,7 @@ impl Interp {
         }
     }
 
+    /// dx/dt at (t, x) with parameters `p` and inputs `u`, solving the run-time unknowns.
     pub fn rhs(
         &mut self,
         t: f64,

@@ -4,6 +4,8 @@
 //! The compiler does no I/O and never prints: files come through a [`source::Loader`],
 //! problems go out as [`diagnostic::Diagnostic`]s.
 
+#![warn(missing_docs)]
+
 /// Declares a fieldless enum, `ALL` (every variant, in the order written) and a method
 /// giving each variant's name, from one list, so that a new variant is in all three or in
 /// none (`diagnostic::Code`, `graph::Kind`).
@@ -16,13 +18,14 @@ macro_rules! named_enum {
         $(#[$meta])*
         #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
         $vis enum $ty {
-            $($(#[$doc])* $variant),*
+            $($(#[$doc])* #[doc = concat!("`", $name, "`")] $variant),*
         }
 
         impl $ty {
             /// Every variant, in the order written.
             pub const ALL: &'static [$ty] = &[$($ty::$variant),*];
 
+            /// Its name, as the language or a report writes it.
             pub fn $method(self) -> &'static str {
                 match self {
                     $($ty::$variant => $name),*
@@ -32,23 +35,37 @@ macro_rules! named_enum {
     };
 }
 
-pub mod ast;
-pub mod backward;
+// The stages (a model goes through syntax, resolve, backward, causality, equations, then
+// codegen or interp). The parser's and the resolver's forms are their own; each later
+// stage's form is public, with its `Display`.
+mod ast;
+mod backward;
 pub mod causality;
+pub mod codegen;
+pub mod equations;
+pub mod interp;
+mod resolve;
+mod syntax;
+// What the stages share and hand on.
 pub mod dag;
 pub mod diagnostic;
 pub mod dot;
-pub mod equations;
 pub mod expr;
 pub mod graph;
-pub mod interp;
-pub mod resolve;
 pub mod source;
-pub mod syntax;
 pub mod units;
 
+/// The name of the flow source the backward-facing evaluation adds on the followed
+/// junction, and the prefix of what it records (`follow.flow`).
+pub use backward::SOURCE as BACKWARD_SOURCE;
+pub use causality::Causality;
+pub use codegen::{CompileOptions, CompiledModel, Simulation};
 pub use diagnostic::{Diagnostic, Failure};
+pub use equations::StateSpace;
 pub use graph::BondGraph;
+pub use interp::Interp;
+/// Whether a `--quasi-static` pattern selects a storage by its name.
+pub use resolve::quasi_static::selects as selects_storage;
 pub use resolve::{Overrides, Resolved};
 pub use source::{Loader, MemoryLoader};
 
@@ -56,4 +73,3 @@ pub use source::{Loader, MemoryLoader};
 pub fn check(root: &str, loader: &dyn Loader, overrides: &Overrides) -> Result<Resolved, Failure> {
     resolve::resolve(root, loader, overrides)
 }
-pub mod codegen;

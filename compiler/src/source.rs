@@ -13,12 +13,16 @@ pub struct FileId(pub u32);
 /// A byte range in one source file. Synthesised nodes carry the span of what they came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Span {
+    /// The file.
     pub file: FileId,
+    /// Byte offset of the first byte.
     pub start: u32,
+    /// Byte offset past the last byte.
     pub end: u32,
 }
 
 impl Span {
+    /// The bytes `start..end` of `file`.
     pub fn new(file: FileId, start: usize, end: usize) -> Span {
         Span {
             file,
@@ -26,12 +30,15 @@ impl Span {
             end: end as u32,
         }
     }
+    /// Its length in bytes.
     pub fn len(&self) -> usize {
         (self.end - self.start) as usize
     }
+    /// Whether it covers no byte.
     pub fn is_empty(&self) -> bool {
         self.end == self.start
     }
+    /// From this span's start to `other`'s end.
     pub fn to(self, other: Span) -> Span {
         Span {
             file: self.file,
@@ -46,6 +53,7 @@ impl Span {
 pub struct SourceFile {
     /// The path as the user or the importing file wrote it, joined to the importer's folder.
     pub path: String,
+    /// Its text.
     pub text: Arc<str>,
 }
 
@@ -57,6 +65,7 @@ pub struct SourceMap {
 }
 
 impl SourceMap {
+    /// Adds a file; its id.
     pub fn add(&mut self, path: String, text: impl Into<Arc<str>>) -> FileId {
         self.files.push(SourceFile {
             path,
@@ -69,9 +78,11 @@ impl SourceMap {
         self.files.iter().map(|f| f.path.as_str())
     }
 
+    /// The file of `id`.
     pub fn get(&self, id: FileId) -> &SourceFile {
         &self.files[id.0 as usize]
     }
+    /// The id of the file read from `path`.
     pub fn find(&self, path: &str) -> Option<FileId> {
         self.files
             .iter()
@@ -100,8 +111,11 @@ impl SourceMap {
 
 /// A printable `path:line:col`.
 pub struct Location<'a> {
+    /// The file's path.
     pub path: &'a str,
+    /// 1-based line.
     pub line: usize,
+    /// 1-based column, in characters.
     pub col: usize,
 }
 
@@ -183,10 +197,12 @@ fn normalize(p: &std::path::Path) -> String {
 /// A loader over in-memory files, for tests and for the fuzzer.
 #[derive(Default)]
 pub struct MemoryLoader {
+    /// File texts by path.
     pub files: std::collections::BTreeMap<String, String>,
 }
 
 impl MemoryLoader {
+    /// Adds a file.
     pub fn with(mut self, path: &str, text: &str) -> Self {
         self.files.insert(path.to_string(), text.to_string());
         self

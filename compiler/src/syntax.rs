@@ -489,7 +489,6 @@ impl Lower<'_> {
     }
 
     fn component(&self, p: Pair<Rule>, is_model: bool) -> Result<Component, Diagnostic> {
-        let span = self.span(&p);
         let mut it = self.children(p);
         let name = self.ident(child(&mut it));
         let mut params = Vec::new();
@@ -518,7 +517,6 @@ impl Lower<'_> {
             is_model,
             params,
             body,
-            span,
         })
     }
 
@@ -602,7 +600,7 @@ impl Lower<'_> {
                         r => unreachable!("bond child {r:?}"),
                     }
                 }
-                Stmt::Bond(BondDecl { ends, arrows, span })
+                Stmt::Bond(BondDecl { ends, arrows })
             }
             Rule::input_decl => {
                 let name = self.ident(child(&mut it));
@@ -650,7 +648,7 @@ impl Lower<'_> {
                         r => unreachable!("controller statement {r:?}"),
                     });
                 }
-                Stmt::Controller(ControllerDecl { name, stmts, span })
+                Stmt::Controller(ControllerDecl { name, stmts })
             }
             Rule::initial_decl => {
                 let target = self.path(child(&mut it));

@@ -20,19 +20,24 @@ const SYMBOLS: [&str; 8] = ["m", "kg", "s", "A", "K", "mol", "cd", "rad"];
 const ANGLE: usize = 7;
 
 impl Dim {
+    /// Dimensionless.
     pub const NONE: Dim = Dim([0; 8]);
 
+    /// m^m kg^kg s^s A^a.
     pub const fn new(m: i8, kg: i8, s: i8, a: i8) -> Dim {
         Dim([m, kg, s, a, 0, 0, 0, 0])
     }
+    /// This dimension with `rad` powers of the angle.
     pub const fn with_angle(self, rad: i8) -> Dim {
         let mut d = self.0;
         d[ANGLE] = rad;
         Dim(d)
     }
+    /// The power of the angle.
     pub fn angle(self) -> i8 {
         self.0[ANGLE]
     }
+    /// The product's dimension.
     pub fn mul(self, o: Dim) -> Dim {
         let mut d = [0i8; 8];
         for (i, x) in d.iter_mut().enumerate() {
@@ -40,9 +45,11 @@ impl Dim {
         }
         Dim(d)
     }
+    /// The quotient's dimension.
     pub fn div(self, o: Dim) -> Dim {
         self.mul(o.powi(-1))
     }
+    /// The dimension of a power.
     pub fn powi(self, n: i32) -> Dim {
         let mut d = [0i8; 8];
         for (i, x) in d.iter_mut().enumerate() {
@@ -71,6 +78,7 @@ impl Dim {
     pub fn same_with_angle(self, o: Dim) -> bool {
         self.0 == o.0
     }
+    /// Whether it is dimensionless.
     pub fn is_none(self) -> bool {
         self.same(Dim::NONE)
     }
@@ -185,7 +193,9 @@ impl fmt::Display for Dim {
 /// A factor to SI and a dimension.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Unit {
+    /// Multiplies a value in this unit into SI.
     pub factor: f64,
+    /// Its dimension.
     pub dim: Dim,
 }
 

@@ -48,7 +48,9 @@ pub type RawFn =
 #[derive(Clone, Copy)]
 pub struct Function {
     raw: RawFn,
+    /// The lengths of the argument arrays it reads.
     pub lens: Lens,
+    /// How many values it writes.
     pub outputs: usize,
     /// Some results are constant zeros the code does not store: `call` fills them.
     zeros: bool,
@@ -57,9 +59,13 @@ pub struct Function {
 /// How many values each argument array holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Lens {
+    /// States.
     pub x: usize,
+    /// Parameters (independent ones, then `derived`).
     pub p: usize,
+    /// Table inputs' values at the current time.
     pub u: usize,
+    /// Run-time unknowns.
     pub z: usize,
     /// Parameter-only sub-expressions stored after the parameters in `p`.
     pub derived: usize,

@@ -25,6 +25,7 @@ use cranelift_module::{Linkage, Module};
 use std::collections::HashMap;
 use std::fmt;
 
+/// What to compile besides the model's own functions.
 #[derive(Clone, Debug, Default)]
 pub struct CompileOptions {
     /// Also compile ∂f/∂p, ∂r/∂p and ∂x(0)/∂p for these parameters (indices into
@@ -54,11 +55,15 @@ pub struct Functions {
     pub rhs: Function,
     /// ∂f/∂x (nx×nx), ∂f/∂z (nx×nz), ∂r/∂x (nz×nx), ∂r/∂z (nz×nz).
     pub dfdx: Function,
+    /// ∂f/∂z, when the model has run-time unknowns.
     pub dfdz: Option<Function>,
+    /// ∂r/∂x.
     pub drdx: Option<Function>,
+    /// ∂r/∂z.
     pub drdz: Option<Function>,
     /// Per run-time block (`StateSpace::blocks`), what its Newton iteration evaluates.
     pub blocks: Vec<BlockFunctions>,
+    /// The outputs (`StateSpace::outputs`).
     pub outputs: Function,
     /// Initial states from parameters.
     pub initial: Function,
@@ -67,7 +72,9 @@ pub struct Functions {
     /// ∂f/∂p (nx×k), ∂r/∂p (nz×k) and ∂x(0)/∂p (nx×k) for the k parameters of
     /// `CompileOptions::sensitivities`.
     pub dfdp: Option<Function>,
+    /// ∂r/∂p.
     pub drdp: Option<Function>,
+    /// ∂x(0)/∂p.
     pub dx0dp: Option<Function>,
     /// `CompileOptions::sensitivities`: the parameters of those columns.
     pub sensitivities: Vec<usize>,
@@ -80,13 +87,17 @@ pub struct Functions {
 /// work the two have in common (a valve law's exponential and its derivative's).
 #[derive(Clone, Copy)]
 pub struct BlockFunctions {
+    /// r(z) alone, for the line search.
     pub residuals: Function,
+    /// r(z) and ∂r/∂z, for a Newton step.
     pub system: Function,
 }
 
 /// A model compiled to native code. Owns the JIT module, so its functions stay valid.
 pub struct CompiledModel {
+    /// The state-space form it was compiled from.
     pub ss: StateSpace,
+    /// Its compiled functions.
     pub fns: Functions,
     /// How many of the last states are quadratures: no derivative and no residual reads
     /// them (energies, as a rule), so their Jacobian columns are zero
@@ -127,6 +138,7 @@ impl Out {
 }
 
 impl CompiledModel {
+    /// Compile `ss` to native code: every function of [`Functions`], the sensitivities asked for in `opts`.
     pub fn new(ss: &StateSpace, opts: &CompileOptions) -> Result<CompiledModel, CodegenError> {
         let err = |e: &dyn fmt::Display| CodegenError(e.to_string());
         let mut ss = ss.clone();
@@ -279,6 +291,7 @@ impl CompiledModel {
         })
     }
 
+    /// The lengths every function of the model is compiled for.
     pub fn lens(&self) -> Lens {
         self.fns.rhs.lens
     }

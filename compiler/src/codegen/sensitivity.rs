@@ -14,7 +14,9 @@
 use super::Simulation;
 use shhs_runtime::{RhsError, System};
 
+/// A simulation with its scaled forward sensitivities p_j·∂x/∂p_j integrated beside its states (the module explains).
 pub struct Sensitivity<'s, 'm> {
+    /// The simulation whose states it follows.
     pub sim: &'s mut Simulation<'m>,
     n: usize,
     /// The parameters' values at which s_j is scaled.

@@ -12,7 +12,9 @@ use demand::Trial;
 /// beyond its ends.
 #[derive(Clone, Debug, Default)]
 pub struct Series {
+    /// The sample times, increasing.
     pub times: Vec<f64>,
+    /// The values at `times`.
     pub values: Vec<f64>,
 }
 
@@ -62,7 +64,9 @@ impl Series {
 
 const MAX_NEWTON: usize = 100;
 
+/// A compiled model with one parameter set and its inputs: a `System` the integrators run.
 pub struct Simulation<'m> {
+    /// The model it runs.
     pub model: &'m CompiledModel,
     /// Parameters in `StateSpace::params` order, then their derived values: change them
     /// only through `set`/`set_params`, which keep the two in step.

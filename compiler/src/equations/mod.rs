@@ -33,25 +33,44 @@ use std::fmt;
 #[derive(Clone, Debug, PartialEq)]
 pub enum StateKind {
     /// q of a C in integral causality.
-    Displacement { element: u32 },
+    Displacement {
+        /// The C (index in `BondGraph::elements`).
+        element: u32,
+    },
     /// p of an I in integral causality.
-    Momentum { element: u32 },
+    Momentum {
+        /// The I.
+        element: u32,
+    },
     /// A controller's own state.
-    Controller { index: u32 },
+    Controller {
+        /// Index in `BondGraph::states`.
+        index: u32,
+    },
     /// An energy: the integral of its integrand.
-    Energy { index: u32 },
+    Energy {
+        /// Index in `BondGraph::energies`.
+        index: u32,
+    },
     /// The energy audit: the energy that has flowed into a one-port element (a source's
     /// is negative while it delivers). Over all one-ports these sum to zero, because
     /// junctions and two-ports conserve power.
-    Audit { element: u32 },
+    Audit {
+        /// The one-port.
+        element: u32,
+    },
 }
 
+/// A state of the state-space form.
 #[derive(Clone, Debug)]
 pub struct StateInfo {
+    /// Its name (`line.oil.q`, `E_in`).
     pub name: String,
+    /// What it is.
     pub kind: StateKind,
     /// In words: "oil volume stored in line.oil".
     pub meaning: String,
+    /// Its dimension.
     pub dim: Dim,
     /// An expression of parameters.
     pub initial: Id,
@@ -61,20 +80,30 @@ pub struct StateInfo {
 /// by expressions of others are inlined, so sensitivities reach through them.
 #[derive(Clone, Debug)]
 pub struct ParamInfo {
+    /// Its flat name.
     pub name: String,
+    /// Its value in the model, SI.
     pub value: f64,
+    /// Its dimension.
     pub dim: Dim,
 }
 
 /// One column of a table input.
 #[derive(Clone, Debug)]
 pub struct InputInfo {
+    /// Its name in expressions (`cycle.speed`).
     pub name: String,
+    /// The table's file, as the model names it.
     pub path: String,
+    /// The time column's header.
     pub time_column: String,
+    /// Multiplies the time column into seconds.
     pub time_factor: f64,
+    /// The column's header.
     pub column: String,
+    /// Multiplies the column into SI.
     pub factor: f64,
+    /// Its dimension.
     pub dim: Dim,
     /// The column's time derivative (the slope of its linear interpolant, constant
     /// between samples), not its value: what an inertia in derivative causality needs
@@ -85,7 +114,9 @@ pub struct InputInfo {
 /// An algebraic unknown left to the run-time Newton iteration.
 #[derive(Clone, Debug)]
 pub struct UnknownInfo {
+    /// Its name (`mp.leak.f`).
     pub name: String,
+    /// Its dimension, `None` where any fits.
     pub dim: Option<Dim>,
     /// Zero when the unknown has its value.
     pub residual: Id,
@@ -94,6 +125,7 @@ pub struct UnknownInfo {
 /// Unknowns solved together, in order.
 #[derive(Clone, Debug)]
 pub struct Block {
+    /// Its unknowns (indices in `StateSpace::unknowns`).
     pub unknowns: Vec<u32>,
     /// Affine in its unknowns: one Newton step solves it.
     pub linear: bool,
@@ -108,7 +140,10 @@ pub enum LoopSolution {
     /// Linear, solved symbolically when the equations were derived.
     Symbolic,
     /// Solved by a Newton iteration inside the right-hand side.
-    Newton { linear: bool },
+    Newton {
+        /// Every block of it is affine in its unknowns.
+        linear: bool,
+    },
 }
 
 /// A zero-order causal loop, for the listing.
@@ -128,37 +163,55 @@ pub struct LoopInfo {
 /// A storage in derivative causality, eliminated: it has no state of its own.
 #[derive(Clone, Debug)]
 pub struct EliminatedInfo {
+    /// The storage.
     pub element: u32,
     /// The integral storages it is coupled to.
     pub coupled: Vec<String>,
+    /// Its effort.
     pub effort: Id,
+    /// Its flow.
     pub flow: Id,
 }
 
+/// An output of the state-space form.
 #[derive(Clone, Debug)]
 pub struct OutputInfo {
+    /// Its name.
     pub name: String,
+    /// Its value.
     pub value: Id,
+    /// Its dimension.
     pub dim: Dim,
 }
 
 /// The state-space form of a model: what the code generator and the interpreter run.
 #[derive(Clone)]
 pub struct StateSpace {
+    /// The model's name.
     pub name: String,
+    /// The graph it was derived from.
     pub graph: BondGraph,
+    /// The graph's causality.
     pub causality: Causality,
+    /// Every expression, as one DAG.
     pub dag: Dag,
+    /// The independent parameters, in the order the generated code reads them.
     pub params: Vec<ParamInfo>,
+    /// The table columns, in the order the generated code reads them.
     pub inputs: Vec<InputInfo>,
+    /// The states.
     pub states: Vec<StateInfo>,
     /// `dxdt[i]` is the derivative of `states[i]`.
     pub dxdt: Vec<Id>,
+    /// The run-time unknowns.
     pub unknowns: Vec<UnknownInfo>,
     /// The run-time unknowns in the order they are solved.
     pub blocks: Vec<Block>,
+    /// The outputs.
     pub outputs: Vec<OutputInfo>,
+    /// Its zero-order causal loops.
     pub loops: Vec<LoopInfo>,
+    /// The storages in derivative causality.
     pub eliminated: Vec<EliminatedInfo>,
     /// Storages held in equilibrium (elements): their stored quantity is a run-time
     /// unknown with the state's derivative as its residual.
@@ -180,8 +233,11 @@ pub struct Partials {
     /// ∂f/∂z, ∂r/∂x, ∂r/∂z, ∂r/∂p: the run-time unknowns' part, combined by the implicit
     /// function theorem: dz/dx = -(∂r/∂z)⁻¹ ∂r/∂x.
     pub dfdz: Sparse,
+    /// ∂r/∂x.
     pub drdx: Sparse,
+    /// ∂r/∂z.
     pub drdz: Sparse,
+    /// ∂r/∂p.
     pub drdp: Sparse,
 }
 
@@ -189,7 +245,9 @@ pub struct Partials {
 /// column-major order: a model of n states has a Jacobian of a few n entries, not n².
 #[derive(Clone, Debug)]
 pub struct Sparse {
+    /// How many rows.
     pub rows: usize,
+    /// How many columns.
     pub cols: usize,
     /// The constant zero, what every entry not held is.
     pub zero: Id,
@@ -217,6 +275,7 @@ impl Sparse {
             entries,
         }
     }
+    /// The entry (i, j).
     pub fn get(&self, i: usize, j: usize) -> Id {
         let key = (j as u32, i as u32);
         match self.entries.binary_search_by(|&(r, c, _)| (c, r).cmp(&key)) {
@@ -230,6 +289,7 @@ impl Sparse {
             .iter()
             .map(|&(i, j, e)| (i as usize, j as usize, e))
     }
+    /// Whether column `j` holds no entry.
     pub fn column_is_zero(&self, j: usize) -> bool {
         let j = j as u32;
         let k = self.entries.partition_point(|&(_, c, _)| c < j);
@@ -267,6 +327,7 @@ impl StateSpace {
         }
     }
 
+    /// Node `id` as an expression with the model's names.
     pub fn show(&self, id: Id) -> String {
         let names = |n: Node| self.leaf_name(n);
         self.dag.show(id, &names).to_string()
@@ -321,6 +382,7 @@ impl StateSpace {
         out
     }
 
+    /// The index of the independent parameter called `name`.
     pub fn param_index(&self, name: &str) -> Option<usize> {
         self.params.iter().position(|p| p.name == name)
     }

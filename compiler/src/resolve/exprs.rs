@@ -156,13 +156,13 @@ impl<'a> Resolver<'a> {
             return self.map_call(m, name, args, span, ctx);
         }
         let Some(f) = Func::from_name(&name.name) else {
-            let names = Func::ALL.map(|f| f.name());
+            let names: Vec<&str> = Func::ALL.iter().map(|f| f.name()).collect();
             let mut d = Diagnostic::new(
                 Code::UnknownName,
                 format!("unknown function `{}`", name.name),
             )
             .label(name.span, "not a built-in function");
-            d = match crate::diagnostic::did_you_mean(&name.name, names) {
+            d = match crate::diagnostic::did_you_mean(&name.name, names.iter().copied()) {
                 Some(s) => d.help(format!("did you mean `{s}`?")),
                 None => d.help(format!("the functions are {}", names.join(", "))),
             };

@@ -13,11 +13,9 @@ mod follow;
 mod laws;
 mod load;
 mod maps;
-mod quasi_static;
+pub(crate) mod quasi_static;
 mod require;
 mod study;
-
-pub use quasi_static::selects as selects_storage;
 
 use crate::ast;
 use crate::diagnostic::{Code, Diagnostic, Failure};
@@ -59,7 +57,9 @@ impl Overrides {
 
 /// A checked model and the sources its spans point into.
 pub struct Resolved {
+    /// The checked, flattened model.
     pub graph: BondGraph,
+    /// Every file read, for diagnostics later stages report.
     pub sources: SourceMap,
 }
 
