@@ -1152,7 +1152,7 @@ fn a_parameter_exponent_on_a_quantity_with_a_unit_is_a_compile_time_number() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("drag"), "{err}");
     // n is no parameter of the compiled model, and a run that sets it is told why.
-    let ss = crate::equations::state_space("tests/models/quadratic-drag.shhs");
+    let ss = crate::models::state_space("tests/models/quadratic-drag.shhs");
     assert!(ss.params.iter().all(|p| p.name != "n"));
     assert!(ss.params.iter().any(|p| p.name == "c"));
     let why = shhs::simulate::not_settable(&ss, "n");

@@ -1,7 +1,7 @@
 //! Design studies: forward sensitivities against closed forms and differences, the
 //! optimiser, and sweeps that shard, merge and resume into the bytes of one run.
 
-use crate::equations::{state_space, state_space_with};
+use crate::models::{state_space, state_space_with};
 use crate::{shhs, temp};
 use shhs::design::problem::{Problem, Spec};
 use shhs::design::Evaluator;

@@ -1,6 +1,6 @@
 //! The component library: each component's small model against its known answer.
 
-use crate::equations::state_space;
+use crate::models::state_space;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
 use shhs_runtime::{integrate, Method, Options};
 

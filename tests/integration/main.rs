@@ -1,16 +1,17 @@
-//! The one integration-test binary of `shhs`.
+//! The one integration-test binary of `shhs`. The compiler's own suites (front end,
+//! causality, equations) are `shhs-compiler`'s, in `compiler/tests/suite`.
 
 mod api;
 mod backward;
 mod cli;
 mod cycles;
 mod design;
-mod equations;
 mod fmu;
-mod frontend;
 mod fuzz;
 mod library;
+mod models;
 mod mutate;
+mod scale;
 mod simulate;
 
 /// Every `.shhs` file directly in `dir`, sorted.

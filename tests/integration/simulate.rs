@@ -1,7 +1,7 @@
 //! Native code and integration: the JIT against the reference interpreter, and
 //! simulations against closed-form solutions.
 
-use crate::equations::{state_space, state_space_with, Rng};
+use crate::models::{state_space, state_space_with, Rng};
 use crate::shhs_files;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
 use shhs_compiler::interp::Interp;
