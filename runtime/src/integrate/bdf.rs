@@ -1,19 +1,22 @@
-//! diffsol's variable-order BDF (`Method::Bdf`) behind the same driver contract as our
-//! one-step methods: it lands on every stop (table samples, the output grid, the end)
-//! with `set_stop_time`; it locates the zero crossings of `System::conditions` with
-//! diffsol's root finding, pins the state there, steps across the jump by a step too short
-//! to see it and restarts the method (the multistep history does not survive a jump); it
-//! reports step-size underflow, a failed right-hand side and a sliding mode (`Chattering`)
-//! with the time and keeps the last accepted state in `x`.
+//! diffsol's variable-order BDF (`Method::Bdf`) under the one driver (`driver::drive`):
+//! a proposed step is one of diffsol's internal steps, landing on every stop with
+//! `set_stop_time`; a step cut at an event moves the solver back along its interpolant
+//! (`state_mut_back`), and after the jump the solver starts again from the new point at
+//! order one (the multistep history does not survive a jump).
 //!
 //! At a table sample the input's slope changes, not its value: the history is kept
 //! there (restarting BDF at every sample of a 1 Hz cycle would hold it at order one), and
 //! its error test sees the kink.
 
-use super::{changed, Failure, FailureKind, Options, Stats};
+use super::driver::{drive, Halt, Proposal, Steps};
+use super::{Failure, FailureKind, Options, Stats};
 use crate::system::{RhsError, System};
-use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason};
+use diffsol::{
+    NalgebraLU, NalgebraMat, NalgebraVec, OdeBuilder, OdeEquations, OdeSolverMethod,
+    OdeSolverStopReason, Op,
+};
 use std::cell::RefCell;
+use std::marker::PhantomData;
 
 type M = NalgebraMat<f64>;
 type LS = NalgebraLU<f64>;
@@ -108,25 +111,17 @@ impl Shared<'_> {
     }
 }
 
+/// Integrate `sys` from (t0, x) through the stops with BDF.
 pub(crate) fn integrate(
     sys: &mut dyn System,
     t0: f64,
-    t1: f64,
     x: &mut [f64],
     o: &Options,
+    stops: (&[f64], &[f64]),
     observe: &mut dyn FnMut(f64, &[f64]),
 ) -> Result<Stats, Failure> {
     let n = x.len();
     let nc = sys.conditions_len();
-    let mut stats = Stats::default();
-    let fail = |kind, t, state, stats| {
-        Err(Failure {
-            kind,
-            t,
-            state,
-            stats,
-        })
-    };
     // Every state the model reads is BDF's, under error control (`System::tolerance_scale`
     // is not read): left out, the energies no longer held BDF's steps short, and the
     // flagship's lowest line pressure came out 1.3 bar too low in a sweep (Rodas4: within
@@ -140,23 +135,14 @@ pub(crate) fn integrate(
         (kept, quad) = ((0..n).collect(), Vec::new());
     }
     let (m, nq) = (kept.len(), quad.len());
-    let (stops, grid) = super::stops(sys, t0, t1, o);
-    if t1 <= t0 {
-        // A span of no time (a cycle of one sample): the start is the result, as with the
-        // one-step methods; diffsol refuses a stop at its current time.
-        observe(t0, x);
-        return Ok(stats);
-    }
-    if n == 0 {
-        // Nothing to integrate (diffsol's solvers need a state).
-        observe(t0, x);
-        for &stop in &stops {
-            if o.every.is_some() || stop == t1 {
-                observe(stop, x);
-            }
-        }
-        return Ok(stats);
-    }
+    let fail = |kind, stats| {
+        Err(Failure {
+            kind,
+            t: t0,
+            state: None,
+            stats,
+        })
+    };
 
     // The quadratures' values at the start: diffsol's integrals start from 0.
     let q0: Vec<f64> = quad.iter().map(|&i| x[i]).collect();
@@ -193,20 +179,6 @@ pub(crate) fn integrate(
     let out_jac = |y: &[f64], _p: &[f64], t: f64, v: &[f64], out: &mut [f64]| {
         shared.borrow_mut().jacobian_times(t, y, v, out, Part::Quad);
     };
-    // diffsol wants at least one root function when roots are given: a constant one
-    // for a model without switches.
-    let roots = |y: &[f64], _p: &[f64], t: f64, g: &mut [f64]| {
-        if nc == 0 {
-            g[0] = 1.0;
-            return;
-        }
-        let mut s = shared.borrow_mut();
-        let s = &mut *s;
-        s.scatter(y);
-        if let Err(e) = s.sys.conditions(t, &s.full, g) {
-            s.error.get_or_insert(e);
-        }
-    };
     let builder = OdeBuilder::<M>::new()
         .t0(t0)
         .rtol(o.rtol)
@@ -216,204 +188,273 @@ pub(crate) fn integrate(
             move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&y0),
             m,
         )
-        .root(roots, nc.max(1))
         .out_implicit(out, out_jac, nq.max(1))
         .integrate_out(nq > 0);
     let problem = match builder.build() {
         Ok(p) => p,
-        Err(e) => return fail(diffsol_failure(&e), t0, None, stats),
+        Err(e) => return fail(diffsol_failure(&e), Stats::default()),
     };
     let mut solver = match problem.bdf::<LS>() {
         Ok(s) => s,
         Err(e) => {
             let s = shared.borrow();
-            stats.rhs = s.rhs;
+            let stats = Stats {
+                rhs: s.rhs,
+                ..Stats::default()
+            };
             let kind = s
                 .error
                 .clone()
                 .map_or_else(|| diffsol_failure(&e), FailureKind::Rhs);
-            return fail(kind, t0, None, stats);
+            return fail(kind, stats);
         }
     };
     // Beyond the steps the stops force, as for the one-step methods.
     *diffsol::OdeSolverConfig::as_base_mut(solver.config_mut()).maximum_number_timesteps =
-        o.max_steps.saturating_add(stops.len());
-    observe(t0, x);
-
-    let mut g0 = vec![0.0; nc];
-    let mut g1 = vec![0.0; nc];
-    let mut ya = vec![0.0; n];
-    let mut fa = vec![0.0; n];
-    let mut chatter = 0usize;
-    let mut last_event = f64::NEG_INFINITY;
-    let mut gi = 0;
-    // One solver for the whole run (a restart resets its state, not its statistics,
-    // which are cumulative): its counts are the run's.
-    let count = |solver: &diffsol::Bdf<'_, _, LS>, st: &mut Stats| {
-        let d = solver.get_statistics();
-        st.steps = d.number_of_steps;
-        st.rejected = d.number_of_error_test_failures + d.number_of_nonlinear_solver_fails;
-        st.factorizations = d.number_of_linear_solver_setups;
+        o.max_steps.saturating_add(stops.0.len());
+    let mut run = Run {
+        solver,
+        shared: &shared,
+        kept,
+        quad,
+        q0,
+        nc,
+        o,
+        stop: None,
+        h: 0.0,
+        seen: Stats::default(),
+        fa: vec![0.0; n],
+        fa_at: f64::NAN,
+        eqn: equations_of(&problem),
     };
-    for &stop in &stops {
-        if let Err(e) = solver.set_stop_time(stop) {
-            count(&solver, &mut stats);
-            return fail(diffsol_failure(&e), solver.state().t, None, stats);
+    drive(&mut run, t0, x, o, stops, observe)
+}
+
+/// The problem's equation type, which its closures leave unnamed.
+fn equations_of<Eqn>(_: &diffsol::OdeSolverProblem<Eqn>) -> PhantomData<&Eqn>
+where
+    Eqn: OdeEquations,
+{
+    PhantomData
+}
+
+/// One BDF run under the driver: the solver, its system, and what the driver's calls
+/// carry from one to the next.
+struct Run<'r, 's, 'a, Eqn, S>
+where
+    Eqn: OdeEquations + 'a,
+{
+    solver: S,
+    shared: &'r RefCell<Shared<'s>>,
+    kept: Vec<usize>,
+    quad: Vec<usize>,
+    q0: Vec<f64>,
+    nc: usize,
+    o: &'r Options,
+    /// The stop the solver was last told to land on; `None` after a restart.
+    stop: Option<f64>,
+    /// The length of the proposed step.
+    h: f64,
+    /// diffsol's and the closures' counts when last read (they are cumulative).
+    seen: Stats,
+    /// The derivative at `fa_at`, for the jump across an event.
+    fa: Vec<f64>,
+    fa_at: f64,
+    eqn: PhantomData<&'a Eqn>,
+}
+
+impl<'a, Eqn, S> Run<'_, '_, 'a, Eqn, S>
+where
+    Eqn: OdeEquations + Op<T = f64, V = NalgebraVec<f64>> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    /// Add what diffsol and the closures did since they were last read.
+    fn count(&mut self, st: &mut Stats) {
+        let d = self.solver.get_statistics();
+        let s = self.shared.borrow();
+        let now = Stats {
+            steps: d.number_of_steps,
+            rejected: d.number_of_error_test_failures + d.number_of_nonlinear_solver_fails,
+            factorizations: d.number_of_linear_solver_setups,
+            rhs: s.rhs,
+            jacobians: s.jacobians,
+            events: 0,
+        };
+        st.steps += now.steps - self.seen.steps;
+        st.rejected += now.rejected - self.seen.rejected;
+        st.factorizations += now.factorizations - self.seen.factorizations;
+        st.rhs += now.rhs - self.seen.rhs;
+        st.jacobians += now.jacobians - self.seen.jacobians;
+        self.seen = now;
+    }
+
+    /// The system's state at the solver's current point into `y`.
+    fn take(&self, y: &mut [f64]) {
+        take(&self.solver.state(), &self.kept, &self.quad, &self.q0, y);
+    }
+}
+
+impl<'a, Eqn, S> Steps for Run<'_, '_, 'a, Eqn, S>
+where
+    Eqn: OdeEquations + Op<T = f64, V = NalgebraVec<f64>> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    fn conditions(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), RhsError> {
+        self.shared.borrow_mut().sys.conditions(t, x, g)
+    }
+
+    fn conditions_len(&self) -> usize {
+        self.nc
+    }
+
+    fn locates_events(&self) -> bool {
+        true
+    }
+
+    fn start(&mut self, _t: f64, _x: &[f64], _stats: &mut Stats) -> Result<(), Halt> {
+        // The solver began at (t0, x) when it was built.
+        Ok(())
+    }
+
+    fn propose(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        stop: f64,
+        end: &mut [f64],
+        stats: &mut Stats,
+    ) -> Result<Proposal, Halt> {
+        if self.stop != Some(stop) {
+            if let Err(e) = self.solver.set_stop_time(stop) {
+                self.count(stats);
+                return Err(Halt::new(diffsol_failure(&e), t, None));
+            }
+            self.stop = Some(stop);
         }
-        loop {
-            let t_prev = solver.state().t;
-            // diffsol is not ours: a panic inside it becomes a failure, not an abort.
-            let reason = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| solver.step()))
-                .unwrap_or_else(|_| {
-                    Err(diffsol::error::DiffsolError::Other(
-                        "diffsol BDF failed internally (a panic)".into(),
-                    ))
-                });
-            let (t_now, failed) = {
-                let s = shared.borrow();
-                stats.rhs = s.rhs;
-                stats.jacobians = s.jacobians;
-                (solver.state().t, s.error.clone())
-            };
-            count(&solver, &mut stats);
-            let reason = match reason {
-                Ok(r) => r,
-                Err(e) => {
-                    // A law that gave NaN is named as such, not as the step-size collapse
-                    // it caused.
-                    if let (None, Some((t, i))) = (&failed, shared.borrow().nan) {
-                        return fail(FailureKind::NonFinite, t, Some(i), stats);
+        // diffsol is not ours: a panic inside it becomes a failure, not an abort.
+        let solver = &mut self.solver;
+        let reason = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| solver.step()))
+            .unwrap_or_else(|_| {
+                Err(diffsol::error::DiffsolError::Other(
+                    "diffsol BDF failed internally (a panic)".into(),
+                ))
+            });
+        self.count(stats);
+        let t_now = self.solver.state().t;
+        let failed = self.shared.borrow_mut().error.take();
+        match reason {
+            Ok(reason) => {
+                self.shared.borrow_mut().nan = None;
+                self.take(end);
+                let t_end = match reason {
+                    OdeSolverStopReason::TstopReached => stop,
+                    OdeSolverStopReason::InternalTimestep | OdeSolverStopReason::RootFound(..) => {
+                        t_now
                     }
-                    let state = blame(&mut *shared.borrow_mut().sys, t_now, x, o, &kept);
-                    let kind = failed.map_or_else(|| diffsol_failure(&e), FailureKind::Rhs);
-                    return fail(kind, t_now, state, stats);
+                };
+                self.h = t_end - t;
+                Ok(Proposal {
+                    t: t_end,
+                    h: self.h,
+                })
+            }
+            Err(e) => {
+                // A law that gave NaN is named as such, not as the step-size collapse it
+                // caused.
+                if let (None, Some((t, i))) = (&failed, self.shared.borrow().nan) {
+                    return Err(Halt::new(FailureKind::NonFinite, t, Some(i)));
                 }
-            };
-            shared.borrow_mut().nan = None;
-            match reason {
-                OdeSolverStopReason::InternalTimestep => {
-                    take(&solver.state(), &kept, &quad, &q0, x);
-                    if o.every.is_none() {
-                        observe(t_now, x);
-                    }
-                }
-                OdeSolverStopReason::TstopReached => {
-                    take(&solver.state(), &kept, &quad, &q0, x);
-                    break;
-                }
-                OdeSolverStopReason::RootFound(t_root, _) => {
-                    if nc == 0 {
-                        continue;
-                    }
-                    // Bisect the step's interpolant for the crossing to rounding (diffsol
-                    // stops at its own tolerance), pin the state just before it, then step
-                    // across by a step too short to see the jump (lengthened while rounding
-                    // leaves the condition where it was), and restart there.
-                    let cond = |t: f64, y: &mut [f64], g: &mut [f64]| -> bool {
-                        let Ok(v) = solver.interpolate(t) else {
-                            return false;
-                        };
-                        read(&v, &kept, y);
-                        shared.borrow_mut().sys.conditions(t, y, g).is_ok()
-                    };
-                    let (mut lo, mut hi) = (t_prev, t_now.min(t_root.max(t_prev)));
-                    if !cond(lo, &mut ya, &mut g0) {
-                        return fail(
-                            diffsol_failure(&diffsol::error::DiffsolError::Other(
-                                "the root could not be bisected".into(),
-                            )),
-                            t_now,
-                            None,
-                            stats,
-                        );
-                    }
-                    if !(cond(hi, &mut ya, &mut g1) && changed(&g0, &g1)) {
-                        hi = t_now;
-                    }
-                    let resolution = 8.0 * f64::EPSILON * t_now.abs().max(1.0);
-                    while hi - lo > resolution {
-                        let mid = 0.5 * (lo + hi);
-                        if cond(mid, &mut ya, &mut g1) && !changed(&g0, &g1) {
-                            lo = mid;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    if let Err(e) = solver.state_mut_back(lo) {
-                        return fail(diffsol_failure(&e), t_now, None, stats);
-                    }
-                    take(&solver.state(), &kept, &quad, &q0, x);
-                    let t = lo;
-                    {
-                        let mut s = shared.borrow_mut();
-                        let before = s.sys.conditions(t, x, &mut g0);
-                        if let Err(e) = before.and_then(|()| s.sys.rhs(t, x, &mut fa)) {
-                            return fail(FailureKind::Rhs(e), t, None, stats);
-                        }
-                    }
-                    let mut across = 8.0 * f64::EPSILON * t.abs().max(1.0);
-                    for _ in 0..8 {
-                        for i in 0..n {
-                            ya[i] = x[i] + across * fa[i];
-                        }
-                        let mut s = shared.borrow_mut();
-                        let ok = s.sys.conditions(t + across, &ya, &mut g1).is_ok();
-                        if !ok || changed(&g0, &g1) {
-                            break;
-                        }
-                        across *= 4.0;
-                    }
-                    let t = t + across;
-                    x.copy_from_slice(&ya);
-                    stats.events += 1;
-                    chatter = if t - last_event < 1e-6 * t.abs().max(1.0) {
-                        chatter + 1
-                    } else {
-                        0
-                    };
-                    last_event = t;
-                    if chatter >= 8 {
-                        let k = (0..nc)
-                            .find(|&k| changed(&g0[k..k + 1], &g1[k..k + 1]))
-                            .unwrap_or(0);
-                        return fail(FailureKind::Chattering(k), t, None, stats);
-                    }
-                    if o.every.is_none() {
-                        observe(t, x);
-                    }
-                    // The solver from (t, x): order one, its history after the jump.
-                    {
-                        let mut s = shared.borrow_mut();
-                        if let Err(e) = s.sys.rhs(t, x, &mut fa) {
-                            return fail(FailureKind::Rhs(e), t, None, stats);
-                        }
-                    }
-                    {
-                        let st = solver.state_mut();
-                        *st.t = t;
-                        write(st.y, &kept, x, None);
-                        write(st.dy, &kept, &fa, None);
-                        write(st.g, &quad, x, Some(&q0));
-                        write(st.dg, &quad, &fa, None);
-                    }
-                    if t >= stop {
-                        break;
-                    }
-                    if let Err(e) = solver.set_stop_time(stop) {
-                        return fail(diffsol_failure(&e), t, None, stats);
-                    }
-                }
+                let state = blame(
+                    &mut *self.shared.borrow_mut().sys,
+                    t_now,
+                    x,
+                    self.o,
+                    &self.kept,
+                );
+                let kind = failed.map_or_else(|| diffsol_failure(&e), FailureKind::Rhs);
+                Err(Halt::new(kind, t_now, state))
             }
         }
-        let on_grid = gi < grid.len() && (grid[gi] - stop).abs() <= 1e-12 * stop.abs().max(1.0);
-        if on_grid {
-            gi += 1;
-        }
-        if on_grid || o.every.is_none() || stop == t1 {
-            observe(stop, x);
-        }
     }
-    Ok(stats)
+
+    fn accept(&mut self, _stats: &mut Stats) -> bool {
+        // diffsol took the step, its error test passed, when it proposed it.
+        true
+    }
+
+    fn within(&mut self, t: f64, x: &[f64], theta: f64, y: &mut [f64], _stats: &mut Stats) -> bool {
+        let Ok(v) = self.solver.interpolate(t + theta * self.h) else {
+            return false;
+        };
+        y.copy_from_slice(x);
+        read(&v, &self.kept, y);
+        true
+    }
+
+    fn cut(
+        &mut self,
+        t: f64,
+        _x: &[f64],
+        theta: f64,
+        y: &mut [f64],
+        stats: &mut Stats,
+    ) -> Result<bool, Halt> {
+        if let Err(e) = self.solver.state_mut_back(t + theta * self.h) {
+            self.count(stats);
+            return Err(Halt::new(diffsol_failure(&e), t + self.h, None));
+        }
+        self.take(y);
+        Ok(true)
+    }
+
+    fn jump(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        dt: f64,
+        y: &mut [f64],
+        _stats: &mut Stats,
+    ) -> Result<(), Halt> {
+        // An explicit Euler step: diffsol's own would reach back into the history.
+        if self.fa_at != t {
+            let r = self.shared.borrow_mut().sys.rhs(t, x, &mut self.fa);
+            r.map_err(|e| Halt::rhs(e, t))?;
+            self.fa_at = t;
+        }
+        for ((y, &x), &f) in y.iter_mut().zip(x).zip(&self.fa) {
+            *y = x + dt * f;
+        }
+        Ok(())
+    }
+
+    fn restart(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        at_stop: bool,
+        _stats: &mut Stats,
+    ) -> Result<(), Halt> {
+        if at_stop {
+            return Ok(());
+        }
+        // The solver from (t, x): order one, its history after the jump.
+        let r = self.shared.borrow_mut().sys.rhs(t, x, &mut self.fa);
+        r.map_err(|e| Halt::rhs(e, t))?;
+        self.fa_at = f64::NAN;
+        let st = self.solver.state_mut();
+        *st.t = t;
+        write(st.y, &self.kept, x, None);
+        write(st.dy, &self.kept, &self.fa, None);
+        write(st.g, &self.quad, x, Some(&self.q0));
+        write(st.dg, &self.quad, &self.fa, None);
+        self.stop = None;
+        Ok(())
+    }
+
+    fn next_step(&self) -> Option<f64> {
+        // BDF keeps its own step control and starts afresh in the next piece.
+        None
+    }
 }
 
 /// The state most to blame at a failure, at the last accepted point: the first that is

@@ -1,15 +1,19 @@
-//! Integrators: an adaptive explicit pair (Dormand–Prince 5(4)) and an adaptive L-stable
-//! Rosenbrock method with the analytic Jacobian (Rodas4), under one driver that never
-//! steps across a breakpoint (the samples of a drive cycle), stops on the output grid,
-//! and ends a failure with the time, the state and what was computed so far; and
-//! diffsol's BDF behind the same contract (`bdf`).
+//! Integrators: an adaptive explicit pair (Dormand–Prince 5(4)), an adaptive L-stable
+//! Rosenbrock method with the analytic Jacobian (Rodas4), the implicit midpoint rule and
+//! diffsol's BDF, all under one driver (`driver`) that never steps across a breakpoint
+//! (the samples of a drive cycle), stops on the output grid, locates events and steps
+//! across them, and ends a failure with the time, the state and what was computed so
+//! far. The one-step methods are `Stepper`s under `one_step`; BDF is `bdf`.
 
 mod bdf;
 mod dopri5;
+mod driver;
 mod midpoint;
+mod one_step;
 mod rodas4;
 
 use crate::system::{RhsError, System};
+use driver::Steps;
 use std::fmt;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -289,36 +293,11 @@ pub fn integrate_on(
             stats: Stats::default(),
         });
     }
-    if o.method == Method::Bdf {
-        return bdf::integrate(sys, t0, t1, x, o, observe);
-    }
     if t1 <= t0 {
         // A span of no time (a cycle of one sample): the start is the result.
         observe(t0, x);
         return Ok(Stats::default());
     }
-    let n = x.len();
-    let mut stats = Stats::default();
-    // Copied so that `sys` can be borrowed mutably in the loop.
-    let tol: Option<Vec<f64>> = sys.tolerance_scale().map(<[f64]>::to_vec);
-    let mut stepper: Box<dyn Stepper> = match o.method {
-        Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
-        Method::Midpoint => Box::new(midpoint::Midpoint::new(n, o.rtol, o.atol)),
-        Method::Rodas4 | Method::Bdf => Box::new(rodas4::Rodas4::new(
-            n,
-            sys.jacobian_blocks(),
-            sys.quadratures(),
-        )),
-    };
-    let fail = |kind, t, state, stats| {
-        Err(Failure {
-            kind,
-            t,
-            state,
-            stats,
-        })
-    };
-
     // The midpoint rule steps from stop to stop: a fixed step of at most `h_max`.
     let fixed_step = match o.method {
         Method::Midpoint => Some(o.fixed_step.unwrap_or(o.h_max)),
@@ -329,227 +308,30 @@ pub fn integrate_on(
         ..o.clone()
     };
     let (stops, grid) = stops(sys, t0, t1, o);
-
-    observe(t0, x);
-    let mut t = t0;
-    let mut x1 = vec![0.0; n];
-    let mut err = vec![0.0; n];
-    if let Err(e) = stepper.restart(sys, t, x, &mut stats) {
-        return fail(FailureKind::Rhs(e), t, None, stats);
-    }
-    let mut h = match (o.fixed_step, *next) {
-        (Some(h), _) => h,
-        (None, Some(h)) if h > 0.0 && h.is_finite() => h.min(o.h_max),
-        (None, _) => {
-            initial_step(sys, t, x, stepper.f0(), o, tol.as_deref(), &mut stats).min(o.h_max)
+    if x.is_empty() {
+        // Nothing to integrate: the start is every point.
+        observe(t0, x);
+        for &stop in &stops {
+            if o.every.is_some() || stop == t1 {
+                observe(stop, x);
+            }
         }
+        return Ok(Stats::default());
+    }
+    let n = x.len();
+    let stepper: Box<dyn Stepper> = match o.method {
+        Method::Bdf => return bdf::integrate(sys, t0, x, o, (&stops, &grid), observe),
+        Method::Dopri5 => Box::new(dopri5::Dopri5::new(n)),
+        Method::Midpoint => Box::new(midpoint::Midpoint::new(n, o.rtol, o.atol)),
+        Method::Rodas4 => Box::new(rodas4::Rodas4::new(
+            n,
+            sys.jacobian_blocks(),
+            sys.quadratures(),
+        )),
     };
-    let mut gi = 0; // next grid point
-                    // Discontinuities: the conditions at the start of the current step.
-    let nc = match o.method {
-        Method::Midpoint => 0,
-        _ => sys.conditions_len(),
-    };
-    let (mut g0, mut g1) = (vec![0.0; nc], vec![0.0; nc]);
-    let (mut xm, mut em) = (vec![0.0; n], vec![0.0; n]);
-    if nc > 0 {
-        if let Err(e) = sys.conditions(t, x, &mut g0) {
-            return fail(FailureKind::Rhs(e), t, None, stats);
-        }
-    }
-    // Events found in a row at nearly one time: a sliding mode, no longer located.
-    let mut chatter = 0usize;
-    let mut last_event = f64::NEG_INFINITY;
-    // The steps a run may take beyond the ones its stops force (every output time and
-    // table sample ends a step): a fine output grid is no runaway integration.
-    let budget = o.max_steps.saturating_add(stops.len());
-    for &stop in &stops {
-        while t < stop {
-            if stats.steps + stats.rejected >= budget {
-                return fail(FailureKind::TooManySteps, t, None, stats);
-            }
-            let last = h >= stop - t;
-            let hs = if last { stop - t } else { h.min(o.h_max) };
-            let h_min = 16.0 * f64::EPSILON * t.abs().max(stop.abs()).max(1e-300);
-            if hs < h_min && !last {
-                let (_, worst) = error_norm(&err, x, &x1, o, tol.as_deref());
-                return fail(FailureKind::StepSizeUnderflow, t, Some(worst), stats);
-            }
-            let r = stepper.step(sys, t, hs, x, &mut x1, &mut err, &mut stats);
-            let (e, worst) = match r {
-                Ok(()) if x1.iter().all(|v| v.is_finite()) => {
-                    if o.fixed_step.is_some() {
-                        (0.0, 0)
-                    } else {
-                        error_norm(&err, x, &x1, o, tol.as_deref())
-                    }
-                }
-                Ok(()) => (
-                    f64::INFINITY,
-                    x1.iter().position(|v| !v.is_finite()).unwrap_or(0),
-                ),
-                Err(ref why) => {
-                    if hs < 1e3 * h_min || o.fixed_step.is_some() {
-                        return fail(FailureKind::Rhs(why.clone()), t, None, stats);
-                    }
-                    (f64::INFINITY, 0)
-                }
-            };
-            if nc > 0 && e.is_finite() && o.fixed_step.is_none() {
-                // A condition that changes sign inside the step: cut the step there.
-                let t_end = if last { stop } else { t + hs };
-                let crossed = match sys.conditions(t_end, &x1, &mut g1) {
-                    Ok(()) => changed(&g0, &g1),
-                    Err(_) => false,
-                };
-                if crossed {
-                    if chatter >= 8 {
-                        let k = (0..nc)
-                            .find(|&k| changed(&g0[k..k + 1], &g1[k..k + 1]))
-                            .unwrap_or(0);
-                        return fail(FailureKind::Chattering(k), t, None, stats);
-                    }
-                    // Bisect for the crossing.
-                    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-                    let resolution = 8.0 * f64::EPSILON * t.abs().max(1.0);
-                    while (hi - lo) * hs > resolution {
-                        let mid = 0.5 * (lo + hi);
-                        let ok = stepper
-                            .step(sys, t, mid * hs, x, &mut xm, &mut em, &mut stats)
-                            .is_ok()
-                            && sys.conditions(t + mid * hs, &xm, &mut g1).is_ok();
-                        if !ok || changed(&g0, &g1) {
-                            hi = mid;
-                        } else {
-                            lo = mid;
-                        }
-                    }
-                    // Up to the crossing smoothly, if that part meets the tolerance …
-                    if lo > 0.0 {
-                        // A trial the right-hand side could not evaluate counts as crossed
-                        // in the bisection, so `lo` may sit at the edge of where this
-                        // long a step still evaluates: if the step there fails, it was
-                        // the step's length, not the state; shorten it, as for any step.
-                        if let Err(why) =
-                            stepper.step(sys, t, lo * hs, x, &mut xm, &mut em, &mut stats)
-                        {
-                            if lo * hs < 1e3 * h_min {
-                                return fail(FailureKind::Rhs(why), t, None, stats);
-                            }
-                            stats.rejected += 1;
-                            h = 0.5 * lo * hs;
-                            continue;
-                        }
-                        let (e_lo, _) = error_norm(&em, x, &xm, o, tol.as_deref());
-                        if !(e_lo <= 1.0) {
-                            stats.rejected += 1;
-                            let fac = if e_lo.is_finite() {
-                                (0.9 * e_lo.powf(-o.method.error_exponent())).clamp(0.1, 0.9)
-                            } else {
-                                0.25
-                            };
-                            h = lo * hs * fac;
-                            continue;
-                        }
-                        stats.steps += 1;
-                        t += lo * hs;
-                        x.copy_from_slice(&xm);
-                        stepper.accept();
-                    }
-                    // … then across it in a step too short to see the jump (lengthened
-                    // while rounding leaves the condition where it was).
-                    let mut across = ((hi - lo) * hs).max(resolution);
-                    let mut tries = 0;
-                    loop {
-                        if let Err(why) =
-                            stepper.step(sys, t, across, x, &mut xm, &mut em, &mut stats)
-                        {
-                            return fail(FailureKind::Rhs(why), t, None, stats);
-                        }
-                        let ok = sys.conditions(t + across, &xm, &mut g1).is_ok();
-                        tries += 1;
-                        if !ok || changed(&g0, &g1) || tries >= 8 {
-                            break;
-                        }
-                        across *= 4.0;
-                    }
-                    stats.steps += 1;
-                    stats.events += 1;
-                    t += across;
-                    x.copy_from_slice(&xm);
-                    if let Err(why) = stepper.restart(sys, t, x, &mut stats) {
-                        return fail(FailureKind::Rhs(why), t, None, stats);
-                    }
-                    chatter = if t - last_event < 1e-6 * t.abs().max(1.0) {
-                        chatter + 1
-                    } else {
-                        0
-                    };
-                    last_event = t;
-                    if let Err(why) = sys.conditions(t, x, &mut g0) {
-                        return fail(FailureKind::Rhs(why), t, None, stats);
-                    }
-                    if o.every.is_none() {
-                        observe(t, x);
-                    }
-                    h = hs;
-                    continue;
-                }
-            }
-            if e <= 1.0 {
-                stats.steps += 1;
-                t = if last { stop } else { t + hs };
-                x.copy_from_slice(&x1);
-                stepper.accept();
-                if nc > 0 {
-                    if let Err(why) = sys.conditions(t, x, &mut g0) {
-                        return fail(FailureKind::Rhs(why), t, None, stats);
-                    }
-                }
-                if o.every.is_none() && t < stop {
-                    observe(t, x);
-                }
-                if o.fixed_step.is_none() {
-                    let fac = if e == 0.0 {
-                        5.0
-                    } else {
-                        (0.9 * e.powf(-o.method.error_exponent())).clamp(0.2, 5.0)
-                    };
-                    // A step shortened only to land on the stop does not shrink the next one.
-                    h = if last { h.max(hs * fac) } else { hs * fac };
-                }
-            } else {
-                stats.rejected += 1;
-                if !e.is_finite() && hs < 1e3 * h_min {
-                    return fail(FailureKind::NonFinite, t, Some(worst), stats);
-                }
-                h = if e.is_finite() {
-                    hs * (0.9 * e.powf(-o.method.error_exponent())).clamp(0.1, 0.9)
-                } else {
-                    hs * 0.25
-                };
-            }
-        }
-        // At a stop: record it if it is on the grid (or the end), and restart the method.
-        let on_grid = gi < grid.len() && (grid[gi] - stop).abs() <= 1e-12 * stop.abs().max(1.0);
-        if on_grid {
-            gi += 1;
-        }
-        if on_grid || o.every.is_none() || stop == t1 {
-            observe(stop, x);
-        }
-        if stop < t1 {
-            if let Err(e) = stepper.restart(sys, t, x, &mut stats) {
-                return fail(FailureKind::Rhs(e), t, None, stats);
-            }
-            if nc > 0 {
-                if let Err(e) = sys.conditions(t, x, &mut g0) {
-                    return fail(FailureKind::Rhs(e), t, None, stats);
-                }
-            }
-        }
-    }
-    if o.fixed_step.is_none() {
+    let mut m = one_step::OneStep::new(sys, stepper, o, *next, stops.len());
+    let stats = driver::drive(&mut m, t0, x, o, (&stops, &grid), observe)?;
+    if let Some(h) = m.next_step() {
         *next = Some(h);
     }
     Ok(stats)
