@@ -11,6 +11,7 @@ pub mod error;
 pub mod files;
 pub mod fmu;
 pub mod generate;
+pub mod held;
 pub mod model;
 pub mod output;
 pub mod params;

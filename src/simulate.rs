@@ -401,6 +401,9 @@ pub struct Outcome {
     pub trace: Option<(f64, f64)>,
     /// The backward evaluation's samples where the powertrain fell short of the cycle.
     pub shortfall: Option<Shortfall>,
+    /// The backward evaluation's held storages that settled slower than the steps
+    /// (`held`); `None` where nothing is held.
+    pub slow_holds: Option<Vec<crate::held::SlowHold>>,
     pub stats: Stats,
     pub failure: Option<Failure>,
     pub wall: f64,
@@ -583,10 +586,12 @@ pub fn run_compiled(
     let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
     let start = Instant::now();
     sim.record_shortfalls(ss.demand.is_some());
+    sim.record_settling(ss.demand.is_some());
     let result = integrate(&mut sim, 0.0, t_end, &mut x, &req.options, &mut |t, x| {
         rows.push((t, x.to_vec()))
     });
     let evaluated = sim.record_shortfalls(false);
+    let settling = sim.record_settling(false);
     let wall = start.elapsed().as_secs_f64();
     let (stats, mut failure) = match result {
         Ok(s) => (s, None),
@@ -677,6 +682,9 @@ pub fn run_compiled(
         let mass = Shortfall::mass(ss, sim.params());
         Shortfall::of(ss, &times, flow, &evaluated, mass)
     });
+    let held = ss.unknowns.iter().any(|u| u.held.is_some());
+    let slow_holds =
+        (ss.demand.is_some() && held).then(|| crate::held::slow_holds(ss, &times, &settling));
     let states: Vec<Vec<f64>> = (0..ss.states.len())
         .map(|i| rows[..cut].iter().map(|(_, x)| x[i]).collect())
         .collect();
@@ -697,6 +705,7 @@ pub fn run_compiled(
             // Zero by construction when the speed is imposed.
             trace: trace.filter(|_| ss.graph.backward.is_none()),
             shortfall,
+            slow_holds,
             stats,
             failure,
             wall,
@@ -849,6 +858,12 @@ pub fn summary_json(ss: &StateSpace, o: &Outcome, method: Method) -> serde_json:
             "unit": f.unit,
             "speed_lost_rms_m_per_s": f.lost_rms,
         })),
+        "held_too_slow": o.slow_holds.as_ref().map(|list| list.iter().map(|h| serde_json::json!({
+            "element": h.element,
+            "seconds": h.seconds,
+            "longest_settling_s": h.longest,
+            "at_s": h.at,
+        })).collect::<Vec<_>>()),
         "audit": audit.as_ref().map(|a| serde_json::json!({
             "groups_J": a.groups.iter().map(|(g, v)| (g.clone(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
             "delivered_J": a.delivered,
@@ -971,6 +986,16 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 "  follows the cycle throughout: the demand stayed inside its range"
             )
         };
+    }
+    for h in o.slow_holds.iter().flatten() {
+        let _ = writeln!(
+            s,
+            "  warning: `{}` is held quasi-static but settles slower than the steps for {} s (up to {} s, at t = {} s): there it would not reach the equilibrium it is given, and the backward figures that depend on it do not hold; run the model as written (without --backward) for them",
+            h.element,
+            fmt_num(h.seconds),
+            fmt_num(h.longest),
+            fmt_num(h.at)
+        );
     }
     if let Some(a) = audit {
         let _ = writeln!(

@@ -3,7 +3,8 @@
 
 use super::problem::{Agg, Objective, Problem};
 use crate::simulate::Shortfall;
-use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Simulation};
+use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Settling, Simulation};
+use shhs_compiler::graph::fmt_num;
 use shhs_runtime::{integrate, Stats, System};
 
 /// The factor on the tolerance of the forward sensitivities in a gradient run. Held to
@@ -125,6 +126,7 @@ impl Evaluator<'_> {
         sim.watch_energies(watched);
         let backward = ss.demand.is_some();
         let mut shortfalls = Vec::new();
+        let mut settling = Vec::new();
         let (result, final_x, dxdp) = if gradient {
             let cols = pr.sensitivity_params();
             assert_eq!(
@@ -153,8 +155,10 @@ impl Evaluator<'_> {
         } else {
             let mut x = sim.initial();
             sim.record_shortfalls(backward);
+            sim.record_settling(backward);
             let r = integrate(&mut sim, 0.0, pr.t_end, &mut x, &pr.options, &mut observe);
             shortfalls = sim.record_shortfalls(false);
+            settling = sim.record_settling(false);
             (r, x, None)
         };
         match result {
@@ -195,7 +199,7 @@ impl Evaluator<'_> {
         }
         let (extremes, flow) = self.constraints(&mut sim, &rows, &mut e);
         if backward {
-            self.shortfall_verdict(design, &rows, &flow, &shortfalls, &mut e);
+            self.backward_verdict(design, &rows, &flow, (&shortfalls, &settling), &mut e);
         }
         if gradient {
             e.limit_gradients = extremes
@@ -342,16 +346,25 @@ impl Evaluator<'_> {
     /// The backward evaluation's trace verdict: the time short of the cycle and the RMS
     /// speed lost while short, which stands for the trace miss (in the forward verdict,
     /// the RMS speed error); without the study's `mass`, any time short fails it.
-    fn shortfall_verdict(
+    fn backward_verdict(
         &self,
         design: &[f64],
         rows: &[(f64, Vec<f64>)],
         flow: &[f64],
-        shortfalls: &[(f64, f64)],
+        (shortfalls, settling): (&[(f64, f64)], &[Settling]),
         e: &mut Evaluation,
     ) {
         let ss = &self.model.ss;
         let times: Vec<f64> = rows.iter().map(|(t, _)| *t).collect();
+        // A held storage too slow to settle: the evaluation does not hold for the design.
+        for h in crate::held::slow_holds(ss, &times, settling) {
+            e.violations.push(format!(
+                "`{}` is held quasi-static but settles slower than the steps for {} s (up to {} s): the backward evaluation does not hold",
+                h.element,
+                fmt_num(h.seconds),
+                fmt_num(h.longest)
+            ));
+        }
         let flow = (flow.len() == times.len()).then_some(flow);
         let mass = Shortfall::mass(ss, &self.params(design));
         let s = Shortfall::of(ss, &times, flow, shortfalls, mass);

@@ -182,6 +182,59 @@ fn every_powertrain_runs_backward() {
     }
 }
 
+/// A held storage must settle within a step. phhs holds its engine flywheel: with the
+/// clutch open and the engine above idle, only its friction slows it, and it settles in
+/// J_e / B_e = 0.15 / 0.005 = 30 s, far longer than the UDDS's 1 s steps; the run says
+/// so (the engine revs to T/B_e there, which is where the backward E_in goes wrong). The
+/// flagship's oil volumes settle in milliseconds, and nothing is said.
+#[test]
+fn a_storage_held_too_slow_to_settle_is_reported() {
+    let s = summary("models/phhs.shhs", &["--backward"]);
+    let slow = s["held_too_slow"].as_array().expect("a list");
+    assert_eq!(slow.len(), 1, "{slow:?}");
+    assert_eq!(slow[0]["element"], "flywheel");
+    let longest = slow[0]["longest_settling_s"].as_f64().unwrap();
+    assert!((longest - 30.0).abs() < 1e-6 * 30.0, "{longest}");
+    let seconds = slow[0]["seconds"].as_f64().unwrap();
+    assert!(seconds >= 1.0 && seconds < 60.0, "{seconds}");
+    let (code, out, _) = shhs(&["simulate", "--backward", "models/phhs.shhs"]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("warning: `flywheel` is held quasi-static but settles slower than the steps"),
+        "{out}"
+    );
+    let flagship = summary("models/shhs.shhs", &["--backward"]);
+    assert_eq!(
+        flagship["held_too_slow"],
+        serde_json::json!([]),
+        "{flagship}"
+    );
+    // Forward, nothing is held.
+    let forward = summary(CART, &[]);
+    assert!(forward["held_too_slow"].is_null(), "{forward}");
+    // A study counts such a design infeasible backward.
+    let csv = crate::temp("phhs-held.csv");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/phhs.shhs",
+        "--backward",
+        "--var",
+        "B_e=0.005..0.5:0.495",
+        "--verify",
+        "0",
+        "-o",
+        &csv,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let first = text.lines().nth(1).expect("a row");
+    assert!(first.starts_with("0,0.005,0,"), "{first}");
+    assert!(
+        first.contains("`flywheel` is held quasi-static but settles slower than the steps"),
+        "{first}"
+    );
+}
+
 /// `--backward` on a model that does not say what it follows: a diagnostic, exit 1.
 #[test]
 fn a_model_without_follow_has_no_backward_evaluation() {

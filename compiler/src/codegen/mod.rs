@@ -13,7 +13,7 @@ mod simulation;
 
 pub use abi::{Function, Lens};
 pub use sensitivity::Sensitivity;
-pub use simulation::{Series, Simulation};
+pub use simulation::{Series, Settling, Simulation};
 
 use crate::dag::Id;
 use crate::equations::{Sparse, StateSpace};

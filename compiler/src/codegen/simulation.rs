@@ -64,6 +64,17 @@ impl Series {
 
 const MAX_NEWTON: usize = 100;
 
+/// How fast the slowest held storage settled at one solve (`Simulation::record_settling`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settling {
+    /// When.
+    pub t: f64,
+    /// 1/|∂(dq/dt)/∂q| of the storage, s (infinite where its own rate does not move it).
+    pub tau: f64,
+    /// The storage (an element).
+    pub element: u32,
+}
+
 /// A compiled model with one parameter set and its inputs: a `System` the integrators run.
 pub struct Simulation<'m> {
     /// The model it runs.
@@ -100,6 +111,11 @@ pub struct Simulation<'m> {
     /// replacing those before it: the backward evaluation's record of where it fell
     /// short, at the times the integrator evaluated (`record_shortfalls`).
     shortfall_log: Option<Vec<(f64, f64)>>,
+    /// The held storages' unknowns, as (block, place in it, element).
+    held: Vec<(usize, usize, u32)>,
+    /// While `Some`, every solve appends how fast the slowest held storage settles, the
+    /// last one at a time replacing those before it (`record_settling`).
+    settling_log: Option<Vec<Settling>>,
     /// The last Jacobian held the demand fixed (`total_jacobian`).
     demand_held: bool,
     /// The largest difference in the demand's residual over its range met so far.
@@ -157,6 +173,13 @@ impl<'m> Simulation<'m> {
             shortfall: None,
             pin: None,
             shortfall_log: None,
+            held: (ss.blocks.iter().enumerate())
+                .flat_map(|(bi, b)| {
+                    (b.unknowns.iter().enumerate())
+                        .filter_map(move |(a, &k)| ss.unknowns[k as usize].held.map(|e| (bi, a, e)))
+                })
+                .collect(),
+            settling_log: None,
             demand_held: false,
             demand_scale: 0.0,
             aside: Vec::new(),
@@ -346,7 +369,46 @@ impl<'m> Simulation<'m> {
                 _ => log.push((t, f)),
             }
         }
+        if self.settling_log.is_some() {
+            self.log_settling(t);
+        }
         Ok(())
+    }
+
+    /// The slowest held storage at this solve, from its block's last ∂r/∂z: its own
+    /// residual is its d/dt, so 1/|∂ṙ/∂q| is the time it takes to settle, the others
+    /// held where they are.
+    fn log_settling(&mut self, t: f64) {
+        let mut slowest: Option<Settling> = None;
+        for &(bi, a, element) in &self.held {
+            let wk = &self.work[bi];
+            let nb = wk.step.len();
+            let rate = wk.buf[nb + a + nb * a].abs();
+            let tau = if rate > 0.0 {
+                1.0 / rate
+            } else {
+                f64::INFINITY
+            };
+            if slowest.is_none_or(|s| !(tau <= s.tau)) {
+                slowest = Some(Settling { t, tau, element });
+            }
+        }
+        let (Some(log), Some(s)) = (&mut self.settling_log, slowest) else {
+            return;
+        };
+        match log.last_mut() {
+            Some(last) if last.t == t => *last = s,
+            _ => log.push(s),
+        }
+    }
+
+    /// Start recording how fast the held storages settle (every solve's slowest), or stop
+    /// and take the record. Holding a storage quasi-static is sound where it settles
+    /// well within a step; `simulate` reports where it does not.
+    pub fn record_settling(&mut self, on: bool) -> Vec<Settling> {
+        let on = on && !self.held.is_empty();
+        let log = std::mem::replace(&mut self.settling_log, on.then(Vec::new));
+        log.unwrap_or_default()
     }
 
     /// Start recording where the backward evaluation falls short (every solve's time and
@@ -715,6 +777,7 @@ impl System for Simulation<'_> {
         }
         let (shortfall, log, scale) =
             (self.shortfall, self.shortfall_log.take(), self.demand_scale);
+        let settling = self.settling_log.take();
         let r = self.rhs(t, x, dxdt);
         let (z, goods) = kept.split_at(self.z.len());
         self.z.copy_from_slice(z);
@@ -725,6 +788,7 @@ impl System for Simulation<'_> {
             at += len;
         }
         (self.shortfall, self.shortfall_log, self.demand_scale) = (shortfall, log, scale);
+        self.settling_log = settling;
         self.aside = kept;
         r
     }

@@ -120,6 +120,9 @@ pub struct UnknownInfo {
     pub dim: Option<Dim>,
     /// Zero when the unknown has its value.
     pub residual: Id,
+    /// The storage (an element) whose stored quantity it is, held quasi-static: its
+    /// residual is that storage's d/dt.
+    pub held: Option<u32>,
 }
 
 /// Unknowns solved together, in order.

@@ -153,6 +153,10 @@ impl Builder<'_> {
                 name: info.name.clone(),
                 dim: info.dim,
                 residual: map(current[u as usize]),
+                held: match info.origin {
+                    UnkOrigin::Steady(element) => Some(element),
+                    _ => None,
+                },
             });
         }
 
