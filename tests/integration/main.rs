@@ -11,6 +11,8 @@ mod fuzz;
 mod library;
 mod models;
 mod mutate;
+#[path = "../../compiler/tests/suite/rng.rs"]
+mod rng;
 mod scale;
 mod simulate;
 

@@ -3,7 +3,7 @@
 //! as diagnostics — never a panic — through check, equations, compilation and a short
 //! simulation.
 
-use crate::models::Rng;
+use crate::rng::Rng;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
 use shhs_compiler::equations::derive;
 use shhs_compiler::{check, MemoryLoader, Overrides};

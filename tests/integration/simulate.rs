@@ -1,7 +1,8 @@
 //! Native code and integration: the JIT against the reference interpreter, and
 //! simulations against closed-form solutions.
 
-use crate::models::{state_space, state_space_with, Rng};
+use crate::models::{state_space, state_space_with};
+use crate::rng::Rng;
 use crate::shhs_files;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
 use shhs_compiler::interp::Interp;

@@ -2,6 +2,7 @@
 //! derived right-hand sides are checked at random points against the textbook equations
 //! written here by hand.
 
+use crate::rng::Rng;
 use crate::{corpus, shhs_files, stem, text};
 use shhs_compiler::equations::{derive, StateSpace};
 use shhs_compiler::interp::Interp;
@@ -46,24 +47,6 @@ fn derivatives_have_the_dimension_of_their_state_per_second() {
                 );
             }
         }
-    }
-}
-
-/// A small deterministic generator (xorshift64*), so the points are the same every run.
-pub struct Rng(u64);
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed.max(1))
-    }
-    pub fn unit(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [a, b].
-    pub fn range(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.unit()
     }
 }
 

@@ -6,6 +6,7 @@
 
 mod equations;
 mod frontend;
+mod rng;
 
 use shhs_compiler::MemoryLoader;
 use std::path::Path;
