@@ -261,7 +261,7 @@ impl<'a> Resolver<'a> {
                 domain,
                 through: false,
                 initial: None,
-                law: Some(crate::graph::Law::One),
+                law: None,
                 name_span: span,
                 instance: self.elements[e].instance,
                 tainted: false,

@@ -221,7 +221,8 @@ pub(crate) struct ElementSlot<'a> {
     pub domain: Option<Domain>,
     pub through: bool,
     pub initial: Option<(Expr, Span)>,
-    /// Set once the element's law resolved; a junction's is its kind.
+    /// Set once the element's law resolved; a junction has none to resolve, and
+    /// `Law::unresolved` gives it its own.
     pub law: Option<crate::graph::Law>,
     /// The element's name where it was declared, for labels.
     pub name_span: Span,

@@ -124,7 +124,9 @@ impl Steps for OneStep<'_, '_> {
                 let (_, worst) = error_norm(&self.err, x, end, o, self.tol.as_deref());
                 return Err(Halt::new(FailureKind::StepSizeUnderflow, t, Some(worst)));
             }
-            let r = (self.stepper).step(self.sys, t, hs, x, end, &mut self.err, stats);
+            let r = self
+                .stepper
+                .step(self.sys, t, hs, x, end, &mut self.err, stats);
             let (e, worst) = match r {
                 Ok(()) if end.iter().all(|v| v.is_finite()) => {
                     if o.fixed_step.is_some() {
@@ -184,7 +186,7 @@ impl Steps for OneStep<'_, '_> {
 
     fn within(&mut self, t: f64, x: &[f64], theta: f64, y: &mut [f64], stats: &mut Stats) -> bool {
         let h = theta * self.hs;
-        (self.stepper)
+        self.stepper
             .step(self.sys, t, h, x, y, &mut self.em, stats)
             .is_ok()
     }
@@ -202,7 +204,7 @@ impl Steps for OneStep<'_, '_> {
         // bisection, so `theta` may sit at the edge of where this long a step still
         // evaluates: if the step there fails, it was the step's length, not the state;
         // shorten it, as for any step.
-        if let Err(why) = (self.stepper).step(self.sys, t, h, x, y, &mut self.em, stats) {
+        if let Err(why) = self.stepper.step(self.sys, t, h, x, y, &mut self.em, stats) {
             if h < 1e3 * self.h_min {
                 return Err(Halt::rhs(why, t));
             }
@@ -234,7 +236,9 @@ impl Steps for OneStep<'_, '_> {
         y: &mut [f64],
         stats: &mut Stats,
     ) -> Result<(), Halt> {
-        let r = (self.stepper).step(self.sys, t, dt, x, y, &mut self.em, stats);
+        let r = self
+            .stepper
+            .step(self.sys, t, dt, x, y, &mut self.em, stats);
         r.map_err(|e| Halt::rhs(e, t))
     }
 
