@@ -395,6 +395,18 @@ pub fn default_t_end(series: &[Series]) -> f64 {
     }
 }
 
+/// A model's `limit` read over a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LimitVerdict {
+    /// As written: `max(p_acc) <= 40 MPa`.
+    pub text: String,
+    /// What it read (SI), in `unit`, and when.
+    pub value: f64,
+    pub unit: String,
+    pub at: f64,
+    pub holds: bool,
+}
+
 pub struct Outcome {
     /// The trace miss, RMS and largest |v_ref − v| over the recorded points, where the
     /// model has outputs `v_ref` and `v` (a vehicle following a cycle).
@@ -404,6 +416,8 @@ pub struct Outcome {
     /// The backward evaluation's held storages that settled slower than the steps
     /// (`held`); `None` where nothing is held.
     pub slow_holds: Option<Vec<crate::held::SlowHold>>,
+    /// The model's own `limit`s over the recorded run.
+    pub limits: Vec<LimitVerdict>,
     pub stats: Stats,
     pub failure: Option<Failure>,
     pub wall: f64,
@@ -682,6 +696,19 @@ pub fn run_compiled(
         let mass = Shortfall::mass(ss, sim.params());
         Shortfall::of(ss, &times, flow, &evaluated, mass)
     });
+    let limits = (ss.graph.limits.iter())
+        .filter_map(|l| {
+            let l = crate::design::problem::Limit::from(l);
+            let (value, k) = l.read(&series[l.output][..cut])?;
+            Some(LimitVerdict {
+                holds: l.holds(value),
+                unit: ss.outputs[l.output].dim.to_string(),
+                text: l.text,
+                value,
+                at: times[k],
+            })
+        })
+        .collect();
     let held = ss.unknowns.iter().any(|u| u.held.is_some());
     let slow_holds =
         (ss.demand.is_some() && held).then(|| crate::held::slow_holds(ss, &times, &settling));
@@ -706,6 +733,7 @@ pub fn run_compiled(
             trace: trace.filter(|_| ss.graph.backward.is_none()),
             shortfall,
             slow_holds,
+            limits,
             stats,
             failure,
             wall,
@@ -858,6 +886,12 @@ pub fn summary_json(ss: &StateSpace, o: &Outcome, method: Method) -> serde_json:
             "unit": f.unit,
             "speed_lost_rms_m_per_s": f.lost_rms,
         })),
+        "limits": o.limits.iter().map(|l| serde_json::json!({
+            "limit": l.text,
+            "holds": l.holds,
+            "value_SI": l.value,
+            "at_s": l.at,
+        })).collect::<Vec<_>>(),
         "held_too_slow": o.slow_holds.as_ref().map(|list| list.iter().map(|h| serde_json::json!({
             "element": h.element,
             "seconds": h.seconds,
@@ -986,6 +1020,23 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 "  follows the cycle throughout: the demand stayed inside its range"
             )
         };
+    }
+    let broken: Vec<&LimitVerdict> = o.limits.iter().filter(|l| !l.holds).collect();
+    let _ = match o.limits.len() {
+        0 => Ok(()),
+        _ if !broken.is_empty() => Ok(()),
+        1 => writeln!(s, "  the model's limit holds"),
+        n => writeln!(s, "  the model's {n} limits hold"),
+    };
+    for l in broken {
+        let _ = writeln!(
+            s,
+            "  limit {} does not hold: {:.4e} {} at t = {} s",
+            l.text,
+            l.value,
+            l.unit,
+            fmt_num(format!("{:.5e}", l.at).parse().unwrap_or(l.at))
+        );
     }
     for h in o.slow_holds.iter().flatten() {
         let _ = writeln!(

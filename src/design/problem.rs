@@ -90,7 +90,41 @@ pub struct Limit {
     pub bound: f64,
 }
 
+impl From<&shhs_compiler::graph::Limit> for Limit {
+    /// A model's own `limit` statement.
+    fn from(l: &shhs_compiler::graph::Limit) -> Limit {
+        Limit {
+            text: l.text.clone(),
+            agg: l.agg,
+            output: l.output as usize,
+            upper: l.upper,
+            bound: l.bound,
+        }
+    }
+}
+
 impl Limit {
+    /// What it reads of its output's values over a run: the largest, the smallest or the
+    /// last, and where; a value that is not a number is the one read (it fails every
+    /// limit). `None` for no values.
+    pub fn read(&self, values: &[f64]) -> Option<(f64, usize)> {
+        if let Some(k) = values.iter().position(|v| v.is_nan()) {
+            return Some((f64::NAN, k));
+        }
+        let better = |a: f64, b: f64| match self.agg {
+            Agg::Max => a > b,
+            Agg::Min => a < b,
+            Agg::Final => true,
+        };
+        let mut found: Option<(f64, usize)> = None;
+        for (k, &v) in values.iter().enumerate() {
+            if found.is_none_or(|(f, _)| better(v, f)) {
+                found = Some((v, k));
+            }
+        }
+        found
+    }
+
     pub fn holds(&self, value: f64) -> bool {
         if self.upper {
             value <= self.bound
@@ -258,15 +292,7 @@ impl Problem {
             limits.push(parse_limit(ss, t)?);
         }
         if !spec.no_default_limits {
-            for l in &ss.graph.limits {
-                limits.push(Limit {
-                    text: l.text.clone(),
-                    agg: l.agg,
-                    output: l.output as usize,
-                    upper: l.upper,
-                    bound: l.bound,
-                });
-            }
+            limits.extend(ss.graph.limits.iter().map(Limit::from));
         }
         let miss = match (study.and_then(|s| s.trace), &spec.max_miss_rms) {
             (Some((i, bound)), over) => Some(Miss {

@@ -235,6 +235,40 @@ fn a_storage_held_too_slow_to_settle_is_reported() {
     );
 }
 
+/// A run reads the model's own `limit`s. Backward over the WLTC, series-4q cannot follow
+/// and keeps drawing the oil the imposed speed asks for: its accumulator goes below empty
+/// (η_EE comes out negative), and the run says which limit that breaks, and when.
+#[test]
+fn a_run_reads_the_model_s_limits() {
+    let s = summary("models/series-4q.shhs", &["--backward", "--cycle", "wltc"]);
+    let limits = s["limits"].as_array().expect("a list");
+    assert_eq!(limits.len(), 2, "{limits:?}");
+    let oil = (limits.iter())
+        .find(|l| l["limit"] == "min(V_oil_acc) >= 1 mL")
+        .expect("the oil limit");
+    assert_eq!(oil["holds"], false);
+    assert!(oil["value_SI"].as_f64().unwrap() < 0.0, "{oil}");
+    let at = oil["at_s"].as_f64().unwrap();
+    assert!(at > 0.0 && at <= 1800.0, "{at}");
+    let (code, out, _) = shhs(&[
+        "simulate",
+        "--backward",
+        "models/series-4q.shhs",
+        "--cycle",
+        "wltc",
+    ]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("limit min(V_oil_acc) >= 1 mL does not hold: -"),
+        "{out}"
+    );
+    // The flagship keeps its four backward over the UDDS.
+    let flagship = summary("models/shhs.shhs", &["--backward"]);
+    let all = flagship["limits"].as_array().expect("a list");
+    assert_eq!(all.len(), 4);
+    assert!(all.iter().all(|l| l["holds"] == true), "{all:?}");
+}
+
 /// `--backward` on a model that does not say what it follows: a diagnostic, exit 1.
 #[test]
 fn a_model_without_follow_has_no_backward_evaluation() {
