@@ -6,8 +6,10 @@
 //! where.
 
 use shhs_compiler::codegen::Settling;
+use shhs_compiler::graph::fmt_num;
 use shhs_compiler::StateSpace;
 use std::collections::BTreeMap;
+use std::fmt;
 
 /// A held storage that settled slower than the steps.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,6 +22,21 @@ pub struct SlowHold {
     /// The longest it took to settle, and when.
     pub longest: f64,
     pub at: f64,
+}
+
+/// "`flywheel` is held quasi-static but settles slower than the steps for 7 s (up to
+/// 30 s, at t = 20.5 s)": what `simulate` warns of and a study's verdict says.
+impl fmt::Display for SlowHold {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "`{}` is held quasi-static but settles slower than the steps for {} s (up to {} s, at t = {} s)",
+            self.element,
+            fmt_num(self.seconds),
+            fmt_num(self.longest),
+            fmt_num(self.at)
+        )
+    }
 }
 
 /// From the recorded times (each step's ends, as a backward run records them) and every

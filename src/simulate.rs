@@ -1041,11 +1041,7 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
     for h in o.slow_holds.iter().flatten() {
         let _ = writeln!(
             s,
-            "  warning: `{}` is held quasi-static but settles slower than the steps for {} s (up to {} s, at t = {} s): there it would not reach the equilibrium it is given, and the backward figures that depend on it do not hold; run the model as written (without --backward) for them",
-            h.element,
-            fmt_num(h.seconds),
-            fmt_num(h.longest),
-            fmt_num(h.at)
+            "  warning: {h}: there it would not reach the equilibrium it is given, and the backward figures that depend on it do not hold; run the model as written (without --backward) for them"
         );
     }
     if let Some(a) = audit {

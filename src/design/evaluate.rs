@@ -4,7 +4,6 @@
 use super::problem::{Agg, Objective, Problem};
 use crate::simulate::Shortfall;
 use shhs_compiler::codegen::{CompiledModel, Sensitivity, Series, Settling, Simulation};
-use shhs_compiler::graph::fmt_num;
 use shhs_runtime::{integrate, Stats, System};
 
 /// The factor on the tolerance of the forward sensitivities in a gradient run. Held to
@@ -358,12 +357,8 @@ impl Evaluator<'_> {
         let times: Vec<f64> = rows.iter().map(|(t, _)| *t).collect();
         // A held storage too slow to settle: the evaluation does not hold for the design.
         for h in crate::held::slow_holds(ss, &times, settling) {
-            e.violations.push(format!(
-                "`{}` is held quasi-static but settles slower than the steps for {} s (up to {} s): the backward evaluation does not hold",
-                h.element,
-                fmt_num(h.seconds),
-                fmt_num(h.longest)
-            ));
+            e.violations
+                .push(format!("{h}: the backward evaluation does not hold"));
         }
         let flow = (flow.len() == times.len()).then_some(flow);
         let mass = Shortfall::mass(ss, &self.params(design));
