@@ -163,13 +163,18 @@ fn map_cycle_columns(
     let time = find(&c.time, &u.time_column, u.time_factor, Dim::new(0, 0, 1, 0)).map_err(what)?;
     (u.time_column, u.time_factor) = time;
     // The cycle's speed stands for the model's speed column; another column of the
-    // model's cycle input (a grade) is read by its own header.
-    let given = if u.dim.same(Dim::new(1, 0, -1, 0)) {
+    // model's cycle input (a grade) is read by its own header. A slope input (the
+    // backward evaluation's acceleration) reads a column of its dimension times time.
+    let column_dim = match u.slope {
+        true => u.dim.mul(Dim::new(0, 0, 1, 0)),
+        false => u.dim,
+    };
+    let given = if column_dim.same(Dim::new(1, 0, -1, 0)) {
         &c.speed
     } else {
         &None
     };
-    let value = find(given, &u.column, u.factor, u.dim).map_err(what)?;
+    let value = find(given, &u.column, u.factor, column_dim).map_err(what)?;
     (u.column, u.factor) = value;
     Ok(())
 }

@@ -16,12 +16,11 @@ fn udds() -> Vec<(f64, f64)> {
 }
 
 fn integrals(args: &[&str]) -> serde_json::Value {
-    let mut all = vec![
-        "simulate",
-        "models/examples/hydrostatic-udds.shhs",
-        "--format",
-        "json",
-    ];
+    integrals_of("models/examples/hydrostatic-udds.shhs", args)
+}
+
+fn integrals_of(model: &str, args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["simulate", model, "--format", "json"];
     all.extend_from_slice(args);
     let (code, out, err) = shhs(&all);
     assert_eq!(code, 0, "{args:?}: {err}");
@@ -55,8 +54,7 @@ fn a_cycle_in_other_units_and_headers_drives_the_model_alike() {
     });
     let named = write("named.csv", "minutes,kmh", ",", &|t, v| (t / 60.0, v * 3.6));
     let named_arg = format!("{named}:time=minutes[min],speed=kmh[km/h]");
-    for arg in [epa.as_str(), tabs.as_str(), named_arg.as_str()] {
-        let got = integrals(&["--cycle", arg]);
+    let agree = |arg: &str, got: &serde_json::Value, reference: &serde_json::Value| {
         let all = reference.as_object().unwrap();
         assert!(!all.is_empty(), "{reference}");
         for (k, want) in all {
@@ -67,6 +65,17 @@ fn a_cycle_in_other_units_and_headers_drives_the_model_alike() {
                 "{arg}: {k}: {a} vs {b}"
             );
         }
+    };
+    for arg in [epa.as_str(), tabs.as_str(), named_arg.as_str()] {
+        agree(arg, &integrals(&["--cycle", arg]), &reference);
+    }
+    // Backward, the cycle's speed is also read as its slope (the car's acceleration),
+    // from the same column: a file in other units and headers drives it alike.
+    let flagship = "models/shhs.shhs";
+    let reference = integrals_of(flagship, &["--cycle", "udds", "--backward"]);
+    for arg in [tabs.as_str(), named_arg.as_str()] {
+        let got = integrals_of(flagship, &["--cycle", arg, "--backward"]);
+        agree(arg, &got, &reference);
     }
 }
 
