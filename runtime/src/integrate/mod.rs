@@ -340,11 +340,14 @@ pub fn integrate_on(
 /// Where every method stops: the breakpoints inside (t0, t1), the output grid, and t1,
 /// in order; and the grid alone.
 pub(crate) fn stops(sys: &dyn System, t0: f64, t1: f64, o: &Options) -> (Vec<f64>, Vec<f64>) {
+    // Two times closer than this are one stop: a table sampled at 0 and 1e-16 s has no
+    // step between them that an integrator could take (BDF's shortest is ε s).
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
     let mut stops: Vec<f64> = sys
         .breakpoints()
         .iter()
         .copied()
-        .filter(|&b| b > t0 && b < t1)
+        .filter(|&b| b > t0 && b < t1 && !near(b, t0) && !near(b, t1))
         .collect();
     let mut grid: Vec<f64> = Vec::new();
     if let Some(dt) = o.every {
@@ -357,7 +360,7 @@ pub(crate) fn stops(sys: &dyn System, t0: f64, t1: f64, o: &Options) -> (Vec<f64
     stops.extend(&grid);
     stops.push(t1);
     stops.sort_by(f64::total_cmp);
-    stops.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
+    stops.dedup_by(|a, b| near(*a, *b));
     (stops, grid)
 }
 

@@ -206,6 +206,33 @@ fn breakpoints_are_not_straddled() {
 }
 
 #[test]
+fn breakpoints_closer_than_a_step_are_one_stop() {
+    // A table sampled at 0, 1e-16 s (closer than BDF's shortest step, ε s) and 1 s, and
+    // one with a sample just short of the end: every method runs to the end.
+    for method in [Method::Bdf, Method::Rodas4, Method::Dopri5] {
+        for breaks in [vec![1e-300, 1e-16, 1e-13, 1.0], vec![1.0, 2.0 - 1e-13]] {
+            let o = Options {
+                method,
+                rtol: 1e-8,
+                atol: 1e-10,
+                ..Options::default()
+            };
+            let mut x = [1.0];
+            let mut sys = Ode {
+                n: 1,
+                f: |_: f64, x: &[f64], d: &mut [f64]| d[0] = -x[0],
+                breaks: breaks.clone(),
+            };
+            let mut last = 0.0;
+            integrate(&mut sys, 0.0, 2.0, &mut x, &o, &mut |t, _| last = t)
+                .unwrap_or_else(|f| panic!("{method:?} {breaks:?}: {f}"));
+            assert_eq!(last, 2.0, "{method:?} {breaks:?}");
+            assert!((x[0] - (-2f64).exp()).abs() < 1e-6, "{method:?}: {}", x[0]);
+        }
+    }
+}
+
+#[test]
 fn the_output_grid_is_exact() {
     for method in [Method::Rodas4, Method::Bdf] {
         let o = Options {
