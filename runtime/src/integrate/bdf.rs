@@ -325,11 +325,23 @@ where
         stats: &mut Stats,
     ) -> Result<Proposal, Halt> {
         if self.stop != Some(stop) {
-            if let Err(e) = self.solver.set_stop_time(stop) {
-                self.count(stats);
-                return Err(Halt::new(diffsol_failure(&e), t, None));
+            match self.solver.set_stop_time(stop) {
+                Ok(()) => self.stop = Some(stop),
+                // A stop within diffsol's rounding of the time (100 ε of |t| + |h|: a run
+                // of 1e-300 s) is where the solver already is: diffsol has moved its
+                // time onto it, and the state is the same.
+                Err(diffsol::error::DiffsolError::OdeSolverError(
+                    diffsol::error::OdeSolverError::StopTimeAtCurrentTime,
+                )) => {
+                    self.take(end);
+                    self.h = stop - t;
+                    return Ok(Proposal { t: stop, h: self.h });
+                }
+                Err(e) => {
+                    self.count(stats);
+                    return Err(Halt::new(diffsol_failure(&e), t, None));
+                }
             }
-            self.stop = Some(stop);
         }
         // diffsol is not ours: a panic inside it becomes a failure, not an abort.
         let solver = &mut self.solver;

@@ -229,6 +229,20 @@ fn breakpoints_closer_than_a_step_are_one_stop() {
             assert_eq!(last, 2.0, "{method:?} {breaks:?}");
             assert!((x[0] - (-2f64).exp()).abs() < 1e-6, "{method:?}: {}", x[0]);
         }
+        // A run shorter than any step is its initial state at its end.
+        for t1 in [1e-300, 1e-16] {
+            let mut x = [1.0];
+            let mut last = 0.0;
+            let o = Options {
+                method,
+                ..Options::default()
+            };
+            let f = |_: f64, x: &[f64], d: &mut [f64]| d[0] = -x[0];
+            integrate(&mut ode(1, f), 0.0, t1, &mut x, &o, &mut |t, _| last = t)
+                .unwrap_or_else(|f| panic!("{method:?} to {t1:e} s: {f}"));
+            assert_eq!(last, t1, "{method:?}");
+            assert!((x[0] - (1.0 - t1)).abs() <= 1e-15, "{method:?}: {}", x[0]);
+        }
     }
 }
 
