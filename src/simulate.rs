@@ -387,17 +387,24 @@ pub fn not_settable(ss: &StateSpace, name: &str) -> String {
     )
 }
 
-/// The end of a run when none is asked for: the end of the input tables, else 10 s.
-pub fn default_t_end(series: &[Series]) -> f64 {
+/// The end of a run when none is asked for: the end of the input tables, else 10 s. A
+/// usage error where the tables end where the run starts or before (one sample at 0 s),
+/// which would be a run of no time reported as complete.
+pub fn default_t_end(series: &[Series]) -> Result<f64, Error> {
     let last = series
         .iter()
         .filter_map(|s| s.times.last().copied())
         .fold(f64::NEG_INFINITY, f64::max);
-    if last.is_finite() {
-        last
-    } else {
-        10.0
+    if !last.is_finite() {
+        return Ok(10.0);
     }
+    if last <= 0.0 {
+        return Err(Error::Usage(format!(
+            "the input tables end at t = {} s, where a run starts (0 s) or before: give --t-end, or a table whose times go on past 0 s",
+            shhs_compiler::graph::fmt_num(last)
+        )));
+    }
+    Ok(last)
 }
 
 /// A model's `limit` read over a run.
@@ -569,7 +576,10 @@ pub fn run_compiled(
     set: &[(String, f64)],
 ) -> Result<(Outcome, String, Option<String>), Error> {
     let series = load_series_with(ss, req.cycle.as_ref())?;
-    let t_end = req.t_end.unwrap_or_else(|| default_t_end(&series));
+    let t_end = match req.t_end {
+        Some(t) => t,
+        None => default_t_end(&series)?,
+    };
     // Refused before it runs: a grid of 1e15 rows grew to 16 GB before writing one.
     if let Some(dt) = req.options.every {
         let rows = (t_end / dt).floor() + 1.0;

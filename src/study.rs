@@ -113,9 +113,10 @@ struct Setup {
 
 fn setup(ss: &StateSpace, c: &Common) -> Result<Setup, Error> {
     let series = crate::simulate::load_series_with(ss, c.cycle.as_ref())?;
-    let t_end = c
-        .t_end
-        .unwrap_or_else(|| crate::simulate::default_t_end(&series));
+    let t_end = match c.t_end {
+        Some(t) => t,
+        None => crate::simulate::default_t_end(&series)?,
+    };
     // The backward evaluation steps from sample to sample (its only method).
     let mut options = c.options.clone();
     if ss.demand.is_some() {

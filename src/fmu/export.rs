@@ -71,7 +71,7 @@ pub fn describe(
         .map_err(|e| Error::Model(e.to_string()))?;
     let events = model.fns.conditions.map_or(0, |f| f.outputs);
     let series = bundle.series(&ss)?;
-    let stop = crate::simulate::default_t_end(&series);
+    let stop = crate::simulate::default_t_end(&series)?;
     let mut breaks: Vec<f64> = series
         .iter()
         .flat_map(|s| s.times.iter().copied())

@@ -110,3 +110,29 @@ fn columns_that_cannot_be_found_are_a_usage_error_that_lists_the_headers() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("not a unit of"), "{err}");
 }
+
+#[test]
+fn a_cycle_that_ends_where_the_run_starts_asks_for_an_end() {
+    // One sample at 0 s, or samples that end before 0: the run would be of no time (or of
+    // negative time), which was reported as complete.
+    for (name, text) in [
+        ("one-row.csv", "t,v\n0,1\n"),
+        ("ends-early.csv", "t,v\n-5,0\n-1,1\n"),
+    ] {
+        let path = temp(name);
+        std::fs::write(&path, text).unwrap();
+        let cycle = format!("{path}:time=t[s],speed=v[m/s]");
+        let model = "models/examples/hydrostatic-udds.shhs";
+        let (code, out, err) = shhs(&["simulate", model, "--cycle", &cycle]);
+        assert_eq!(code, 2, "{name}: {out}{err}");
+        assert!(err.contains("give --t-end"), "{name}: {err}");
+        let sweep_out = temp(&format!("{name}.sweep.csv"));
+        let sweep = ["sweep", model, "--cycle", &cycle, "-o", &sweep_out];
+        let (code, _, err) =
+            shhs(&[&sweep[..], &["--var", "D_m=8cc/rev..9cc/rev:1cc/rev"]].concat());
+        assert_eq!(code, 2, "{name}: {err}");
+        assert!(err.contains("give --t-end"), "{name}: {err}");
+        let (code, _, err) = shhs(&["simulate", model, "--cycle", &cycle, "--t-end", "5 s"]);
+        assert_eq!(code, 0, "{name}: {err}");
+    }
+}
