@@ -127,9 +127,16 @@ fn a_cycle_that_ends_where_the_run_starts_asks_for_an_end() {
         assert_eq!(code, 2, "{name}: {out}{err}");
         assert!(err.contains("give --t-end"), "{name}: {err}");
         let sweep_out = temp(&format!("{name}.sweep.csv"));
-        let sweep = ["sweep", model, "--cycle", &cycle, "-o", &sweep_out];
-        let (code, _, err) =
-            shhs(&[&sweep[..], &["--var", "D_m=8cc/rev..9cc/rev:1cc/rev"]].concat());
+        let (code, _, err) = shhs(&[
+            "sweep",
+            "models/shhs.shhs",
+            "--cycle",
+            &cycle,
+            "--var",
+            "V_a=10L..12L:2L",
+            "-o",
+            &sweep_out,
+        ]);
         assert_eq!(code, 2, "{name}: {err}");
         assert!(err.contains("give --t-end"), "{name}: {err}");
         let (code, _, err) = shhs(&["simulate", model, "--cycle", &cycle, "--t-end", "5 s"]);
