@@ -62,6 +62,28 @@ pub fn refuse_sources(
     Ok(())
 }
 
+/// A file written beside a result without being named (its `OUT.json`) is refused where
+/// something is there already that shhs did not write (its JSON's `format` does not say
+/// `shhs …`): the run would replace it unasked. Checked before anything is written.
+pub fn refuse_foreign_sidecar(sidecar: &str, of: &str) -> Result<(), Error> {
+    // Larger than any description shhs writes: not read to be told it is not one.
+    const LARGEST: u64 = 64 << 20;
+    let Ok(meta) = std::fs::metadata(sidecar) else {
+        return Ok(());
+    };
+    let ours = meta.is_file()
+        && meta.len() <= LARGEST
+        && (std::fs::read_to_string(sidecar).ok())
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .is_some_and(|v| v["format"].as_str().is_some_and(|f| f.starts_with("shhs ")));
+    if ours {
+        return Ok(());
+    }
+    Err(Error::Usage(format!(
+        "`{sidecar}` is there and is not a file shhs wrote: the results in `{of}` are described in `{sidecar}`, which would replace it; move it, or write the results elsewhere"
+    )))
+}
+
 /// Whether two paths name one file, existing or to be written (then by its folder).
 fn same_file(a: &str, b: &str) -> bool {
     let identity = |p: &str| {

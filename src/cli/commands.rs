@@ -227,6 +227,9 @@ pub fn simulate(a: &SimulateArgs) -> Result<(), Error> {
         ],
         &outs,
     )?;
+    if let (Some(side), Some(csv)) = (&sidecar, &req.csv) {
+        crate::files::refuse_foreign_sidecar(side, csv)?;
+    }
     let (outcome, csv, svg) = crate::simulate::run(&ss, &req)?;
     let about = (sidecar.as_ref())
         .map(|_| crate::simulate::csv_sidecar(&ss, &outcome, req.options.method, &csv));

@@ -238,6 +238,7 @@ pub fn run(
             size / 1000.0 / 86400.0
         ));
     }
+    foreign_sidecar(&o.out)?;
     let study = Study {
         signature: signature.to_string(),
         grid: problem.grid_len(),
@@ -360,6 +361,15 @@ pub fn sidecar(out: &str) -> String {
     format!("{out}.json")
 }
 
+/// `OUT.json` refused where it is there and not shhs's (`files::refuse_foreign_sidecar`);
+/// nothing is written beside a device.
+fn foreign_sidecar(out: &str) -> Result<(), String> {
+    if !crate::output::is_regular(out) {
+        return Ok(());
+    }
+    crate::files::refuse_foreign_sidecar(&sidecar(out), out).map_err(|e| e.to_string())
+}
+
 /// Write a sweep's file: the table (columns, rows by index) to `out`, its study to
 /// `out.json` (nothing there when `out` is a device, as `-o /dev/stdout`).
 fn write_table(
@@ -457,6 +467,7 @@ pub fn merge(inputs: &[String], out: &str) -> Result<(usize, Vec<(f64, u64, Stri
         ));
     }
     let side = sidecar(out);
+    foreign_sidecar(out)?;
     if let Some(same) =
         (inputs.iter()).find(|i| std::path::Path::new(i) == std::path::Path::new(&side))
     {

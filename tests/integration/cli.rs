@@ -932,10 +932,59 @@ fn outputs_never_overwrite_the_parameter_file_a_map_or_each_other() {
     assert!(std::fs::metadata(&both).is_err(), "nothing written");
 }
 
-/// A cycle file with a header and no rows is refused (it read as zeros, and `compare`
-/// printed 146 billion L/100 km); a cycle of one sample runs no time with every method.
+/// The description written beside a result (`OUT.json`) is not asked for by name: where
+/// a file that shhs did not write is there, simulate, sweep and merge refuse before
+/// writing anything (exit 2; merge's file errors are 1), and leave it as it was.
 #[test]
-fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
+fn a_results_description_never_replaces_a_file_shhs_did_not_write() {
+    let csv = temp("described.csv");
+    let side = format!("{csv}.json");
+    let theirs = "{\"format\": \"someone else's\"}\n";
+    let _ = std::fs::remove_file(&csv);
+    std::fs::write(&side, theirs).unwrap();
+    let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "-o", &csv]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("not a file shhs wrote"), "{err}");
+    assert!(std::fs::metadata(&csv).is_err(), "nothing written");
+    let sweep = [
+        "sweep",
+        "models/shhs.shhs",
+        "--t-end",
+        "5s",
+        "--var",
+        "V_a=8L..12L:4L",
+        "-o",
+        &csv,
+    ];
+    let (code, _, err) = shhs(&sweep);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("not a file shhs wrote"), "{err}");
+    assert!(std::fs::metadata(&csv).is_err(), "nothing written");
+    assert_eq!(std::fs::read_to_string(&side).unwrap(), theirs);
+    // Its own description is replaced as before: a second run over the first.
+    let own = temp("described-own.csv");
+    let _ = std::fs::remove_file(format!("{own}.json"));
+    for _ in 0..2 {
+        let (code, _, err) = shhs(&["simulate", "models/examples/rc.shhs", "-o", &own]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let shard = temp("described-shard.csv");
+    let _ = std::fs::remove_file(format!("{shard}.json"));
+    let (code, _, err) = shhs(&[&sweep[..6], &["-o", &shard]].concat());
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = shhs(&["merge", "-o", &csv, &shard]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("not a file shhs wrote"), "{err}");
+    assert!(std::fs::metadata(&csv).is_err(), "nothing written");
+    assert_eq!(std::fs::read_to_string(&side).unwrap(), theirs);
+}
+
+/// A cycle file with a header and no rows is refused (it read as zeros, and `compare`
+/// printed 146 billion L/100 km). A cycle of one sample spans no time: the run asks for
+/// `--t-end` (it ran 0 s and said complete), and with it runs on every method, the
+/// sample held.
+#[test]
+fn a_cycle_without_rows_is_refused_and_one_of_one_row_needs_an_end() {
     let empty = temp("header-only.csv");
     std::fs::write(&empty, "cycSecs,cycMps\n").unwrap();
     let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--cycle", &empty]);
@@ -943,6 +992,9 @@ fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
     assert!(err.contains("no rows"), "{err}");
     let one = temp("one-row.csv");
     std::fs::write(&one, "cycSecs,cycMps\n0,0\n").unwrap();
+    let (code, _, err) = shhs(&["simulate", "models/shhs.shhs", "--cycle", &one]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("give --t-end"), "{err}");
     for method in ["bdf", "rodas4", "dopri5"] {
         let csv = temp(&format!("one-row-{method}.csv"));
         let (code, out, err) = shhs(&[
@@ -952,13 +1004,15 @@ fn a_cycle_without_rows_is_refused_and_one_of_one_row_runs_no_time() {
             &one,
             "--method",
             method,
+            "--t-end",
+            "1s",
             "-o",
             &csv,
         ]);
         assert_eq!(code, 0, "{method}: {err}");
-        assert!(out.contains("simulated to t = 0 s"), "{method}: {out}");
+        assert!(out.contains("simulated to t = 1 s"), "{method}: {out}");
         let rows = std::fs::read_to_string(&csv).unwrap().lines().count();
-        assert_eq!(rows, 2, "{method}: the header and the start");
+        assert_eq!(rows, 3, "{method}: the header, the sample and the end");
     }
 }
 
