@@ -13,6 +13,7 @@ pub mod fmu;
 pub mod generate;
 pub mod held;
 pub mod model;
+pub mod off_grid;
 pub mod output;
 pub mod params;
 pub mod plot;

@@ -428,6 +428,8 @@ pub struct Outcome {
     /// The backward evaluation's held storages that settled slower than the steps
     /// (`held`); `None` where nothing is held.
     pub slow_holds: Option<Vec<crate::held::SlowHold>>,
+    /// The maps read beyond their grids over the recorded run, by axis (`off_grid`).
+    pub off_grid: Vec<crate::off_grid::OffGrid>,
     /// The model's own `limit`s over the recorded run.
     pub limits: Vec<LimitVerdict>,
     pub stats: Stats,
@@ -632,9 +634,14 @@ pub fn run_compiled(
     // accumulator's pressure, `0/0`, a zero resistance across a source), ends the results
     // there, as a failure: the states alone may not show it when nothing reads it back.
     let mut cut = rows.len();
+    let mut reach = crate::off_grid::Reach::new(model);
+    let mut args = vec![0.0; reach.args()];
     for (r, (t, x)) in rows.iter().enumerate() {
-        let res = sim.outputs(*t, x, &mut out);
+        let res = sim.outputs_and_map_args(*t, x, &mut out, &mut args);
         let ok = res.is_ok();
+        if ok {
+            reach.observe(*t, &args);
+        }
         for (k, v) in out.iter().enumerate() {
             series[k].push(if ok { *v } else { f64::NAN });
         }
@@ -748,6 +755,7 @@ pub fn run_compiled(
             trace: trace.filter(|_| ss.graph.backward.is_none()),
             shortfall,
             slow_holds,
+            off_grid: reach.off_grid(),
             limits,
             stats,
             failure,
@@ -907,6 +915,15 @@ pub fn summary_json(ss: &StateSpace, o: &Outcome, method: Method) -> serde_json:
             "value_SI": l.value,
             "at_s": l.at,
         })).collect::<Vec<_>>(),
+        "maps_off_grid": o.off_grid.iter().map(|g| serde_json::json!({
+            "map": g.map,
+            "axis": g.axis,
+            "unit": g.dim.to_string(),
+            "grid_SI": [g.grid.0, g.grid.1],
+            "seconds": g.seconds,
+            "furthest_SI": g.furthest,
+            "at_s": g.at,
+        })).collect::<Vec<_>>(),
         "held_too_slow": o.slow_holds.as_ref().map(|list| list.iter().map(|h| serde_json::json!({
             "element": h.element,
             "seconds": h.seconds,
@@ -1035,6 +1052,12 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 "  follows the cycle throughout: the demand stayed inside its range"
             )
         };
+    }
+    for g in &o.off_grid {
+        let _ = writeln!(
+            s,
+            "  warning: {g}: the figures that read it there are the edge's, not the component's; extend the map's data, or keep the design inside it"
+        );
     }
     let broken: Vec<&LimitVerdict> = o.limits.iter().filter(|l| !l.holds).collect();
     let _ = match o.limits.len() {

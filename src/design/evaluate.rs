@@ -401,9 +401,12 @@ impl Evaluator<'_> {
         let mut last = vec![f64::NAN; out.len()];
         let flow_k = Shortfall::flow_output(ss);
         let mut flow = Vec::new();
+        let mut reach = crate::off_grid::Reach::new(self.model);
+        let mut args = vec![0.0; reach.args()];
         for (r, (t, x)) in rows.iter().enumerate() {
-            if sim.outputs(*t, &x[..n], &mut out).is_err() {
-                out.iter_mut().for_each(|v| *v = f64::NAN);
+            match sim.outputs_and_map_args(*t, &x[..n], &mut out, &mut args) {
+                Ok(()) => reach.observe(*t, &args),
+                Err(_) => out.iter_mut().for_each(|v| *v = f64::NAN),
             }
             flow.extend(flow_k.map(|k| out[k]));
             for k in 0..out.len() {
@@ -420,6 +423,12 @@ impl Evaluator<'_> {
                 }
                 last[k] = out[k];
             }
+        }
+        // A component taken beyond its map's data (an engine asked for more torque than
+        // it has): what the design's figures read there is the edge's.
+        for g in reach.off_grid() {
+            e.violations
+                .push(format!("{g}: the design takes it beyond its data"));
         }
         let mut extremes = Vec::new();
         for (li, (l, value)) in pr.limits.iter().zip(e.limit_values.iter_mut()).enumerate() {

@@ -1376,3 +1376,70 @@ fn a_road_from_a_table_is_followed_as_its_expression_is() {
         "{last:?}"
     );
 }
+
+/// A map read beyond its grid holds its edge value, and the run says so: the 2-D map of
+/// `models/examples/maps.shhs` (x over 0–10 s) read at x = t to 13 s is beyond it for the
+/// last 3 s, up to 13 s, and its energy is the held edge's (7·10 + 5·10² + 107·3 J = 891 J,
+/// not 936 J). A study counts a design that takes a map beyond its data infeasible: the
+/// flagship's pump at 30 cc/rev asks its engine for more torque than its map has.
+#[test]
+fn a_map_read_beyond_its_grid_is_reported() {
+    let args = ["simulate", "models/examples/maps.shhs", "--t-end", "13s"];
+    let (code, out, err) = shhs(&[&args[..], &["--format", "json"]].concat());
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let off = v["maps_off_grid"].as_array().unwrap();
+    assert_eq!(off.len(), 1, "{off:?}");
+    let g = &off[0];
+    assert_eq!(
+        (g["map"].as_str(), g["axis"].as_str()),
+        (Some("f"), Some("x"))
+    );
+    assert_eq!(g["grid_SI"], serde_json::json!([0.0, 10.0]));
+    assert_eq!(
+        (g["furthest_SI"].as_f64(), g["at_s"].as_f64()),
+        (Some(13.0), Some(13.0))
+    );
+    // The steps that end beyond it: the last 3 s, and the one across x = 10 s.
+    let seconds = g["seconds"].as_f64().unwrap();
+    assert!((3.0..3.01).contains(&seconds), "{seconds}");
+    let e = v["final_integrals_SI"]["E"].as_f64().unwrap();
+    assert!((e - 891.0).abs() < 1e-2, "{e}");
+    let (_, text, _) = shhs(&args);
+    assert!(
+        text.contains("warning: map `f` is read beyond its grid in `x`"),
+        "{text}"
+    );
+    // Inside its grid to 10 s, and the shipped models over the UDDS: nothing said.
+    for args in [
+        vec!["simulate", "models/examples/maps.shhs"],
+        vec!["simulate", "models/shhs.shhs"],
+        vec!["simulate", "models/conventional.shhs"],
+    ] {
+        let (code, text, err) = shhs(&args);
+        assert_eq!(code, 0, "{err}");
+        assert!(!text.contains("beyond its grid"), "{args:?}: {text}");
+    }
+    let sweep = temp("beyond-the-map.csv");
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "--t-end",
+        "200s",
+        "--var",
+        "D_mp=29cc/rev..30cc/rev:1cc/rev",
+        "-o",
+        &sweep,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let table = std::fs::read_to_string(&sweep).unwrap();
+    let rows: Vec<&str> = table.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{table}");
+    for r in rows {
+        assert!(
+            r.contains("map `fuel_rate` is read beyond its grid in `torque`")
+                && r.contains("the design takes it beyond its data"),
+            "{r}"
+        );
+    }
+}

@@ -65,6 +65,9 @@ pub struct Functions {
     pub blocks: Vec<BlockFunctions>,
     /// The outputs (`StateSpace::outputs`).
     pub outputs: Function,
+    /// The arguments of every map read (`CompiledModel::map_reads`, their `at` in turn),
+    /// when the model reads a map.
+    pub map_args: Option<Function>,
     /// Initial states from parameters.
     pub initial: Function,
     /// Zero-crossing functions of the discontinuities (`StateSpace::conditions`).
@@ -103,6 +106,9 @@ pub struct CompiledModel {
     /// them (energies, as a rule), so their Jacobian columns are zero
     /// (`runtime::System::quadratures`).
     pub quadratures: usize,
+    /// Where a run reads its maps (`StateSpace::map_reads`): `Functions::map_args`
+    /// evaluates their arguments.
+    pub map_reads: Vec<crate::equations::MapRead>,
     /// Keeps the code alive; never read.
     _module: abi::CodeOwner,
 }
@@ -160,6 +166,11 @@ impl CompiledModel {
         group(Key::Rhs, Out::dense(ss.dxdt.clone()));
         group(Key::Dfdx, Out::column_major(&parts.dfdx));
         group(Key::Outputs, Out::dense(outputs));
+        let map_reads = ss.map_reads();
+        if !map_reads.is_empty() {
+            let args = map_reads.iter().flat_map(|r| r.at.iter().copied());
+            group(Key::MapArgs, Out::dense(args.collect()));
+        }
         group(Key::Initial, Out::dense(initial));
         if has_z {
             group(Key::Dfdz, Out::column_major(&parts.dfdz));
@@ -275,6 +286,7 @@ impl CompiledModel {
                 })
                 .collect(),
             outputs: needed(Key::Outputs),
+            map_args: made.get(&Key::MapArgs).copied(),
             initial: needed(Key::Initial),
             conditions: made.get(&Key::Conditions).copied(),
             dfdp: made.get(&Key::Dfdp).copied(),
@@ -287,6 +299,7 @@ impl CompiledModel {
             ss,
             fns,
             quadratures,
+            map_reads,
             _module: abi::CodeOwner::new(module),
         })
     }
@@ -365,6 +378,7 @@ enum Key {
     Rhs,
     Dfdx,
     Outputs,
+    MapArgs,
     Initial,
     Dfdz,
     Drdx,
@@ -384,6 +398,7 @@ impl fmt::Display for Key {
             Key::Conditions => write!(f, "conditions"),
             Key::Rhs => write!(f, "rhs"),
             Key::Dfdx => write!(f, "dfdx"),
+            Key::MapArgs => write!(f, "map_args"),
             Key::Outputs => write!(f, "outputs"),
             Key::Initial => write!(f, "initial"),
             Key::Dfdz => write!(f, "dfdz"),

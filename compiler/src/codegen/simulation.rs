@@ -309,6 +309,22 @@ impl<'m> Simulation<'m> {
         Ok(())
     }
 
+    /// The outputs at (t, x), and into `args` the arguments of every map read
+    /// (`CompiledModel::map_reads`, each read's `at` in turn), from one solve.
+    pub fn outputs_and_map_args(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        out: &mut [f64],
+        args: &mut [f64],
+    ) -> Result<(), RhsError> {
+        self.outputs(t, x, out)?;
+        if let Some(f) = self.model.fns.map_args {
+            f.call(t, x, &self.p, &self.u, &self.z, args);
+        }
+        Ok(())
+    }
+
     /// Solve the run-time unknowns block by block (damped Newton, as `interp` does),
     /// from the last solution and, if that fails, from the last one that converged (the
     /// last call may have been a rejected trial far from here, and left its failed

@@ -187,6 +187,15 @@ pub struct OutputInfo {
     pub dim: Dim,
 }
 
+/// Where a run reads a map: map `map` (`BondGraph::maps`) at `at`, one node per axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapRead {
+    /// The map.
+    pub map: u32,
+    /// Its arguments, in the order of its axes.
+    pub at: Vec<Id>,
+}
+
 /// The state-space form of a model: what the code generator and the interpreter run.
 #[derive(Clone)]
 pub struct StateSpace {
@@ -315,6 +324,33 @@ impl UnknownInfo {
 }
 
 impl StateSpace {
+    /// Every place a run reads a map (a map at each distinct argument), in what a run
+    /// evaluates: the derivatives, the loops' residuals and the outputs. A map beyond its
+    /// grid holds its edge value; these are what a run checks it against.
+    pub fn map_reads(&self) -> Vec<MapRead> {
+        let roots: Vec<Id> = (self.dxdt.iter().copied())
+            .chain(self.unknowns.iter().map(|u| u.residual))
+            .chain(self.outputs.iter().map(|o| o.value))
+            .collect();
+        let mut reads: Vec<MapRead> = Vec::new();
+        for id in self.dag.reachable(&roots) {
+            let Node::Bin(crate::dag::Bin::Map(map, crate::dag::Part::Value), a, b) =
+                self.dag.node(id)
+            else {
+                continue;
+            };
+            let axes = self.graph.maps[map as usize].axes.len();
+            let read = MapRead {
+                map,
+                at: [a, b][..axes.min(2)].to_vec(),
+            };
+            if !reads.contains(&read) {
+                reads.push(read);
+            }
+        }
+        reads
+    }
+
     /// The name of a leaf, for listings.
     pub fn leaf_name(&self, n: Node) -> String {
         match n {
