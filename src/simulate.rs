@@ -387,6 +387,23 @@ pub fn not_settable(ss: &StateSpace, name: &str) -> String {
     )
 }
 
+/// The inputs whose tables begin after the run's start or end before its end, by name
+/// (the backward evaluation's speed and its slope are one), with the tables' spans.
+fn uncovered(ss: &StateSpace, series: &[Series], t_end: f64) -> Vec<(String, f64, f64)> {
+    let mut out: Vec<(String, f64, f64)> = Vec::new();
+    for (u, s) in ss.inputs.iter().zip(series) {
+        let (Some(&first), Some(&last)) = (s.times.first(), s.times.last()) else {
+            continue;
+        };
+        let slack = 1e-12 * t_end.abs().max(1.0);
+        let short = first > slack || last < t_end - slack;
+        if short && !out.iter().any(|(name, ..)| name == &u.name) {
+            out.push((u.name.clone(), first, last));
+        }
+    }
+    out
+}
+
 /// The end of a run when none is asked for: the end of the input tables, else 10 s. A
 /// usage error where the tables end where the run starts or before (one sample at 0 s),
 /// which would be a run of no time reported as complete.
@@ -430,6 +447,9 @@ pub struct Outcome {
     pub slow_holds: Option<Vec<crate::held::SlowHold>>,
     /// The maps read beyond their grids over the recorded run, by axis (`off_grid`).
     pub off_grid: Vec<crate::off_grid::OffGrid>,
+    /// The inputs whose tables do not span the run: (name, the table's first and last
+    /// time). Beyond its table an input holds its end value.
+    pub uncovered: Vec<(String, f64, f64)>,
     /// The model's own `limit`s over the recorded run.
     pub limits: Vec<LimitVerdict>,
     pub stats: Stats,
@@ -604,6 +624,7 @@ pub fn run_compiled(
     };
     samples.sort_by(f64::total_cmp);
     samples.dedup();
+    let uncovered = uncovered(ss, &series, t_end);
     let mut sim = Simulation::new(&model, series).map_err(Error::Model)?;
     (req.options.supported_by(&sim)).map_err(|u| Error::Usage(u.to_string()))?;
     for (name, value) in set {
@@ -756,6 +777,7 @@ pub fn run_compiled(
             shortfall,
             slow_holds,
             off_grid: reach.off_grid(),
+            uncovered,
             limits,
             stats,
             failure,
@@ -915,6 +937,10 @@ pub fn summary_json(ss: &StateSpace, o: &Outcome, method: Method) -> serde_json:
             "value_SI": l.value,
             "at_s": l.at,
         })).collect::<Vec<_>>(),
+        "inputs_beyond_their_tables": o.uncovered.iter().map(|(name, first, last)| serde_json::json!({
+            "input": name,
+            "table_s": [first, last],
+        })).collect::<Vec<_>>(),
         "maps_off_grid": o.off_grid.iter().map(|g| serde_json::json!({
             "map": g.map,
             "axis": g.axis,
@@ -1052,6 +1078,15 @@ pub fn summary(ss: &StateSpace, o: &Outcome, method: Method, json: bool) -> Stri
                 "  follows the cycle throughout: the demand stayed inside its range"
             )
         };
+    }
+    for (name, first, last) in &o.uncovered {
+        let _ = writeln!(
+            s,
+            "  note: `{name}`'s table spans {} to {} s of the run's 0 to {} s; outside it, it holds its end value",
+            fmt_num(*first),
+            fmt_num(*last),
+            fmt_num(o.t_end)
+        );
     }
     for g in &o.off_grid {
         let _ = writeln!(

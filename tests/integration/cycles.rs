@@ -143,3 +143,33 @@ fn a_cycle_that_ends_where_the_run_starts_asks_for_an_end() {
         assert_eq!(code, 0, "{name}: {err}");
     }
 }
+
+#[test]
+fn a_run_longer_than_its_cycle_says_where_the_cycle_is_held() {
+    // The HWFET ends at 765 s; run to the UDDS's 1369 s, it holds its last speed.
+    let args = ["simulate", "models/shhs.shhs", "--cycle", "hwfet"];
+    let (code, out, err) = shhs(&[&args[..], &["--t-end", "1369s"]].concat());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("note: `cycle.speed`'s table spans 0 to 765 s of the run's 0 to 1369 s"),
+        "{out}"
+    );
+    let (code, out, err) = shhs(&[&args[..], &["--t-end", "800s", "--format", "json"]].concat());
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let held = &v["inputs_beyond_their_tables"];
+    assert_eq!(
+        held,
+        &serde_json::json!([{"input": "cycle.speed", "table_s": [0.0, 765.0]}]),
+        "{v}"
+    );
+    // To the cycle's own end: nothing to say.
+    let (code, out, err) = shhs(&[&args[..], &["--format", "json"]].concat());
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(
+        v["inputs_beyond_their_tables"],
+        serde_json::json!([]),
+        "{v}"
+    );
+}
