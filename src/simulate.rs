@@ -49,11 +49,17 @@ pub fn method_for(asked: Option<Method>, backward: bool) -> Result<Method, Error
 
 /// A run's or a study's tolerances, checked: both positive.
 pub fn tolerances(rtol: f64, atol: f64) -> Result<(f64, f64), Error> {
-    if rtol > 0.0 && atol > 0.0 {
-        Ok((rtol, atol))
-    } else {
-        Err(Error::Usage("--rtol and --atol must be positive".into()))
+    if !(rtol > 0.0 && atol > 0.0) {
+        return Err(Error::Usage("--rtol and --atol must be positive".into()));
     }
+    // A relative error of 100 % is no accuracy at all: the run would be noise (a study's
+    // check as written gave a merit of 9.9e11 at --rtol 1).
+    if !(rtol < 1.0) {
+        return Err(Error::Usage(format!(
+            "--rtol {rtol}: a relative tolerance must be below 1 (1e-6 is the default; 1e-3 is coarse)"
+        )));
+    }
+    Ok((rtol, atol))
 }
 
 /// The tables an input column reads, in SI; `cycle` replaces the file of the input named

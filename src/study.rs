@@ -180,6 +180,9 @@ fn compared(
     Ok(out)
 }
 
+/// The most BFGS starts one optimisation takes.
+const MAX_STARTS: usize = 10_000;
+
 /// `n` starts: `x0`, then the points 1, 2, … of a Halton sequence (one prime base per
 /// variable) over the box: spread evenly, and the same on every run.
 fn starts(p: &Problem, x0: &[f64], n: usize) -> Vec<Vec<f64>> {
@@ -262,6 +265,18 @@ fn study_json(ss: &StateSpace, p: &Problem, cycle: &str) -> serde_json::Value {
 /// The optimisation's report, and the optima its searches found (to simulate again as
 /// written, when they searched a reduced evaluation: `optimize_verified`).
 pub fn optimize(ss: &StateSpace, req: &OptimizeRequest) -> Result<(Report, Vec<Candidate>), Error> {
+    // Refused before anything runs: 1e8 starts were drawn into memory, which ran out.
+    if !(1..=MAX_STARTS).contains(&req.starts) {
+        return Err(Error::Usage(format!(
+            "--starts {}: give 1 to {MAX_STARTS} starts (each a BFGS search of up to --max-evals simulations)",
+            req.starts
+        )));
+    }
+    if req.max_evaluations == 0 {
+        return Err(Error::Usage(
+            "--max-evals 0: an optimisation runs at least one simulation".into(),
+        ));
+    }
     let s = setup(ss, &req.common)?;
     let p = &s.problem;
     let t0 = Instant::now();

@@ -387,8 +387,8 @@ impl PyModel {
             let req = shhs::study::OptimizeRequest {
                 common,
                 method,
-                max_evaluations: max_evals.max(1),
-                starts: starts.max(1),
+                max_evaluations: max_evals,
+                starts,
                 plot,
                 history: Some(history.clone()),
                 compare_with,

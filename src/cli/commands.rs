@@ -283,11 +283,11 @@ pub struct OptimizeArgs {
     /// `bfgs`, `nelder-mead` or `both` (to compare).
     #[arg(long, default_value = "bfgs")]
     pub method: OptMethod,
-    /// The most simulations the optimiser may run.
+    /// The most simulations the optimiser may run (at least 1).
     #[arg(long, default_value_t = 60)]
     pub max_evals: usize,
-    /// BFGS from this many starts, on all cores: the model's design, then points of a
-    /// Halton sequence over the box; the best feasible end is the optimum.
+    /// BFGS from this many starts (1 to 10,000), on all cores: the model's design, then
+    /// points of a Halton sequence over the box; the best feasible end is the optimum.
     #[arg(long, default_value_t = 1)]
     pub starts: usize,
     /// Draw the convergence (Figure 10) and energies before/after (Figure 11) as SVG.
@@ -310,8 +310,8 @@ pub fn optimize(a: &OptimizeArgs) -> Result<(), Error> {
     let req = crate::study::OptimizeRequest {
         common: study.common(file)?,
         method: a.method.into(),
-        max_evaluations: a.max_evals.max(1),
-        starts: a.starts.max(1),
+        max_evaluations: a.max_evals,
+        starts: a.starts,
         plot: a.plot.clone(),
         history: a.history.clone(),
         compare_with: a.compare_with.clone(),

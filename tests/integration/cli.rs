@@ -1443,3 +1443,22 @@ fn a_map_read_beyond_its_grid_is_reported() {
         );
     }
 }
+
+/// Options a run or a study cannot carry out are usage errors before anything runs: a
+/// relative tolerance of 100 % (a study's check as written gave a merit of 9.9e11), no
+/// starts or evaluations, and 1e8 starts (drawn into memory, which ran out: an abort).
+#[test]
+fn tolerances_and_study_budgets_out_of_range_are_refused() {
+    for args in [
+        vec!["simulate", "models/examples/rc.shhs", "--rtol", "1"],
+        vec!["simulate", "models/examples/rc.shhs", "--rtol", "nan"],
+        vec!["optimize", "models/shhs.shhs", "--starts", "0"],
+        vec!["optimize", "models/shhs.shhs", "--starts", "100000000"],
+        vec!["optimize", "models/shhs.shhs", "--max-evals", "0"],
+        vec!["optimize", "models/shhs.shhs", "--rtol", "2"],
+    ] {
+        let (code, out, err) = shhs(&args);
+        assert_eq!(code, 2, "{args:?}: {out}{err}");
+        assert!(!out.contains("BFGS"), "{args:?} ran: {out}");
+    }
+}
