@@ -180,6 +180,9 @@ fn compared(
     Ok(out)
 }
 
+/// The most threads a sweep runs on.
+const MAX_THREADS: usize = 1024;
+
 /// The most BFGS starts one optimisation takes.
 const MAX_STARTS: usize = 10_000;
 
@@ -660,14 +663,22 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(Report, Vec<Bes
         model: &model,
         series: &s.series,
     };
-    let mut b = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = req.threads {
-        b = b.num_threads(n);
-    }
-    let pool = b.build().map_err(|e| failed(e.to_string()))?;
     let signature = p.signature(&req.model_path, &s.cycle);
     let total = p.grid_len();
     let mine = (total + req.shard.n - 1 - req.shard.k) / req.shard.n;
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = req.threads {
+        // 100,000 idle workers spun on two cores for minutes before the first design.
+        if !(1..=MAX_THREADS).contains(&n) {
+            return Err(usage(format!(
+                "--threads {n}: give 1 to {MAX_THREADS} threads (the machine has {})",
+                std::thread::available_parallelism().map_or(1, |n| n.get())
+            )));
+        }
+        // No more workers than designs to give them.
+        b = b.num_threads(n.min(mine.max(1) as usize));
+    }
+    let pool = b.build().map_err(|e| failed(e.to_string()))?;
     eprintln!(
         "sweep: {} designs in the grid, {} in shard {}/{}, on {} threads",
         total,

@@ -288,9 +288,6 @@ impl PyModel {
                 .transpose()
                 .map_err(Error::Usage)?
                 .unwrap_or(shhs::design::sweep::Shard::WHOLE);
-            if threads == Some(0) {
-                return Err(Error::Usage("threads must be at least 1".into()));
-            }
             let sidecar = shhs::design::sweep::sidecar(&output);
             self.refuse(&common, &[Some(&output), Some(&sidecar)])?;
             let req = shhs::study::SweepRequest {

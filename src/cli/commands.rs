@@ -375,9 +375,6 @@ pub fn sweep(a: &SweepArgs) -> Result<(), Error> {
         .transpose()
         .map_err(Error::Usage)?
         .unwrap_or(crate::design::sweep::Shard::WHOLE);
-    if a.threads == Some(0) {
-        return Err(Error::Usage("--threads must be at least 1".into()));
-    }
     let req = crate::study::SweepRequest {
         common,
         out: a.output.clone(),

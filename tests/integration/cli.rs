@@ -1449,16 +1449,51 @@ fn a_map_read_beyond_its_grid_is_reported() {
 /// starts or evaluations, and 1e8 starts (drawn into memory, which ran out: an abort).
 #[test]
 fn tolerances_and_study_budgets_out_of_range_are_refused() {
-    for args in [
-        vec!["simulate", "models/examples/rc.shhs", "--rtol", "1"],
-        vec!["simulate", "models/examples/rc.shhs", "--rtol", "nan"],
-        vec!["optimize", "models/shhs.shhs", "--starts", "0"],
-        vec!["optimize", "models/shhs.shhs", "--starts", "100000000"],
-        vec!["optimize", "models/shhs.shhs", "--max-evals", "0"],
-        vec!["optimize", "models/shhs.shhs", "--rtol", "2"],
+    let rc = "models/examples/rc.shhs";
+    let flagship = "models/shhs.shhs";
+    for (args, says) in [
+        (vec!["simulate", rc, "--rtol", "1"], "must be below 1"),
+        (vec!["simulate", rc, "--rtol", "nan"], "must be positive"),
+        (
+            vec!["optimize", flagship, "--starts", "0"],
+            "give 1 to 10000 starts",
+        ),
+        (
+            vec!["optimize", flagship, "--starts", "100000000"],
+            "give 1 to 10000 starts",
+        ),
+        (
+            vec!["optimize", flagship, "--max-evals", "0"],
+            "at least one simulation",
+        ),
+        (vec!["optimize", flagship, "--rtol", "2"], "must be below 1"),
+        (
+            vec!["sweep", flagship, "--threads", "0", "-o", "/dev/null"],
+            "give 1 to 1024 threads",
+        ),
+        (
+            vec!["sweep", flagship, "--threads", "100000", "-o", "/dev/null"],
+            "give 1 to 1024 threads",
+        ),
     ] {
         let (code, out, err) = shhs(&args);
         assert_eq!(code, 2, "{args:?}: {out}{err}");
-        assert!(!out.contains("BFGS"), "{args:?} ran: {out}");
+        assert!(err.contains(says), "{args:?}: {err}");
     }
+    // More threads than designs: a worker per design (100,000 idle workers had spun for
+    // minutes on two cores).
+    let (code, _, err) = shhs(&[
+        "sweep",
+        "models/shhs.shhs",
+        "--t-end",
+        "5s",
+        "--var",
+        "V_a=8L..12L:4L",
+        "--threads",
+        "1000",
+        "-o",
+        &temp("many-threads.csv"),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("on 2 threads"), "{err}");
 }
