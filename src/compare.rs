@@ -171,6 +171,10 @@ pub fn run(req: &Request, note: &mut dyn FnMut(&str)) -> Result<Comparison, Erro
             };
             let (o, _, _) = crate::simulate::run(ss, &sim)
                 .map_err(|e| Error::Model(format!("{} over {c}: {e}", ss.name)))?;
+            // What a run's summary warns of, which the table has no column for.
+            for g in &o.off_grid {
+                note(&format!("warning: {} over {c}: {g}", ss.name));
+            }
             let why = (o.failure.as_ref()).map(|f| crate::simulate::describe_failure(ss, f));
             rows.push(Row::of(ss, c, &o, req.method, why));
         }

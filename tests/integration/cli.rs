@@ -1420,6 +1420,14 @@ fn a_map_read_beyond_its_grid_is_reported() {
         assert_eq!(code, 0, "{err}");
         assert!(!text.contains("beyond its grid"), "{args:?}: {text}");
     }
+    let (code, _, err) = shhs(&["compare", "models/shhs.shhs", "--set", "D_mp=30cc/rev"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains(
+            "warning: Shhs over udds: map `fuel_rate` is read beyond its grid in `torque`"
+        ),
+        "{err}"
+    );
     let sweep = temp("beyond-the-map.csv");
     let (code, _, err) = shhs(&[
         "sweep",
