@@ -809,9 +809,47 @@ impl Dag {
             dag: self,
             id,
             names,
+            shared: None,
+            top: true,
         }
     }
+
+    /// The sub-expressions of `root` that a print names (`Show`), children first, where
+    /// its tree (each shared sub-expression printed in full) has more than `PRINTED_NODES`
+    /// nodes; else none. Named: those used more than once that are not small.
+    fn named(&self, root: Id) -> Vec<Id> {
+        let order = self.reachable(&[root]);
+        let at = |id: Id| order.binary_search(&id).expect("reachable");
+        let mut size = vec![0u64; order.len()];
+        let mut uses = vec![0u32; order.len()];
+        for (k, &id) in order.iter().enumerate() {
+            let kids: &[Id] = &match self.node(id) {
+                Node::Un(_, a) => vec![a],
+                Node::Bin(_, a, b) => vec![a, b],
+                Node::Select(c, a, b) => vec![c, a, b],
+                _ => vec![],
+            };
+            size[k] = 1;
+            for &c in kids {
+                let j = at(c);
+                size[k] = size[k].saturating_add(size[j]);
+                uses[j] += 1;
+            }
+        }
+        if size[at(root)] <= PRINTED_NODES {
+            return Vec::new();
+        }
+        (order.iter().enumerate())
+            .filter(|&(k, &id)| id != root && uses[k] > 1 && size[k] > 8)
+            .map(|(_, &id)| id)
+            .collect()
+    }
 }
+
+/// The most nodes an expression is printed with in full; beyond, its shared
+/// sub-expressions are named (`s1 = …`) and printed once: a chain of `s·s + s`
+/// forty deep is 2⁴⁰ nodes in full.
+const PRINTED_NODES: u64 = 20_000;
 
 /// The value of op(x), as every evaluator computes it.
 pub fn eval_un(op: Un, x: f64) -> f64 {
@@ -856,11 +894,17 @@ pub fn eval_bin(op: Bin, a: f64, b: f64) -> f64 {
     }
 }
 
-/// `Display` of one expression; shared sub-expressions are printed in full.
+/// `Display` of one expression; shared sub-expressions are printed in full, unless that
+/// would be more than `PRINTED_NODES` nodes: then those used more than once are named
+/// `$1`, `$2`, … and listed after it (`… where $1 = …; $2 = …`).
 pub struct Show<'a> {
     dag: &'a Dag,
     id: Id,
     names: &'a dyn Fn(Node) -> String,
+    /// The named sub-expressions, in the order listed.
+    shared: Option<&'a [Id]>,
+    /// The expression itself (printed, not named), not one inside it.
+    top: bool,
 }
 
 fn prec(n: Node) -> u8 {
@@ -885,8 +929,11 @@ impl Show<'_> {
             dag: self.dag,
             id,
             names: self.names,
+            shared: self.shared,
+            top: false,
         };
-        if prec(self.dag.node(id)) < min {
+        let named = self.shared.is_some_and(|n| n.binary_search(&id).is_ok());
+        if !named && prec(self.dag.node(id)) < min {
             write!(f, "({s})")
         } else {
             write!(f, "{s}")
@@ -896,6 +943,28 @@ impl Show<'_> {
 
 impl fmt::Display for Show<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(named) = self.shared {
+            if let (false, Ok(k)) = (self.top, named.binary_search(&self.id)) {
+                return write!(f, "${}", k + 1);
+            }
+        } else {
+            let named = self.dag.named(self.id);
+            if !named.is_empty() {
+                let show = |id: Id| Show {
+                    dag: self.dag,
+                    id,
+                    names: self.names,
+                    shared: Some(&named),
+                    top: true,
+                };
+                write!(f, "{}", show(self.id))?;
+                for (k, &id) in named.iter().enumerate() {
+                    let sep = if k == 0 { " where" } else { ";" };
+                    write!(f, "{sep} ${} = {}", k + 1, show(id))?;
+                }
+                return Ok(());
+            }
+        }
         let n = self.dag.node(self.id);
         match n {
             Node::Const(b, d) if d.is_none() => {
@@ -1026,5 +1095,37 @@ mod tests {
         let names = |_: Node| "x".to_string();
         let text = d.show(dp, &names).to_string();
         assert_eq!(text, "3 * x ^ 2");
+    }
+
+    #[test]
+    fn a_print_too_large_in_full_names_what_it_shares() {
+        // s ← s·s + s: the tree doubles at every level, the DAG grows by two nodes.
+        let mut d = Dag::default();
+        let x = d.leaf(Node::State(0), Dim::NONE);
+        let names = |_: Node| "x".to_string();
+        let mut s = x;
+        let mut chain = Vec::new();
+        for _ in 0..40 {
+            let sq = d.mul(s, s);
+            s = d.add(s, sq);
+            chain.push(s);
+        }
+        // Three deep, it is printed in full as before.
+        let full = d.show(chain[2], &names).to_string();
+        assert!(
+            !full.contains('$') && full.matches('x').count() == 27,
+            "{full}"
+        );
+        // Forty deep (2^40 leaves in full): each level once, named by the one above; the
+        // first level is small enough to print where it is used.
+        let text = d.show(s, &names).to_string();
+        let (top, defs) = text.split_once(" where ").expect("named");
+        assert_eq!(top, "$38 + $38 * $38");
+        let defs: Vec<&str> = defs.split("; ").collect();
+        assert_eq!(defs.len(), 38, "{text}");
+        assert_eq!(defs[0], "$1 = x + x * x + (x + x * x) * (x + x * x)");
+        for (k, def) in defs.iter().enumerate().skip(1) {
+            assert_eq!(*def, format!("${} = ${k} + ${k} * ${k}", k + 1));
+        }
     }
 }

@@ -1505,3 +1505,17 @@ fn tolerances_and_study_budgets_out_of_range_are_refused() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("on 2 threads"), "{err}");
 }
+
+/// An expression that shares a sub-expression at every level (`s ← s·s + s`, forty deep:
+/// 2⁴⁰ nodes printed in full) is listed with what it shares named, in a few kB; it ran
+/// for ever.
+#[test]
+fn equations_of_a_deeply_shared_expression_are_listed_in_bounded_size() {
+    let model = "tests/regressions/shared-chain.shhs";
+    let (code, out, err) = shhs(&["equations", model]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.len() < 20_000, "{} bytes", out.len());
+    assert!(out.contains("y = $39 + $39 * $39 where $1 = "), "{out}");
+    let (code, _, err) = shhs(&["simulate", model, "--t-end", "1s"]);
+    assert_eq!(code, 0, "{err}");
+}
