@@ -18,6 +18,7 @@ pub mod output;
 pub mod params;
 pub mod plot;
 pub mod simulate;
+pub mod stack;
 pub mod study;
 pub mod value;
 

@@ -1,5 +1,6 @@
 //! The `shhs` command-line program.
 
 fn main() {
-    std::process::exit(shhs::cli::run());
+    // Every command on a thread whose stack holds what a model nests (`stack`).
+    std::process::exit(shhs::stack::deep(shhs::cli::run));
 }

@@ -818,6 +818,9 @@ impl Dag {
     /// its tree (each shared sub-expression printed in full) has more than `PRINTED_NODES`
     /// nodes; else none. Named: those used more than once that are not small.
     fn named(&self, root: Id) -> Vec<Id> {
+        if !self.tree_exceeds(root, PRINTED_NODES) {
+            return Vec::new();
+        }
         let order = self.reachable(&[root]);
         let at = |id: Id| order.binary_search(&id).expect("reachable");
         let mut size = vec![0u64; order.len()];
@@ -836,13 +839,50 @@ impl Dag {
                 uses[j] += 1;
             }
         }
-        if size[at(root)] <= PRINTED_NODES {
-            return Vec::new();
-        }
         (order.iter().enumerate())
             .filter(|&(k, &id)| id != root && uses[k] > 1 && size[k] > 8)
             .map(|(_, &id)| id)
             .collect()
+    }
+}
+
+impl Dag {
+    /// Whether `root` printed as a tree (every shared sub-expression in full) has more
+    /// than `limit` nodes. Visits at most `limit` distinct nodes: a print of a small
+    /// expression of a large model costs what the expression does.
+    fn tree_exceeds(&self, root: Id, limit: u64) -> bool {
+        let kids = |id: Id| -> ([Id; 3], usize) {
+            match self.node(id) {
+                Node::Un(_, a) => ([a, 0, 0], 1),
+                Node::Bin(_, a, b) => ([a, b, 0], 2),
+                Node::Select(c, a, b) => ([c, a, b], 3),
+                _ => ([0; 3], 0),
+            }
+        };
+        let mut size: HashMap<Id, u64> = HashMap::default();
+        let mut stack = vec![(root, false)];
+        while let Some((id, expanded)) = stack.pop() {
+            if size.contains_key(&id) {
+                continue;
+            }
+            let (k, n) = kids(id);
+            if !expanded {
+                stack.push((id, true));
+                stack.extend(
+                    k[..n]
+                        .iter()
+                        .filter(|c| !size.contains_key(c))
+                        .map(|&c| (c, false)),
+                );
+                continue;
+            }
+            let s = (k[..n].iter()).fold(1u64, |s, c| s.saturating_add(size[c]));
+            if s > limit || size.len() as u64 >= limit {
+                return true;
+            }
+            size.insert(id, s);
+        }
+        false
     }
 }
 
@@ -947,7 +987,7 @@ impl fmt::Display for Show<'_> {
             if let (false, Ok(k)) = (self.top, named.binary_search(&self.id)) {
                 return write!(f, "${}", k + 1);
             }
-        } else {
+        } else if self.top {
             let named = self.dag.named(self.id);
             if !named.is_empty() {
                 let show = |id: Id| Show {

@@ -80,6 +80,12 @@ fn words(e: Error) -> String {
 impl Instance {
     /// Load the bundle at `resources`, check that it is the FMU `guid` names, compile.
     pub fn new(resources: &Path, guid: &str, kind: Kind) -> Result<Instance, Failed> {
+        // Derived and compiled on a thread whose stack holds what the model nests: the
+        // importer's thread may have a small one (`shhs::stack`).
+        shhs::stack::deep(|| Instance::build(resources, guid, kind))
+    }
+
+    fn build(resources: &Path, guid: &str, kind: Kind) -> Result<Instance, Failed> {
         let (bundle, manifest) = Bundle::read(resources)?;
         let ss = bundle.derive(&[]).map_err(words)?;
         let ours = description::guid(&manifest, &ss);
@@ -166,7 +172,8 @@ impl Instance {
         if self.changed.is_empty() {
             return Ok(());
         }
-        self.bundle.derive(&self.changed).map(|_| ()).map_err(words)
+        let derived = shhs::stack::deep(|| self.bundle.derive(&self.changed).map(|_| ()));
+        derived.map_err(words)
     }
 
     /// `…Reset`: the exported parameter values, the instantiated state.

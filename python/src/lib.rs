@@ -155,7 +155,7 @@ impl PyModel {
 
     /// The state equations, as `shhs equations` prints them.
     fn equations(&self) -> String {
-        self.plain.ss.to_string()
+        shhs::stack::deep(|| self.plain.ss.to_string())
     }
 
     /// The bond graph as Graphviz DOT with its causal strokes, as `shhs graph` prints it.
@@ -183,9 +183,10 @@ impl PyModel {
         set: Option<Vec<(String, String)>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let compiled = if audit {
-            let got = self
-                .audited
-                .get_or_init(|| Compiled::new(&self.resolved, true).map_err(|e| e.render(false)));
+            let got = self.audited.get_or_init(|| {
+                let built = shhs::stack::deep(|| Compiled::new(&self.resolved, true));
+                built.map_err(|e| e.render(false))
+            });
             got.as_ref()
                 .map_err(|m| to_py(py, Error::Model(m.clone())))?
         } else {
@@ -634,10 +635,13 @@ fn load(
         quasi_static_optional: false,
         backward,
     };
-    let built = py.detach(|| -> Result<(Resolved, Compiled), Error> {
-        let resolved = model::load(&path, &o)?;
-        let plain = Compiled::new(&resolved, false)?;
-        Ok((resolved, plain))
+    // On a thread whose stack holds what the model nests (`shhs::stack`).
+    let built = py.detach(|| {
+        shhs::stack::deep(|| -> Result<(Resolved, Compiled), Error> {
+            let resolved = model::load(&path, &o)?;
+            let plain = Compiled::new(&resolved, false)?;
+            Ok((resolved, plain))
+        })
     });
     let (resolved, plain) = built.map_err(|e| to_py(py, e))?;
     Ok(PyModel {

@@ -1,6 +1,6 @@
 //! The command line: summaries, DOT, exit codes.
 
-use crate::{shhs, temp};
+use crate::{read_csv, shhs, temp};
 use std::process::Command;
 
 #[test]
@@ -1517,5 +1517,48 @@ fn equations_of_a_deeply_shared_expression_are_listed_in_bounded_size() {
     assert!(out.len() < 20_000, "{} bytes", out.len());
     assert!(out.contains("y = $39 + $39 * $39 where $1 = "), "{out}");
     let (code, _, err) = shhs(&["simulate", model, "--t-end", "1s"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+/// A model that nests as deep as it is long: 20,000 signals, each the one before it
+/// halved plus one (one expression 60,000 deep once they are inlined), and a junction of
+/// 20,000 bonds (a sum of 20,000 terms). Every command ran out of the main thread's stack
+/// on one of them and aborted; they now run on a thread with a stack for it (`stack`).
+/// The chain from s0 = 0 is 2·(1 − 2⁻²⁰⁰⁰⁰) = 2.
+#[test]
+fn a_model_that_nests_20000_deep_runs_through_every_command() {
+    let n = 20_000;
+    let mut chain = String::from(
+        "model Long {\n    param R = 1 ohm\n    param Cc = 1 F\n    element c: C(electrical, c = Cc)\n    element r: R(electrical, r = R)\n    junction j: 0\n    bond c -> j -> r\n    controller k {\n        signal s0 = c.e / 1 V\n",
+    );
+    for i in 1..=n {
+        chain += &format!("        signal s{i} = s{} * 0.5 + 1\n", i - 1);
+    }
+    chain += &format!("    }}\n    output y = k.s{n}\n}}\n");
+    let long = temp("nests-deep.shhs");
+    std::fs::write(&long, chain).unwrap();
+    let mut wide = String::from(
+        "model Wide {\n    param R = 1 ohm\n    element c: C(electrical, c = 1 F)\n    junction j: 1\n    bond c -> j\n    initial c.q = 1 C\n    output v = c.e\n",
+    );
+    for i in 0..n {
+        wide += &format!("    element r{i}: R(electrical, r = R)\n    bond j -> r{i}\n");
+    }
+    wide += "}\n";
+    let wide_path = temp("wide-junction.shhs");
+    std::fs::write(&wide_path, wide).unwrap();
+    for model in [&long, &wide_path] {
+        for args in [vec!["check", model], vec!["equations", model]] {
+            let (code, _, err) = shhs(&args);
+            assert_eq!(code, 0, "{args:?}: {err}");
+        }
+    }
+    let csv = temp("nests-deep.csv");
+    let (code, _, err) = shhs(&["simulate", &long, "--t-end", "1s", "-o", &csv]);
+    assert_eq!(code, 0, "{err}");
+    let (names, rows) = read_csv(&csv);
+    let y = names.iter().position(|h| h == "y").unwrap();
+    assert!(rows.iter().all(|r| r[y] == 2.0), "{:?}", rows.last());
+    let fmu = temp("nests-deep.fmu");
+    let (code, _, err) = shhs(&["fmu", &long, "-o", &fmu]);
     assert_eq!(code, 0, "{err}");
 }
