@@ -61,6 +61,9 @@ pub struct Reach {
     /// For every argument of every read in turn, its axis in `axes`.
     of_arg: Vec<usize>,
     last_t: Option<f64>,
+    /// Per axis, whether this point's step is counted yet (two reads of one map at
+    /// one point count the step once).
+    counted: Vec<bool>,
 }
 
 struct Axis {
@@ -104,6 +107,7 @@ impl Reach {
             }
         }
         Reach {
+            counted: vec![false; axes.len()],
             axes,
             of_arg,
             last_t: None,
@@ -120,14 +124,14 @@ impl Reach {
     pub fn observe(&mut self, t: f64, args: &[f64]) {
         let dt = self.last_t.map_or(0.0, |t0| t - t0);
         self.last_t = Some(t);
-        let mut counted = vec![false; self.axes.len()];
+        self.counted.fill(false);
         for (&i, &v) in self.of_arg.iter().zip(args) {
             let a = &mut self.axes[i];
             let beyond = (a.grid.0 - v).max(v - a.grid.1);
             if !(beyond > a.slack) {
                 continue;
             }
-            if !std::mem::replace(&mut counted[i], true) {
+            if !std::mem::replace(&mut self.counted[i], true) {
                 a.seconds += dt;
             }
             if a.furthest.is_none_or(|(d, _, _)| beyond > d) {

@@ -397,11 +397,11 @@ pub fn not_settable(ss: &StateSpace, name: &str) -> String {
 /// (the backward evaluation's speed and its slope are one), with the tables' spans.
 fn uncovered(ss: &StateSpace, series: &[Series], t_end: f64) -> Vec<(String, f64, f64)> {
     let mut out: Vec<(String, f64, f64)> = Vec::new();
+    let slack = 1e-12 * t_end.abs().max(1.0);
     for (u, s) in ss.inputs.iter().zip(series) {
         let (Some(&first), Some(&last)) = (s.times.first(), s.times.last()) else {
             continue;
         };
-        let slack = 1e-12 * t_end.abs().max(1.0);
         let short = first > slack || last < t_end - slack;
         if short && !out.iter().any(|(name, ..)| name == &u.name) {
             out.push((u.name.clone(), first, last));

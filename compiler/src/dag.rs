@@ -540,12 +540,8 @@ impl Dag {
             if std::mem::replace(&mut seen[id as usize], true) {
                 continue;
             }
-            match self.node(id) {
-                Node::Un(_, a) => stack.push(a),
-                Node::Bin(_, a, b) => stack.extend([a, b]),
-                Node::Select(c, a, b) => stack.extend([c, a, b]),
-                _ => {}
-            }
+            let (kids, n) = self.children(id);
+            stack.extend(&kids[..n]);
         }
         (0..self.len() as Id)
             .filter(|&i| seen[i as usize])
@@ -826,14 +822,9 @@ impl Dag {
         let mut size = vec![0u64; order.len()];
         let mut uses = vec![0u32; order.len()];
         for (k, &id) in order.iter().enumerate() {
-            let kids: &[Id] = &match self.node(id) {
-                Node::Un(_, a) => vec![a],
-                Node::Bin(_, a, b) => vec![a, b],
-                Node::Select(c, a, b) => vec![c, a, b],
-                _ => vec![],
-            };
+            let (kids, n) = self.children(id);
             size[k] = 1;
-            for &c in kids {
+            for &c in &kids[..n] {
                 let j = at(c);
                 size[k] = size[k].saturating_add(size[j]);
                 uses[j] += 1;
@@ -844,28 +835,28 @@ impl Dag {
             .map(|(_, &id)| id)
             .collect()
     }
-}
 
-impl Dag {
+    /// The operands of node `id`, the first `n` of the array.
+    fn children(&self, id: Id) -> ([Id; 3], usize) {
+        match self.node(id) {
+            Node::Un(_, a) => ([a, 0, 0], 1),
+            Node::Bin(_, a, b) => ([a, b, 0], 2),
+            Node::Select(c, a, b) => ([c, a, b], 3),
+            _ => ([0; 3], 0),
+        }
+    }
+
     /// Whether `root` printed as a tree (every shared sub-expression in full) has more
     /// than `limit` nodes. Visits at most `limit` distinct nodes: a print of a small
     /// expression of a large model costs what the expression does.
     fn tree_exceeds(&self, root: Id, limit: u64) -> bool {
-        let kids = |id: Id| -> ([Id; 3], usize) {
-            match self.node(id) {
-                Node::Un(_, a) => ([a, 0, 0], 1),
-                Node::Bin(_, a, b) => ([a, b, 0], 2),
-                Node::Select(c, a, b) => ([c, a, b], 3),
-                _ => ([0; 3], 0),
-            }
-        };
         let mut size: HashMap<Id, u64> = HashMap::default();
         let mut stack = vec![(root, false)];
         while let Some((id, expanded)) = stack.pop() {
             if size.contains_key(&id) {
                 continue;
             }
-            let (k, n) = kids(id);
+            let (k, n) = self.children(id);
             if !expanded {
                 stack.push((id, true));
                 stack.extend(
@@ -887,7 +878,7 @@ impl Dag {
 }
 
 /// The most nodes an expression is printed with in full; beyond, its shared
-/// sub-expressions are named (`s1 = …`) and printed once: a chain of `s·s + s`
+/// sub-expressions are named (`$1 = …`) and printed once: a chain of `s·s + s`
 /// forty deep is 2⁴⁰ nodes in full.
 const PRINTED_NODES: u64 = 20_000;
 
