@@ -215,3 +215,11 @@ def test_an_instantiation_for_another_model_is_refused_and_says_why(cli, tmp_pat
         assert any("different exports" in m for m in said), said
     finally:
         shutil.rmtree(unzipped, ignore_errors=True)
+
+
+def test_a_model_that_nests_20000_deep_exports_and_instantiates(cli, tmp_path, deep_model):
+    # The export and the unit's instantiation (which compiles the model in the importer's
+    # thread) overflowed their stacks and aborted; y = 2 from the start.
+    fmu = export(cli, deep_model, tmp_path / "long.fmu")
+    result = fmpy.simulate_fmu(str(fmu), stop_time=1.0, fmi_type="CoSimulation", output=["y"])
+    assert np.all(result["y"] == 2.0)

@@ -392,22 +392,13 @@ def test_an_exponent_parameter_is_fixed_at_load_and_a_run_is_told_why():
         shhs.load("tests/models/quadratic-drag.shhs", set={"n": 3})
 
 
-def test_a_model_that_nests_20000_deep_loads_and_runs_even_from_a_small_stack(tmp_path):
-    # 20,000 signals, each the one before it halved plus one: one expression 60,000 deep
-    # once inlined. Its derivation and compilation overflowed the caller's stack and
-    # aborted the interpreter; they now run on a thread of their own with a stack for it.
-    lines = ["model Long {", "    param R = 1 ohm", "    param Cc = 1 F",
-             "    element c: C(electrical, c = Cc)", "    element r: R(electrical, r = R)",
-             "    junction j: 0", "    bond c -> j -> r", "    controller k {",
-             "        signal s0 = c.e / 1 V"]
-    lines += [f"        signal s{i} = s{i - 1} * 0.5 + 1" for i in range(1, 20001)]
-    lines += ["    }", "    output y = k.s20000", "}"]
-    path = tmp_path / "long.shhs"
-    path.write_text("\n".join(lines) + "\n")
+def test_a_model_that_nests_20000_deep_loads_and_runs_even_from_a_small_stack(deep_model):
+    # Its derivation and compilation overflowed the caller's stack and aborted the
+    # interpreter; they now run on a thread of their own with a stack for it.
     got = {}
 
     def run():
-        m = shhs.load(str(path))
+        m = shhs.load(str(deep_model))
         got["equations"] = m.equations()
         got["y"] = m.simulate(t_end="1 s")["y"]
 

@@ -1526,7 +1526,7 @@ fn equations_of_a_deeply_shared_expression_are_listed_in_bounded_size() {
 /// on one of them and aborted; they now run on a thread with a stack for it (`stack`).
 /// The chain from s0 = 0 is 2·(1 − 2⁻²⁰⁰⁰⁰) = 2.
 #[test]
-fn a_model_that_nests_20000_deep_runs_through_every_command() {
+fn a_model_that_nests_20000_deep_checks_lists_and_simulates() {
     let n = 20_000;
     let mut chain = String::from(
         "model Long {\n    param R = 1 ohm\n    param Cc = 1 F\n    element c: C(electrical, c = Cc)\n    element r: R(electrical, r = R)\n    junction j: 0\n    bond c -> j -> r\n    controller k {\n        signal s0 = c.e / 1 V\n",
@@ -1558,7 +1558,6 @@ fn a_model_that_nests_20000_deep_runs_through_every_command() {
     let (names, rows) = read_csv(&csv);
     let y = names.iter().position(|h| h == "y").unwrap();
     assert!(rows.iter().all(|r| r[y] == 2.0), "{:?}", rows.last());
-    let fmu = temp("nests-deep.fmu");
-    let (code, _, err) = shhs(&["fmu", &long, "-o", &fmu]);
-    assert_eq!(code, 0, "{err}");
+    // Its FMU, which needs the runtime library built, is exported and run by FMPy in
+    // `python/tests/test_fmu.py`.
 }
