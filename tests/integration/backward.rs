@@ -390,3 +390,39 @@ fn backward_refuses_the_adaptive_methods() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("it is the backward evaluation's"), "{err}");
 }
+
+/// A demand that enters linearly keeps its range as a bracketed one does (issue 31,
+/// item 4): at 1 while the ramp asks for more, with the shortfall the law leaves, 5t N.
+#[test]
+fn a_linear_demand_stays_in_its_range_and_reports_its_shortfall() {
+    let csv = crate::temp("linear-demand.csv");
+    let model = "tests/models/linear-demand.shhs";
+    let (code, out, err) = shhs(&["simulate", model, "--backward", "-o", &csv]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("short of the cycle for 10 s from t = 0 s"),
+        "{out}"
+    );
+    let (names, rows) = crate::read_csv(&csv);
+    let col = |n: &str| names.iter().position(|h| h == n).unwrap();
+    let (t, x, short) = (col("t"), col("x"), col("follow.shortfall"));
+    for r in &rows {
+        assert!((-0.8..=1.0).contains(&r[x]), "{r:?}");
+        let want = if r[t] > 0.0 && r[t] < 10.0 {
+            5.0 * r[t]
+        } else {
+            0.0
+        };
+        assert!(
+            (r[short] - want).abs() < 1e-9,
+            "t = {}: {} against {want}",
+            r[t],
+            r[short]
+        );
+    }
+    let (_, listing, _) = shhs(&["equations", model, "--backward"]);
+    assert!(
+        listing.contains("the demand `drv.x` is solved at run time"),
+        "{listing}"
+    );
+}

@@ -34,7 +34,13 @@ impl Builder<'_> {
             let in_block = |n: Node| matches!(n, Node::Unknown(u) if block.contains(&u));
             // Decided by structure: a Jacobian free of z also comes from sign(z) or step(z).
             let linear = self.dag.affine_in(&res, in_block);
-            let solved = if linear && block.len() <= SYMBOLIC_LIMIT {
+            // The backward evaluation's demand is always solved at run time, where its
+            // range holds: solved here, a demand that enters linearly left its range
+            // without a word (−0.838 against a minimum of −0.8, and no shortfall).
+            let demand = block
+                .iter()
+                .any(|&u| matches!(self.unknowns[u as usize].origin, UnkOrigin::Demand(_)));
+            let solved = if linear && !demand && block.len() <= SYMBOLIC_LIMIT {
                 let jac: Vec<Vec<Id>> = {
                     let cols: Vec<Vec<Id>> = block
                         .iter()
