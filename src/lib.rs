@@ -7,6 +7,7 @@ pub mod cli;
 pub mod compare;
 pub mod cycle;
 pub mod design;
+pub mod digest;
 pub mod error;
 pub mod files;
 pub mod fmu;

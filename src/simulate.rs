@@ -638,6 +638,10 @@ pub fn run_compiled(
             return Err(Error::Usage(not_settable(ss, name)));
         }
     }
+    // Values given at run time meet the model's requirements as its own do.
+    if let Some(why) = ss.refusal(sim.params()) {
+        return Err(Error::Model(why));
+    }
     // The audit watches the run; it does not steer it.
     sim.leave_out_audit();
     let mut x = sim.initial();

@@ -240,6 +240,7 @@ pub fn design_json(p: &Problem, e: &crate::design::Evaluation) -> serde_json::Va
         "feasible": e.feasible(),
         "violations": e.violations,
         "failure": e.failure,
+        "refused": e.refused,
     })
 }
 
@@ -663,7 +664,7 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(Report, Vec<Bes
         model: &model,
         series: &s.series,
     };
-    let signature = p.signature(&req.model_path, &s.cycle);
+    let signature = p.signature(&s.series);
     let total = p.grid_len();
     let mine = (total + req.shard.n - 1 - req.shard.k) / req.shard.n;
     let mut b = rayon::ThreadPoolBuilder::new();
@@ -698,7 +699,7 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(Report, Vec<Bes
     // Its failures are of files and sizes the command line named: usage, not the model.
     let sum = sweep::run(&ev, &signature, &o, &pool).map_err(usage)?;
     let mut out = format!(
-        "{}: {} designs simulated in {:.1} s ({:.2} designs/s){}; {} of {} feasible; results in {}\n",
+        "{}: {} designs simulated in {:.1} s ({:.2} designs/s){}; {} of {} feasible{}; results in {}\n",
         ss.name,
         sum.simulated,
         sum.wall,
@@ -710,6 +711,14 @@ pub fn run_sweep(ss: &StateSpace, req: &SweepRequest) -> Result<(Report, Vec<Bes
         },
         sum.feasible,
         sum.total,
+        if sum.refused > 0 {
+            format!(
+                ", {} refused by the model's requirements and not run",
+                sum.refused
+            )
+        } else {
+            String::new()
+        },
         req.out
     );
     let best: Vec<Best> = (sum.best.iter())
@@ -818,7 +827,7 @@ pub fn verify(
             line.push_str("  feasible");
         } else {
             let why: Vec<&str> = (e.violations.iter().map(String::as_str))
-                .chain(e.failure.as_deref())
+                .chain(e.unusable())
                 .collect();
             line.push_str(&format!("  infeasible: {}", why.join("; ")));
         }
@@ -870,7 +879,9 @@ fn best_table(p: &Problem, best: &[Best]) -> String {
 }
 
 pub fn merge(inputs: &[String], out: &str) -> Result<Report, Error> {
-    let (n, best) = sweep::merge(inputs, out).map_err(failed)?;
+    // Its failures are of the files the command line named: usage (exit 2), as a
+    // sweep's are.
+    let (n, best) = sweep::merge(inputs, out).map_err(usage)?;
     let json = serde_json::json!({
         "command": "merge",
         "inputs": inputs,

@@ -438,6 +438,10 @@ pub struct BondGraph {
     /// Set by `backward::derive` on the graph it returns: the source it added and the
     /// controller state standing for the demand.
     pub backward: Option<Backward>,
+    /// SHA-256 (hex) of every text the model was read from, in the order read: the
+    /// model, its imports, its maps, its tables' headers. What a study's key and an
+    /// FMU's GUID name the model by: its contents, not its paths.
+    pub files_digest: String,
 }
 
 /// `follow car.v = cycle.speed by ems.demand holding mp, tm`: in the backward-facing

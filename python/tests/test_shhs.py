@@ -411,3 +411,11 @@ def test_a_model_that_nests_20000_deep_loads_and_runs_even_from_a_small_stack(de
         threading.stack_size(0)
     assert "y = 1 + 0.5 * (1 + 0.5 *" in got["equations"]
     assert np.all(got["y"] == 2.0)
+
+
+def test_a_value_given_to_a_run_meets_the_models_requirements():
+    # It ran (issue 31, item 1): `simulate` is refused as `--set` is, naming the requirement.
+    m = shhs.load("tests/models/required-cart.shhs")
+    with pytest.raises(shhs.ModelError, match=r"requires `F_max >= 170 N`.*`F_max` = 100 N"):
+        m.simulate(F_max="100 N")
+    assert m.simulate(F_max="180 N").summary["complete"]

@@ -283,7 +283,9 @@ pub struct OptimizeArgs {
     /// `bfgs`, `nelder-mead` or `both` (to compare).
     #[arg(long, default_value = "bfgs")]
     pub method: OptMethod,
-    /// The most simulations the optimiser may run (at least 1).
+    /// The most evaluations the optimiser may make, at least 1: BFGS's of the objective
+    /// with its gradient (its line-search trials of the objective alone are counted
+    /// beside them), Nelder–Mead's iterations.
     #[arg(long, default_value_t = 60)]
     pub max_evals: usize,
     /// BFGS from this many starts (1 to 10,000), on all cores: the model's design, then

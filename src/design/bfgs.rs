@@ -102,7 +102,7 @@ pub(crate) fn merit(ev: &Evaluator, e: &Evaluation, penalty: f64) -> (f64, Optio
             .map(|(gi, v)| gi * (v.hi - v.lo))
             .collect()
     });
-    if !f.is_finite() || e.failure.is_some() {
+    if !f.is_finite() || e.unusable().is_some() {
         return (f64::INFINITY, g);
     }
     (f, g)
@@ -114,7 +114,7 @@ pub(crate) fn hard_violations(e: &Evaluation) -> usize {
         .iter()
         .filter(|v| !v.starts_with("the cycle is not followed"))
         .count()
-        + e.failure.is_some() as usize
+        + e.unusable().is_some() as usize
 }
 
 /// The limits as c ≤ 0, relative to their bounds: c > 0 is a violation.
@@ -204,12 +204,15 @@ pub fn minimise(
         eval: e0,
     }];
     progress(&history[0]);
-    if !f.is_finite() || eg.failure.is_some() {
+    if !f.is_finite() || eg.unusable().is_some() {
         return Outcome {
             history,
             evaluations,
             trials,
-            reason: "the starting design does not simulate".into(),
+            reason: match &eg.refused {
+                Some(why) => format!("the model refuses the starting design: {why}"),
+                None => "the starting design does not simulate".into(),
+            },
         };
     }
     let mut h = DMatrix::<f64>::identity(n, n);
@@ -221,6 +224,14 @@ pub fn minimise(
         let infeasible = violation(&c) > 0.0;
         if pg <= o.gtol && !infeasible {
             reason = format!("converged: projected gradient {pg:.2e} ≤ {:.0e}", o.gtol);
+            break;
+        }
+        // Checked before an iteration spends more: `--max-evals 1` is the start alone.
+        if evaluations >= o.max_evaluations {
+            reason = format!(
+                "stopped: the budget of {} evaluations is spent",
+                o.max_evaluations
+            );
             break;
         }
         // Where limits are violated, the direction descends the merit the line search
@@ -289,7 +300,7 @@ pub fn minimise(
             // Feasible points stay feasible; infeasible ones must gain feasibility, or
             // keep it and descend.
             let ok = ft.is_finite()
-                && et.failure.is_none()
+                && et.unusable().is_none()
                 && if v0 == 0.0 {
                     vt == 0.0 && ft <= f + 1e-4 * g.dot(&s)
                 } else {
@@ -314,7 +325,7 @@ pub fn minimise(
             evaluations += 1;
             let eg = ev.evaluate(&to_x(&ut), true, false);
             let gt = merit(ev, &eg, o.penalty).1;
-            (eg.failure.is_none()).then(|| (ut, ft, gt, ct, et, margin_gradients(ev, &eg)))
+            (eg.unusable().is_none()).then(|| (ut, ft, gt, ct, et, margin_gradients(ev, &eg)))
         });
         let Some((ut, ft, gt, ct, et, at)) = accepted else {
             // The quasi-Newton direction led nowhere: once more along the (projected)
@@ -374,13 +385,6 @@ pub fn minimise(
         }
         if slow >= 2 {
             reason = format!("converged: two iterations gained less than {:.0e}", o.ftol);
-            break;
-        }
-        if evaluations >= o.max_evaluations {
-            reason = format!(
-                "stopped: the budget of {} evaluations is spent",
-                o.max_evaluations
-            );
             break;
         }
     }

@@ -42,6 +42,8 @@ pub struct Evaluation {
     pub violations: Vec<String>,
     /// The simulation failed: why, when and where.
     pub failure: Option<String>,
+    /// The model refuses these values (a `require`, a negative mass): never run.
+    pub refused: Option<String>,
     /// d objective / d design variable (SI), with `gradient`.
     pub gradient: Option<Vec<f64>>,
     /// d miss_rms / d design variable (SI), with `gradient` and a trace-miss constraint.
@@ -57,7 +59,12 @@ pub struct Evaluation {
 
 impl Evaluation {
     pub fn feasible(&self) -> bool {
-        self.failure.is_none() && self.violations.is_empty()
+        self.unusable().is_none() && self.violations.is_empty()
+    }
+
+    /// Why the design has no result at all: refused by the model, or failed to run.
+    pub fn unusable(&self) -> Option<&str> {
+        self.refused.as_deref().or(self.failure.as_deref())
     }
 }
 
@@ -101,12 +108,18 @@ impl Evaluator<'_> {
             precharge_ratio: None,
             violations: Vec::new(),
             failure: None,
+            refused: None,
             gradient: None,
             miss_gradient: None,
             limit_gradients: Vec::new(),
             stats: Stats::default(),
             energies: Vec::new(),
         };
+        let params = self.params(design);
+        if let Some(why) = ss.refusal(&params) {
+            e.refused = Some(why);
+            return e;
+        }
         let mut sim = match Simulation::new(self.model, self.series.to_vec()) {
             Ok(s) => s,
             Err(why) => {
@@ -114,7 +127,7 @@ impl Evaluator<'_> {
                 return e;
             }
         };
-        sim.set_params(&self.params(design));
+        sim.set_params(&params);
         let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
         // With sensitivities, the rows keep them, for the limits' gradients.
         let mut observe = |t: f64, x: &[f64]| rows.push((t, x.to_vec()));
@@ -215,7 +228,7 @@ impl Evaluator<'_> {
     fn evaluate_differenced(&self, design: &[f64], keep_energies: bool) -> Evaluation {
         use rayon::prelude::*;
         let pr = self.problem;
-        let mut e = self.evaluate(design, false, keep_energies);
+        let e = self.evaluate(design, false, keep_energies);
         let n = pr.vars.len();
         let h: Vec<f64> = (pr.vars.iter())
             .map(|v| DIFFERENCE_STEP * (v.hi - v.lo))
@@ -228,11 +241,19 @@ impl Evaluator<'_> {
                 self.evaluate(&d, false, false)
             })
             .collect();
-        // A value that is not finite on either side (a failed run) has no slope.
+        // Central where both sides ran; one-sided where one failed or was refused (at
+        // the edge of what a `require` allows); no slope where neither did.
         let slope = |f: &dyn Fn(&Evaluation) -> f64| -> Vec<f64> {
+            let c = f(&e);
             (0..n)
                 .map(|k| {
-                    let g = (f(&sides[2 * k]) - f(&sides[2 * k + 1])) / (2.0 * h[k]);
+                    let (up, down) = (f(&sides[2 * k]), f(&sides[2 * k + 1]));
+                    let g = match (up.is_finite(), down.is_finite()) {
+                        (true, true) => (up - down) / (2.0 * h[k]),
+                        (true, false) => (up - c) / h[k],
+                        (false, true) => (c - down) / h[k],
+                        (false, false) => 0.0,
+                    };
                     if g.is_finite() {
                         g
                     } else {
@@ -241,12 +262,17 @@ impl Evaluator<'_> {
                 })
                 .collect()
         };
-        e.gradient = Some(slope(&|x| x.objective));
-        e.miss_gradient = pr.miss.as_ref().map(|_| slope(&|x| x.miss_rms));
-        e.limit_gradients = (0..pr.limits.len())
+        let gradient = Some(slope(&|x| x.objective));
+        let miss_gradient = pr.miss.as_ref().map(|_| slope(&|x| x.miss_rms));
+        let limit_gradients = (0..pr.limits.len())
             .map(|l| slope(&|x| x.limit_values[l]))
             .collect();
-        e
+        Evaluation {
+            gradient,
+            miss_gradient,
+            limit_gradients,
+            ..e
+        }
     }
 
     /// d h_out/d var at one recorded point: a central difference of the output along

@@ -432,9 +432,12 @@ impl Problem {
         x
     }
 
-    /// A line that identifies the study (grid, objective, limits, cycle end), written
-    /// into sweep files so that resume and merge refuse files of another study.
-    pub fn signature(&self, model: &str, cycle: &str) -> String {
+    /// A line that identifies the study (the contents of the model's files and of the
+    /// tables it runs on, the grid, objective, limits, cycle end), written into sweep
+    /// files so that resume and merge refuse files of another study. Paths are not in
+    /// it: shards run from other folders merge, and an edited file in the same place
+    /// does not.
+    pub fn signature(&self, series: &[shhs_compiler::codegen::Series]) -> String {
         let vars: Vec<String> = self
             .vars
             .iter()
@@ -450,8 +453,9 @@ impl Problem {
             .collect();
         let limits: Vec<&str> = self.limits.iter().map(|l| l.text.as_str()).collect();
         format!(
-            "model={model} {} cycle={cycle} t_end={} method={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
+            "{} tables=#{} t_end={} method={} rtol={:e} atol={:e} objective={:?} vars=[{}] limits=[{}] miss={:?} acc_mass={:?} precharge={}",
             self.model,
+            crate::digest::series(series),
             self.t_end,
             self.options.method.name(),
             self.options.rtol,
@@ -488,7 +492,12 @@ fn model_identity(ss: &StateSpace, vars: &[Var]) -> String {
         .iter()
         .map(|&e| ss.graph.elements[e as usize].name.as_str())
         .collect();
-    format!("quasi_static=[{}] params=#{h:016x}", quasi.join(" "))
+    format!(
+        "files=#{} backward={} quasi_static=[{}] params=#{h:016x}",
+        ss.graph.files_digest,
+        ss.demand.is_some(),
+        quasi.join(" ")
+    )
 }
 
 fn quantity(text: &str, dim: Dim, what: &str) -> Result<f64, String> {

@@ -56,7 +56,7 @@ pub fn table(problem: &Problem, columns: &[(&str, &Evaluation)]) -> String {
         for v in &e.violations {
             let _ = writeln!(s, "  {name}: {v}");
         }
-        if let Some(f) = &e.failure {
+        if let Some(f) = e.unusable() {
             let _ = writeln!(s, "  {name}: {f}");
         }
     }
@@ -147,7 +147,9 @@ pub fn line(problem: &Problem, it: &Iterate) -> String {
     for (k, v) in problem.vars.iter().enumerate() {
         let _ = write!(s, " {:>12}", v.show(e.design[k]));
     }
-    if let Some(f) = &e.failure {
+    if let Some(f) = &e.refused {
+        let _ = write!(s, "  (refused: {f})");
+    } else if let Some(f) = &e.failure {
         let _ = write!(s, "  (failed: {f})");
     }
     s

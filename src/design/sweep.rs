@@ -142,10 +142,11 @@ pub fn row(index: u64, e: &Evaluation) -> String {
     for v in &e.design {
         let _ = write!(r, ",{v}");
     }
-    let status = match (&e.failure, e.violations.is_empty()) {
-        (Some(f), _) => format!("failed: {f}"),
-        (None, true) => "ok".to_string(),
-        (None, false) => format!("infeasible: {}", e.violations.join("; ")),
+    let status = match (&e.refused, &e.failure, e.violations.is_empty()) {
+        (Some(r), ..) => format!("refused: {r}"),
+        (None, Some(f), _) => format!("failed: {f}"),
+        (None, None, true) => "ok".to_string(),
+        (None, None, false) => format!("infeasible: {}", e.violations.join("; ")),
     };
     let _ = write!(
         r,
@@ -199,6 +200,8 @@ pub struct Summary {
     /// The best feasible rows: (objective, index, row).
     pub best: Vec<(f64, u64, String)>,
     pub feasible: usize,
+    /// Rows the model's requirements refused (never simulated).
+    pub refused: usize,
     pub total: usize,
 }
 
@@ -352,6 +355,13 @@ pub fn run(
         wall,
         best,
         feasible,
+        refused: (sorted.values())
+            .filter(|r| {
+                r.rsplit(',')
+                    .next()
+                    .is_some_and(|s| s.starts_with("refused: "))
+            })
+            .count(),
         total: sorted.len(),
     })
 }

@@ -17,8 +17,8 @@ use std::path::Path;
 
 /// Where the manifest sits inside `resources/`.
 pub const MANIFEST: &str = "shhs/manifest.json";
-/// The manifest's format; the runtime refuses any other.
-const FORMAT: u64 = 1;
+/// The manifest's format; the runtime refuses any other. 2: each file with its SHA-256.
+const FORMAT: u64 = 2;
 
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Bundle {
@@ -152,7 +152,13 @@ impl Bundle {
             .map(|(k, (v, d))| (k.clone(), json!([v, dim(d)])))
             .collect();
         let files: Vec<Value> = (0..self.files.len())
-            .map(|k| json!({"path": self.files[k].0, "resource": self.resource(k)}))
+            .map(|k| {
+                json!({
+                    "path": self.files[k].0,
+                    "resource": self.resource(k),
+                    "sha256": crate::digest::text(&self.files[k].1),
+                })
+            })
             .collect();
         let m = json!({
             "format": FORMAT,
@@ -223,6 +229,14 @@ impl Bundle {
             let p = resources.join(&resource);
             let text = std::fs::read_to_string(&p)
                 .map_err(|e| format!("cannot read `{}`: {e}", p.display()))?;
+            // The manifest names each file by its contents, and the GUID digests the
+            // manifest: an edited file is not the model that was exported.
+            if Some(crate::digest::text(&text).as_str()) != f["sha256"].as_str() {
+                return Err(format!(
+                    "`{}` is not the file that was exported (its contents changed since): export the FMU again from the model",
+                    p.display()
+                ));
+            }
             b.files.push((string(&f["path"], "a file's path")?, text));
         }
         Ok((b, text))

@@ -689,7 +689,7 @@ fn outputs_never_overwrite_the_model_or_its_inputs() {
         "models/cycles/udds.csv",
         "models/cycles/udds.csv",
     ]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains("write the merged file elsewhere"), "{err}");
 }
 
@@ -973,7 +973,8 @@ fn a_results_description_never_replaces_a_file_shhs_did_not_write() {
     let (code, _, err) = shhs(&[&sweep[..6], &["-o", &shard]].concat());
     assert_eq!(code, 0, "{err}");
     let (code, _, err) = shhs(&["merge", "-o", &csv, &shard]);
-    assert_eq!(code, 1, "{err}");
+    // Merge's refusals are of the files it was given: usage, exit 2 (issue 31, item 17).
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains("not a file shhs wrote"), "{err}");
     assert!(std::fs::metadata(&csv).is_err(), "nothing written");
     assert_eq!(std::fs::read_to_string(&side).unwrap(), theirs);

@@ -324,7 +324,8 @@ fn shards_merge_into_the_bytes_of_one_run_whatever_the_threads() {
     // Two shards of three are not the whole grid: merge says which designs are missing.
     let partial = temp("two-of-three.csv");
     let (code, _, err) = shhs(&["merge", "-o", &partial, &shards[0], &shards[1]]);
-    assert_eq!(code, 1, "{err}");
+    // The files the command line named: a usage error, as the README says (it was 1).
+    assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("3 of 9 designs are in none of the files"),
         "{err}"
@@ -366,7 +367,7 @@ fn a_sweeps_file_is_a_plain_table_and_its_study_is_beside_it() {
     // Without its JSON, the file's study is unknown: merge says which file it needs.
     std::fs::remove_file(format!("{out}.json")).unwrap();
     let (code, _, err) = shhs(&["merge", "-o", &temp("plain-merged.csv"), &out]);
-    assert_eq!(code, 1, "{err}");
+    assert_eq!(code, 2, "{err}");
     assert!(err.contains(&format!("cannot read `{out}.json`")), "{err}");
 }
 
@@ -1066,4 +1067,108 @@ fn a_study_of_a_model_without_roles_says_how_to_declare_them() {
         err.contains("study(supplied = E_in, delivered = E_out)"),
         "{err}"
     );
+}
+
+/// A sweep's key is the contents of the files it reads, not their paths (issue 31,
+/// item 2): a model whose law was edited in place, or a cycle table with other
+/// numbers, is another study for `--resume` and `merge`; the same files copied to
+/// another folder are the same study.
+#[test]
+fn a_sweep_is_keyed_by_the_contents_of_its_files_not_their_paths() {
+    let folder = |name: &str| {
+        let dir = temp(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in ["sized-cart.shhs", "ramp.csv"] {
+            std::fs::copy(format!("tests/models/{f}"), format!("{dir}/{f}")).unwrap();
+        }
+        dir
+    };
+    let shard = |dir: &str, k: &str, out: &str| {
+        let model = format!("{dir}/sized-cart.shhs");
+        let (code, _, err) = shhs(&["sweep", &model, "--backward", "--shard", k, "-o", out]);
+        assert_eq!(code, 0, "{err}");
+    };
+    let merged = |a: &str, b: &str| {
+        let out = temp("keyed-merged.csv");
+        let _ = std::fs::remove_file(&out);
+        let _ = std::fs::remove_file(format!("{out}.json"));
+        shhs(&["merge", "-o", &out, a, b])
+    };
+    let (one, two) = (folder("keyed-one"), folder("keyed-two"));
+    let a = temp("keyed-a.csv");
+    shard(&one, "0/2", &a);
+    // The same files elsewhere: one study.
+    let b = temp("keyed-b.csv");
+    shard(&two, "1/2", &b);
+    let (code, _, err) = merged(&a, &b);
+    assert_eq!(code, 0, "{err}");
+    // The drag's law edited (no parameter changes), then the table's numbers.
+    let model = format!("{two}/sized-cart.shhs");
+    let text = std::fs::read_to_string(&model).unwrap();
+    std::fs::write(&model, text.replace("R(r = c)", "R(r = 2 * c)")).unwrap();
+    shard(&two, "1/2", &b);
+    let (code, _, err) = merged(&a, &b);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("another study"), "{err}");
+    std::fs::write(&model, text).unwrap();
+    let table = format!("{two}/ramp.csv");
+    let ramp = std::fs::read_to_string(&table).unwrap();
+    std::fs::write(&table, ramp.replace("\n5,5\n", "\n5,5.5\n")).unwrap();
+    shard(&two, "1/2", &b);
+    let (code, _, err) = merged(&a, &b);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("another study"), "{err}");
+
+    // A run cut short, resumed after the model was edited in place: refused.
+    let whole = temp("keyed-whole.csv");
+    shard(&one, "0/1", &whole);
+    let meta = sidecar(&whole);
+    let rows = std::fs::read_to_string(&whole).unwrap();
+    let mut lines = rows.lines();
+    let partial = format!(
+        "# shhs sweep v1\n# study: {}\n# grid: {} designs\n# shard: 0/1\n{}\n{}\n",
+        meta["study"].as_str().unwrap(),
+        meta["grid_designs"],
+        lines.next().unwrap(),
+        lines.next().unwrap()
+    );
+    let resumed = temp("keyed-resumed.csv");
+    std::fs::write(format!("{resumed}.partial"), &partial).unwrap();
+    let model = format!("{one}/sized-cart.shhs");
+    let text = std::fs::read_to_string(&model).unwrap();
+    std::fs::write(&model, text.replace("R(r = c)", "R(r = 2 * c)")).unwrap();
+    let (code, _, err) = shhs(&["sweep", &model, "--backward", "--resume", "-o", &resumed]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("another study"), "{err}");
+    // As it was, it resumes.
+    std::fs::write(&model, text).unwrap();
+    let (code, out, err) = shhs(&["sweep", &model, "--backward", "--resume", "-o", &resumed]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("1 resumed"), "{out}");
+    assert_eq!(std::fs::read_to_string(&resumed).unwrap(), rows);
+}
+
+/// `--max-evals N` makes at most N evaluations with gradients: 1 is the start alone (it
+/// made 2; issue 31, item 8).
+#[test]
+fn the_evaluation_budget_is_a_bound_not_one_past_it() {
+    for budget in [1u64, 2, 3] {
+        let n = budget.to_string();
+        let (code, out, err) = shhs(&[
+            "optimize",
+            "tests/models/sized-cart.shhs",
+            "--backward",
+            "--max-evals",
+            &n,
+            "--format",
+            "json",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let j: serde_json::Value = serde_json::from_str(&out).expect("json");
+        let made = j["searches"][0]["evaluations"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{j}"));
+        assert!(made <= budget, "--max-evals {budget} made {made}: {j}");
+        assert_eq!(made, budget, "the cart is far from its optimum in 3: {j}");
+    }
 }

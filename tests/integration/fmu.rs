@@ -90,6 +90,29 @@ fn a_bundle_read_back_is_the_bundle_written() {
         Some(12e-6 / (2.0 * std::f64::consts::PI))
     );
 
+    // An edited file is not the model exported (issue 31, item 3: an edited model or
+    // table ran and gave other results): refused, naming the file, and so is an edit of
+    // the manifest's digest to match, since the GUID digests the manifest.
+    let table = dir.join(b.resource(1));
+    let edited = b.files[1].1.replacen(",0\n", ",0.5\n", 1);
+    assert_ne!(edited, b.files[1].1, "the edit changes the table");
+    std::fs::write(&table, &edited).unwrap();
+    let e = Bundle::read(&dir).unwrap_err();
+    assert!(e.contains("is not the file that was exported"), "{e}");
+    assert!(e.contains(&b.resource(1)), "{e}");
+    let retold = manifest.replace(
+        &shhs::digest::text(&b.files[1].1),
+        &shhs::digest::text(&edited),
+    );
+    std::fs::write(dir.join(MANIFEST), &retold).unwrap();
+    let (read, text) = Bundle::read(&dir).unwrap();
+    let c = read.derive(&[]).unwrap();
+    assert_ne!(
+        description::guid(&manifest, &a),
+        description::guid(&text, &c)
+    );
+    std::fs::write(&table, &b.files[1].1).unwrap();
+
     // A manifest is data: a resource outside `resources/` is refused, not read.
     let hostile = manifest.replace(&b.resource(1), "../../../etc/passwd");
     std::fs::write(dir.join(MANIFEST), hostile).unwrap();

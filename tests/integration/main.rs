@@ -11,6 +11,7 @@ mod fuzz;
 mod library;
 mod models;
 mod mutate;
+mod requirements;
 #[path = "../../compiler/tests/suite/rng.rs"]
 mod rng;
 mod scale;

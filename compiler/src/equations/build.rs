@@ -18,7 +18,7 @@ pub fn derive(g: &BondGraph) -> Result<StateSpace, Vec<Diagnostic>> {
 pub fn derive_with(g: &BondGraph, opts: &DeriveOptions) -> Result<StateSpace, Vec<Diagnostic>> {
     let c = causality::assign(g)?;
     let mut b = Builder::new(g, c, opts.audit);
-    b.check_values();
+    b.diags.extend(super::values::check(g));
     if !b.diags.is_empty() {
         return Err(b.diags);
     }

@@ -12,7 +12,7 @@ mod build;
 mod displacement;
 mod quasi_static;
 mod solve;
-mod values;
+pub(crate) mod values;
 
 pub use build::{derive, derive_with};
 

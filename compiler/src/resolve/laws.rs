@@ -495,6 +495,7 @@ impl<'a> Resolver<'a> {
             requirements,
             follow: None,
             backward: None,
+            files_digest: String::new(),
             name: self.model_name.clone(),
             params,
             inputs,

@@ -69,6 +69,7 @@ pub fn resolve(
     loader: &dyn Loader,
     overrides: &Overrides,
 ) -> Result<Resolved, Failure> {
+    let loader = &Digesting::new(loader);
     let mut diags = Vec::new();
     let program = load::load(root, loader, &mut diags);
     let Some(model) = program.model else {
@@ -84,6 +85,7 @@ pub fn resolve(
     r.resolve_all();
     // `finish` checks the design statements too: its diagnostics join the others.
     let mut graph = r.finish();
+    graph.files_digest = loader.digest();
     graph.follow = r.follow(&graph);
     let mut diags = std::mem::take(&mut r.diags);
     diags.extend(quasi_static::mark(
@@ -91,6 +93,11 @@ pub fn resolve(
         &overrides.quasi_static,
         overrides.quasi_static_optional,
     ));
+    // The values in force meet what the model requires of them: `check` refuses what a
+    // run would.
+    if diags.is_empty() {
+        diags.extend(crate::equations::values::check(&graph));
+    }
     if overrides.backward && diags.is_empty() {
         match crate::backward::derive(&graph) {
             Ok(b) => graph = b,
@@ -111,6 +118,49 @@ pub fn resolve(
 }
 
 use load::Program;
+
+/// A loader that digests every text it serves (`BondGraph::files_digest`), each with its
+/// length so that no two sequences of texts digest alike by their joins.
+struct Digesting<'a> {
+    inner: &'a dyn Loader,
+    hash: std::cell::RefCell<sha2::Sha256>,
+}
+
+impl<'a> Digesting<'a> {
+    fn new(inner: &'a dyn Loader) -> Self {
+        use sha2::Digest;
+        Digesting {
+            inner,
+            hash: std::cell::RefCell::new(sha2::Sha256::new()),
+        }
+    }
+
+    fn eat(&self, bytes: &[u8]) {
+        use sha2::Digest;
+        let mut h = self.hash.borrow_mut();
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    }
+
+    fn digest(&self) -> String {
+        use sha2::Digest;
+        let d = self.hash.borrow().clone().finalize();
+        d.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+impl Loader for Digesting<'_> {
+    fn load(&self, path: &str) -> Result<String, String> {
+        let text = self.inner.load(path)?;
+        self.eat(text.as_bytes());
+        Ok(text)
+    }
+    fn table_columns(&self, path: &str) -> Result<Vec<String>, String> {
+        let columns = self.inner.table_columns(path)?;
+        self.eat(columns.join("\n").as_bytes());
+        Ok(columns)
+    }
+}
 
 pub(crate) type ScopeId = usize;
 
