@@ -3,6 +3,7 @@
 
 use crate::models::{state_space, state_space_with};
 use crate::rng::Rng;
+use crate::shhs;
 use crate::shhs_files;
 use shhs_compiler::codegen::{CompileOptions, CompiledModel, Simulation};
 use shhs_compiler::interp::Interp;
@@ -443,4 +444,42 @@ fn the_hand_written_hybrid_agrees_with_the_jit() {
         }
     }
     assert!(worst <= 1e-12, "hand-written and JIT differ by {worst:e}");
+}
+
+/// A switch at a table's sample keeps that sample's row, with every method and with the
+/// audit, and time never runs backwards in the rows (issue 31, item 6).
+#[test]
+fn a_switch_at_a_sample_keeps_the_samples_row() {
+    let model = "tests/models/switch-at-a-sample.shhs";
+    for extra in [
+        &["--method", "bdf"][..],
+        &["--method", "rodas4"],
+        &["--method", "dopri5"],
+        &["--audit"],
+    ] {
+        let csv = crate::temp("switch-at-a-sample.csv");
+        let mut args = vec!["simulate", model, "-o", &csv];
+        args.extend(extra);
+        let (code, _, err) = shhs(&args);
+        assert_eq!(code, 0, "{extra:?}: {err}");
+        let (names, rows) = crate::read_csv(&csv);
+        let times: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+        assert_eq!(times, [0.0, 1.0, 2.0, 3.0], "{extra:?}");
+        let q = names.iter().position(|n| n == "cap.q").unwrap();
+        let want = 1.0 - (-1.0f64).exp();
+        assert!(
+            (rows[3][q] - want).abs() < 1e-4,
+            "{extra:?}: {} against {want}",
+            rows[3][q]
+        );
+        let every = crate::temp("switch-every-step.csv");
+        let mut args = vec!["simulate", model, "-o", &every, "--every", "step"];
+        args.extend(extra);
+        assert_eq!(shhs(&args).0, 0);
+        let (_, rows) = crate::read_csv(&every);
+        assert!(
+            rows.windows(2).all(|w| w[0][0] <= w[1][0]),
+            "{extra:?}: time ran backwards"
+        );
+    }
 }

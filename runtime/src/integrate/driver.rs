@@ -179,8 +179,15 @@ pub(crate) fn drive(
                 t += lo * h;
                 x.copy_from_slice(&xm);
             }
-            // Lengthened while rounding leaves the condition where it was.
+            // Lengthened while rounding leaves the condition where it was. A crossing at
+            // a stop (a switch at a table's sample) is stepped across to the stop itself
+            // first: past it by rounding, the row at the sample came after a later one
+            // and the CSV at the samples lost it.
+            let room = stop - t;
             let mut across = ((hi - lo) * h).max(resolution);
+            if room > 0.0 && across > room {
+                across = room;
+            }
             for tries in 1.. {
                 if let Err(h) = m.jump(t, x, across, &mut xm, &mut stats) {
                     return fail(h, stats);
@@ -223,7 +230,9 @@ pub(crate) fn drive(
             gi += 1;
         }
         if on_grid || o.every.is_none() || stop == t1 {
-            observe(stop, x);
+            // `t` is past the stop only where a jump across an event had to be: the row
+            // says when its state is.
+            observe(t.max(stop), x);
         }
         if stop < t1 {
             if let Err(h) = m.restart(t, x, true, &mut stats) {
