@@ -74,6 +74,13 @@ pub fn parse(model: &str, arg: &str) -> Result<Cycle, String> {
         };
         let (header, unit) = split_unit(column.trim()).ok_or_else(bad)?;
         let factor = factor_of(unit, dim).map_err(|e| format!("--cycle {arg}: {e}"))?;
+        if let Some(first) = slot {
+            return Err(format!(
+                "--cycle {arg}: `{}` is named twice (`{}` and `{header}`): name it once",
+                key.trim(),
+                first.header
+            ));
+        }
         *slot = Some(Column { header, factor });
     }
     Ok(cycle)
@@ -138,14 +145,34 @@ const KNOWN: [(&str, Dim, f64); 12] = [
 ];
 
 /// The column of `dim` in these headers: a known header, or one that writes its unit
-/// (`time [s]`, `Speed (km/h)`, `v [mph]`) after a name of that quantity.
-pub fn recognise(headers: &[String], dim: Dim) -> Option<Column> {
+/// (`time [s]`, `Speed (km/h)`, `v [mph]`) after a name of that quantity. Two that
+/// could be it (`speed_kmh` and `speed_mph`) are refused, naming both: the choice is
+/// the user's.
+pub fn recognise(headers: &[String], dim: Dim) -> Result<Option<Column>, String> {
+    let found: Vec<Column> = headers.iter().filter_map(|h| candidate(h, dim)).collect();
+    match found.as_slice() {
+        [] => Ok(None),
+        [one] => Ok(Some(one.clone())),
+        many => {
+            let names: Vec<String> = many.iter().map(|c| format!("`{}`", c.header)).collect();
+            Err(format!(
+                "{} columns could be the {}: {}",
+                many.len(),
+                if dim.same(TIME) { "time" } else { "speed" },
+                names.join(" and ")
+            ))
+        }
+    }
+}
+
+/// Whether header `h` holds the quantity of `dim`, and its factor.
+fn candidate(h: &String, dim: Dim) -> Option<Column> {
     let names: &[&str] = if dim.same(TIME) {
         &["time", "t", "test time", "secs", "seconds"]
     } else {
         &["speed", "v", "velocity", "target speed", "vehicle speed"]
     };
-    let found = headers.iter().find_map(|h| {
+    {
         let known = KNOWN
             .iter()
             .find(|(k, d, _)| k.eq_ignore_ascii_case(h) && d.same(dim));
@@ -168,8 +195,7 @@ pub fn recognise(headers: &[String], dim: Dim) -> Option<Column> {
             header: h.clone(),
             factor,
         })
-    });
-    found
+    }
 }
 
 #[cfg(test)]
@@ -206,15 +232,33 @@ mod tests {
     #[test]
     fn common_headers_are_recognised_with_their_units() {
         let epa = headers(&["Test Time, secs", "Target Speed, mph"]);
-        assert_eq!(recognise(&epa, TIME).unwrap().factor, 1.0);
-        assert_eq!(recognise(&epa, SPEED).unwrap().factor, 0.44704);
+        assert_eq!(recognise(&epa, TIME).unwrap().unwrap().factor, 1.0);
+        assert_eq!(recognise(&epa, SPEED).unwrap().unwrap().factor, 0.44704);
         let own = headers(&["time [s]", "Speed (km/h)"]);
-        assert_eq!(recognise(&own, TIME).unwrap().header, "time [s]");
-        assert!((recognise(&own, SPEED).unwrap().factor - 1.0 / 3.6).abs() < 1e-15);
+        assert_eq!(recognise(&own, TIME).unwrap().unwrap().header, "time [s]");
+        assert!((recognise(&own, SPEED).unwrap().unwrap().factor - 1.0 / 3.6).abs() < 1e-15);
         let fastsim = headers(&["cycSecs", "cycMps", "cycGrade"]);
-        assert_eq!(recognise(&fastsim, SPEED).unwrap().header, "cycMps");
-        assert!(recognise(&headers(&["a", "b"]), SPEED).is_none());
+        assert_eq!(
+            recognise(&fastsim, SPEED).unwrap().unwrap().header,
+            "cycMps"
+        );
+        assert!(recognise(&headers(&["a", "b"]), SPEED).unwrap().is_none());
         // A unit of the wrong quantity is no match.
-        assert!(recognise(&headers(&["speed [s]"]), SPEED).is_none());
+        assert!(recognise(&headers(&["speed [s]"]), SPEED)
+            .unwrap()
+            .is_none());
+        // Two that could be the speed: the user chooses (issue 31, item 7).
+        let both = headers(&["time [s]", "speed_kmh", "speed_mph"]);
+        let e = recognise(&both, SPEED).unwrap_err();
+        assert_eq!(
+            e,
+            "2 columns could be the speed: `speed_kmh` and `speed_mph`"
+        );
+    }
+
+    #[test]
+    fn a_column_named_twice_on_the_command_line_is_refused() {
+        let e = parse("m.shhs", "Cargo.toml:speed=a[m/s],speed=b[m/s]").unwrap_err();
+        assert!(e.contains("`speed` is named twice (`a` and `b`)"), "{e}");
     }
 }

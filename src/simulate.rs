@@ -142,21 +142,27 @@ fn map_cycle_columns(
     c: &Cycle,
     t: &Table,
 ) -> Result<(), String> {
-    let has = |h: &str| t.headers.iter().any(|x| x == h);
+    // A header the file has, once: two columns of one name leave the choice unsaid.
+    let has = |h: &str| match t.headers.iter().filter(|x| *x == h).count() {
+        0 => Ok(false),
+        1 => Ok(true),
+        n => Err(format!("{n} columns are named `{h}`")),
+    };
     let find = |given: &Option<crate::cycle::Column>, own: &str, own_factor: f64, dim: Dim| {
         if let Some(g) = given {
-            return if has(&g.header) {
+            return if has(&g.header)? {
                 Ok((g.header.clone(), g.factor))
             } else {
                 Err(format!("no column `{}`", g.header))
             };
         }
-        if has(own) {
+        if has(own)? {
             return Ok((own.to_string(), own_factor));
         }
-        crate::cycle::recognise(&t.headers, dim)
-            .map(|k| (k.header, k.factor))
-            .ok_or_else(|| format!("no column of {dim} the model's `{own}` could be read from"))
+        let k = crate::cycle::recognise(&t.headers, dim)?
+            .ok_or_else(|| format!("no column of {dim} the model's `{own}` could be read from"))?;
+        has(&k.header)?;
+        Ok((k.header, k.factor))
     };
     let what = |e: String| {
         format!(

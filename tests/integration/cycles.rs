@@ -173,3 +173,46 @@ fn a_run_longer_than_its_cycle_says_where_the_cycle_is_held() {
         "{v}"
     );
 }
+
+/// An ambiguous choice of column is refused and names the candidates (issue 31, item 7):
+/// both `speed_kmh` and `speed_mph`, two columns of one name, a key named twice.
+#[test]
+fn an_ambiguous_column_is_refused_naming_the_candidates() {
+    let model = "models/examples/hydrostatic-udds.shhs";
+    let run = |cycle: &str| shhs(&["simulate", model, "--cycle", cycle]);
+    let both = temp("both-speeds.csv");
+    std::fs::write(&both, "time_s,speed_kmh,speed_mph\n0,0,0\n1,1.609344,1\n").unwrap();
+    let (code, _, err) = run(&both);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("2 columns could be the speed: `speed_kmh` and `speed_mph`"),
+        "{err}"
+    );
+    // Named, it runs.
+    let (code, _, err) = run(&format!("{both}:speed=speed_mph[mph]"));
+    assert_eq!(code, 0, "{err}");
+    let twice = temp("twice-named.csv");
+    std::fs::write(&twice, "t,v,v\n0,0,0\n1,1,2\n").unwrap();
+    let (code, _, err) = run(&format!("{twice}:time=t[s],speed=v[m/s]"));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("2 columns are named `v`"), "{err}");
+    let (code, _, err) = run(&format!("{twice}:time=t[s],speed=v[m/s],speed=t[m/s]"));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("`speed` is named twice"), "{err}");
+    // A model's own table with two columns of the name it reads: a model error.
+    let dir = temp("twice-model");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        format!("{dir}/ramp.csv"),
+        "time,speed,speed\n0,0,0\n1,1,2\n",
+    )
+    .unwrap();
+    let text = std::fs::read_to_string("tests/models/sized-cart.shhs").unwrap();
+    std::fs::write(format!("{dir}/cart.shhs"), text).unwrap();
+    let (code, _, err) = shhs(&["check", &format!("{dir}/cart.shhs")]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("has 2 columns named `speed` (columns 2, 3)"),
+        "{err}"
+    );
+}

@@ -1156,6 +1156,26 @@ impl Resolver<'_> {
             self.error(d);
             return None;
         }
+        let places: Vec<String> = (header.iter().enumerate())
+            .filter(|(_, h)| *h == &c.column.name)
+            .map(|(k, _)| (k + 1).to_string())
+            .collect();
+        if places.len() > 1 {
+            self.error(
+                Diagnostic::new(
+                    Code::BadTable,
+                    format!(
+                        "`{path}` has {} columns named `{}` (columns {}): which one is meant is not said",
+                        places.len(),
+                        c.column.name,
+                        places.join(", ")
+                    ),
+                )
+                .label(c.column.span, "read from here")
+                .help("give the columns distinct headers in the file"),
+            );
+            return None;
+        }
         match &c.unit {
             Some(u) => match crate::units::eval(u) {
                 Ok(u) => Some((u.factor, u.dim)),
