@@ -426,3 +426,43 @@ fn a_linear_demand_stays_in_its_range_and_reports_its_shortfall() {
         "{listing}"
     );
 }
+
+/// A state far faster than the samples settles instead of ringing (issue 31, item 5):
+/// a 1 s filter of a constant 10 m/s under 1,000 s samples alternated 0 ↔ 20 m/s.
+#[test]
+fn a_state_faster_than_the_samples_settles_instead_of_ringing() {
+    let csv = crate::temp("fast-filter.csv");
+    let model = "tests/models/fast-filter-slow-samples.shhs";
+    let (code, _, err) = shhs(&["simulate", model, "--backward", "-o", &csv]);
+    assert_eq!(code, 0, "{err}");
+    let (names, rows) = crate::read_csv(&csv);
+    let f = names.iter().position(|n| n == "v_filtered").unwrap();
+    assert_eq!(rows.len(), 6, "{rows:?}");
+    // After 1,000 τ the filter is at its input, to rounding.
+    for r in &rows[1..] {
+        assert!((r[f] - 10.0).abs() < 1e-9, "t = {}: {}", r[0], r[f]);
+    }
+    // A slower filter, within the samples' reach, is stepped as before: one step a
+    // sample, and the rule's own factor (1 − h/2τ)/(1 + h/2τ) on its error.
+    let (code, _, err) = shhs(&[
+        "simulate",
+        model,
+        "--backward",
+        "-o",
+        &csv,
+        "--set",
+        "tau=1e4s",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (_, rows) = crate::read_csv(&csv);
+    let r: f64 = (1.0 - 0.05) / (1.0 + 0.05);
+    for (k, row) in rows.iter().enumerate() {
+        let want = 10.0 * (1.0 - r.powi(k as i32));
+        assert!(
+            (row[f] - want).abs() < 1e-9,
+            "t = {}: {} against {want}",
+            row[0],
+            row[f]
+        );
+    }
+}

@@ -9,6 +9,12 @@
 //! (the energy audit) still do. A step whose iteration does not converge is halved; one
 //! that converges at no length is taken by the explicit midpoint rule (counted as
 //! rejected in the statistics).
+//!
+//! The rule multiplies a mode's error by (1 + hλ/2)/(1 − hλ/2), which tends to −1 as
+//! hλ → −∞: a state much faster than the samples (a 1 s filter under 1,000 s samples)
+//! alternates about its value instead of settling. Where a step's Jacobian has a
+//! diagonal entry with h·J_ii < −2 (a negative factor), the step is taken again in
+//! parts short enough that none is negative (at most `MAX_PARTS`).
 
 use super::{Stats, Stepper};
 use crate::linalg::{lu_in_place, lu_solve_slice};
@@ -18,6 +24,8 @@ use nalgebra::DMatrix;
 const MAX_ITERATIONS: usize = 10;
 /// Halvings of a step whose iteration fails before the step fails.
 const MAX_HALVINGS: usize = 6;
+/// The most parts a step is cut into for a state faster than it.
+const MAX_PARTS: usize = 1 << 16;
 
 pub(crate) struct Midpoint {
     rtol: f64,
@@ -47,6 +55,68 @@ impl Midpoint {
             last: vec![0.0; n],
             xs: vec![0.0; n],
         }
+    }
+
+    /// The parts a step of length `h` takes so that no state's factor is negative: from
+    /// the last Jacobian, h/parts · |J_ii| ≤ 2 where J_ii < 0.
+    fn parts_not_ringing(&self, h: f64) -> usize {
+        let n = self.y.len();
+        let fastest = (0..n).map(|i| -self.jac[i + n * i]).fold(0.0, f64::max);
+        let need = (h * fastest / 2.0).ceil();
+        if need.is_finite() && need > 1.0 {
+            (need as usize).min(MAX_PARTS)
+        } else {
+            1
+        }
+    }
+
+    /// The step in `parts` equal parts, each by the rule, and each halved again where
+    /// its iteration fails, as a whole step is. Taken only for a state faster than the
+    /// samples, so it may allocate.
+    #[allow(clippy::too_many_arguments)]
+    fn step_in(
+        &mut self,
+        sys: &mut dyn System,
+        t: f64,
+        h: f64,
+        x: &[f64],
+        x1: &mut [f64],
+        parts: usize,
+        stats: &mut Stats,
+    ) -> Result<(), RhsError> {
+        let hp = h / parts as f64;
+        let mut here = x.to_vec();
+        for p in 0..parts {
+            let tp = t + p as f64 * hp;
+            let mut halves = 1usize;
+            loop {
+                let hq = hp / halves as f64;
+                let mut at = here.clone();
+                let mut ok = true;
+                for q in 0..halves {
+                    if !self.try_step(sys, tp + q as f64 * hq, hq, &at, x1, stats)? {
+                        ok = false;
+                        break;
+                    }
+                    at.copy_from_slice(x1);
+                }
+                if ok {
+                    here = at;
+                    break;
+                }
+                if halves >= 1 << MAX_HALVINGS {
+                    return Err(RhsError {
+                        message: format!(
+                            "the midpoint rule did not converge at t = {tp} s on a step of {hq} s (a state faster than the samples)"
+                        ),
+                    });
+                }
+                halves *= 2;
+                self.last.fill(0.0);
+            }
+        }
+        x1.copy_from_slice(&here);
+        Ok(())
     }
 
     /// One step of the rule from (t, x) over h into x1; `false` if the iteration does not
@@ -137,9 +207,10 @@ impl Stepper for Midpoint {
         stats: &mut Stats,
     ) -> Result<(), RhsError> {
         err.fill(0.0);
-        // Whole, else in 2, 4, … equal parts.
+        // Whole (or in the parts a fast state needs), else in 2, 4, … times as many.
+        let mut base = 1usize;
         for halving in 0..=MAX_HALVINGS {
-            let parts = 1usize << halving;
+            let parts = base << halving;
             let hp = h / parts as f64;
             self.xs.copy_from_slice(x);
             let mut ok = true;
@@ -155,7 +226,13 @@ impl Stepper for Midpoint {
                 self.xs.copy_from_slice(x1);
             }
             if ok {
-                return Ok(());
+                let need = self.parts_not_ringing(h);
+                if need <= parts || base > 1 {
+                    return Ok(());
+                }
+                // Once, from the start of the step, in as many parts as it needs.
+                base = need;
+                return self.step_in(sys, t, h, x, x1, base, stats);
             }
             self.last.fill(0.0);
         }
