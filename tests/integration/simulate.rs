@@ -483,3 +483,14 @@ fn a_switch_at_a_sample_keeps_the_samples_row() {
         );
     }
 }
+
+/// A model of no states writes its tables' samples, as any other does.
+#[test]
+fn a_model_of_no_states_writes_its_tables_samples() {
+    let csv = crate::temp("no-state.csv");
+    let (code, _, err) = shhs(&["simulate", "tests/models/no-state.shhs", "-o", &csv]);
+    assert_eq!(code, 0, "{err}");
+    let (_, rows) = crate::read_csv(&csv);
+    let got: Vec<(f64, f64)> = rows.iter().map(|r| (r[0], r[1])).collect();
+    assert_eq!(got, [(0.0, 0.0), (1.0, 0.5), (2.0, 1.0), (3.0, 1.5)]);
+}

@@ -309,10 +309,16 @@ pub fn integrate_on(
     };
     let (stops, grid) = stops(sys, t0, t1, o);
     if x.is_empty() {
-        // Nothing to integrate: the start is every point.
+        // Nothing to integrate: the start is every point, recorded where the driver
+        // records one (every stop, or only the grid's with `every`): a model of no
+        // states wrote its first and last rows only, not its tables' samples.
         observe(t0, x);
+        let on_grid = |s: f64| {
+            grid.iter()
+                .any(|&g| (g - s).abs() <= 1e-12 * s.abs().max(1.0))
+        };
         for &stop in &stops {
-            if o.every.is_some() || stop == t1 {
+            if o.every.is_none() || stop == t1 || on_grid(stop) {
                 observe(stop, x);
             }
         }
