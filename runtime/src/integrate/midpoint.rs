@@ -207,10 +207,9 @@ impl Stepper for Midpoint {
         stats: &mut Stats,
     ) -> Result<(), RhsError> {
         err.fill(0.0);
-        // Whole (or in the parts a fast state needs), else in 2, 4, … times as many.
-        let mut base = 1usize;
+        // Whole, else in 2, 4, … equal parts.
         for halving in 0..=MAX_HALVINGS {
-            let parts = base << halving;
+            let parts = 1usize << halving;
             let hp = h / parts as f64;
             self.xs.copy_from_slice(x);
             let mut ok = true;
@@ -227,12 +226,12 @@ impl Stepper for Midpoint {
             }
             if ok {
                 let need = self.parts_not_ringing(h);
-                if need <= parts || base > 1 {
+                if need <= parts {
                     return Ok(());
                 }
-                // Once, from the start of the step, in as many parts as it needs.
-                base = need;
-                return self.step_in(sys, t, h, x, x1, base, stats);
+                // A state faster than these parts: once more from the start of the
+                // step, in as many parts as it needs.
+                return self.step_in(sys, t, h, x, x1, need, stats);
             }
             self.last.fill(0.0);
         }
